@@ -1,0 +1,125 @@
+"""How a DEM scene is driven: settling, friction switch, wall rotation, outputs, safety bounds.
+
+All rates are wall angular velocities in rad per DEM time unit (see ``units``); with the
+default units (``k_n = 1e6``, ``m = g = 2a = 1``) ``1e-6`` rad per time unit is one theta per
+time unit, i.e. ``1e-3`` theta per elastic time ``sqrt(m / k_n)``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+
+from .units import Units, DEFAULT_UNITS
+
+
+class ProtocolError(ValueError):
+    """A protocol parameter outside its allowed range."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """Parameters of one DEM run of a scene (everything the Scene does not say).
+
+    settle_tol      stop settling once YADE's ``unbalancedForce()`` is below this
+    settle_damping  Cundall local damping while settling (frictionless, so it cannot bias T)
+    damping         local damping while the wall turns; with local damping a steady drive
+                    leaves no viscous lag, so only the transients of slip events need time
+    rate            wall angular rate (rad per time unit) where contacts slide
+    rate_elastic    faster rate used while every contact is below ``elastic_ratio`` of its
+                    Coulomb limit (the state is then linear, so speed costs no accuracy);
+                    ``None``: ``rate`` throughout
+    elastic_ratio   max ``|F_t|/(mu F_n)`` below which ``rate_elastic`` applies
+    kw_rigid        wall stiffness in ``k_n`` used when ``scene.kw`` is None (rigid model walls):
+                    100 matched the rigid model's onset to 0.03%
+    include_diagonal  keep the (i+1,j)-(i,j+1) pairs (the paper says they do not matter)
+    theta_end       last theta of the rotation
+    snapshots       theta values with a full snapshot (theta = 0, the settled state, is always written)
+    history_dtheta  theta spacing of the history
+    dt_safety       time step as a fraction of a Gershgorin bound of the critical step
+    wall_time_limit seconds before the runner kills the engine
+    max_unbalanced  fail if ``unbalancedForce()`` exceeds this while the wall turns
+    max_kinetic     fail if the kinetic energy per particle exceeds this (in m g 2a), anywhere
+    settle_max_t0   give up settling after this many elastic times ``sqrt(m/k_n)``
+    units           the DEM's physical units
+    """
+
+    settle_tol: float = 1e-5
+    settle_damping: float = 0.7
+    damping: float = 0.7
+    rate: float = 1e-6
+    rate_elastic: float | None = None
+    elastic_ratio: float = 0.9
+    kw_rigid: float = 100.0
+    include_diagonal: bool = False
+    theta_end: float = 20.0
+    snapshots: tuple = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0)
+    history_dtheta: float = 0.02
+    dt_safety: float = 0.8
+    wall_time_limit: float = 1800.0
+    max_unbalanced: float = 0.5
+    max_kinetic: float = 1e-3
+    settle_max_t0: float = 30000.0
+    units: Units = DEFAULT_UNITS
+
+    def __post_init__(self):
+        snaps = tuple(sorted({round(float(t), 12) for t in self.snapshots}))
+        object.__setattr__(self, "snapshots", snaps)
+        if isinstance(self.units, dict):
+            object.__setattr__(self, "units", Units.from_dict(self.units))
+
+        def positive(name):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ProtocolError(f"{name} must be a finite number > 0, got {v!r}")
+
+        for name in ("settle_tol", "rate", "kw_rigid", "history_dtheta", "dt_safety",
+                     "wall_time_limit", "max_unbalanced", "max_kinetic", "settle_max_t0"):
+            positive(name)
+        if self.rate_elastic is not None:
+            positive("rate_elastic")
+        for name in ("settle_damping", "damping"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ProtocolError(f"{name} (local damping) must be in [0, 1), got {v}")
+        if not 0.0 < self.elastic_ratio < 1.0:
+            raise ProtocolError(f"elastic_ratio must be in (0, 1), got {self.elastic_ratio}")
+        if not (math.isfinite(self.theta_end) and self.theta_end >= 0):
+            raise ProtocolError(f"theta_end must be >= 0, got {self.theta_end}")
+        bad = [t for t in snaps if t < 0 or t > self.theta_end]
+        if bad:
+            raise ProtocolError(f"snapshots {bad} outside [0, theta_end = {self.theta_end}]")
+
+    def kw_for(self, scene) -> float:
+        """Wall stiffness in units of ``k_n`` for ``scene`` (its own, or the rigid-wall proxy)."""
+        return float(scene.kw) if scene.kw is not None else float(self.kw_rigid)
+
+    def snapshot_thetas(self) -> tuple:
+        """All snapshot thetas, the settled state (0) included."""
+        return tuple(sorted(set((0.0,) + self.snapshots)))
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["snapshots"] = list(self.snapshots)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Protocol":
+        d = dict(d)
+        if "snapshots" in d:
+            d["snapshots"] = tuple(d["snapshots"])
+        if isinstance(d.get("units"), dict):
+            d["units"] = Units.from_dict(d["units"])
+        return cls(**d)
+
+    def key(self) -> str:
+        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def replace(self, **kw) -> "Protocol":
+        return dataclasses.replace(self, **kw)
+
+
+def default_protocol(**overrides) -> Protocol:
+    return Protocol(**overrides)
