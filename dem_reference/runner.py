@@ -106,9 +106,11 @@ def execute(script: Path, out_dir: Path, *, wall_time_limit: float, progress: bo
         os.killpg(proc.pid, signal.SIGKILL)  # our own child's group, by its id
         proc.wait()
         reader.join(5)
+        proc.stdout.close()
         raise DEMError(f"YADE run exceeded the wall-time limit of {wall_time_limit:.0f} s "
                        f"({script}).\n--- last output ---\n" + "\n".join(tail)) from None
     reader.join(5)
+    proc.stdout.close()
     if code != 0:
         raise DEMError(f"YADE run failed with exit code {code} ({script}).\n--- last output ---\n"
                        + "\n".join(tail))
