@@ -1,4 +1,5 @@
 """linmodel: Kitsunezaki's linearized lattice model of a granular packing in a V-container."""
 from .scene import Scene, SceneError, paper_scene
+from .simulate import Result, simulate
 
-__all__ = ["Scene", "SceneError", "paper_scene"]
+__all__ = ["Scene", "SceneError", "paper_scene", "simulate", "Result"]

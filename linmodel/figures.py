@@ -1,0 +1,114 @@
+"""Figures 3(a-c) and 4 of the paper, drawn as the paper draws them: xi and eta shown as
+orthogonal axes (i to the right, j up), so the free surface is the anti-diagonal."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import PatchCollection  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from .observables import friction_angle, particle_stress, project_null_mode  # noqa: E402
+from .scene import paper_scene  # noqa: E402
+
+
+def lattice_image(lat, values_at, ij):
+    """(L, L) image with ``values_at`` placed at lattice positions ``ij = (i, j)``; NaN elsewhere."""
+    img = np.full((lat.L, lat.L), np.nan)
+    img[ij[1], ij[0]] = values_at
+    return img
+
+
+def draw_map(ax, img, title, cmap="gray_r", label="", vmin=None, vmax=None):
+    im = ax.imshow(img, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
+    ax.set_xlabel(r"$i = \xi / 2a$")
+    ax.set_ylabel(r"$j = \eta / 2a$")
+    ax.set_title(title, fontsize=10)
+    cb = plt.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    cb.set_label(label)
+    return im
+
+
+def eta_slip_image(lat, Psi, Psi0):
+    """``Psi_eta - Psi_eta^0`` at the lower site of every eta contact (Figs. 3(c) and 4)."""
+    e = lat.is_eta
+    ci, cj = lat.contact_ij()
+    return lattice_image(lat, (Psi - Psi0)[e], (ci[e], cj[e]))
+
+
+def fig_friction_angle(ax, res, theta):
+    s = res.state(theta)
+    S = particle_stress(res.ops, s.N, s.T, q=s.q, theta=s.theta)
+    lat = res.ops.lat
+    draw_map(ax, lattice_image(lat, friction_angle(S), (lat.i, lat.j)),
+             rf"(a) internal friction angle $\phi_c$, $\theta$ = {s.theta:g}", label=r"$\phi_c$ (degrees)")
+
+
+def fig_deformation(ax, res, theta, scale=None):
+    """Lattice deformation minus the initial state and the uniform shear ``v' = -theta i``;
+    circles shaded by Phi (counter-clockwise darker, clockwise white)."""
+    from .equilibrium import initial_state
+
+    s = res.state(theta)
+    ops, lat = res.ops, res.ops.lat
+    n = lat.n_sites
+    q = project_null_mode(ops, s.q)
+    q0 = initial_state(ops).q0
+    u = q[:n] - q0[:n]
+    v = q[n : 2 * n] - q0[n : 2 * n] + s.theta * lat.i * np.sin(ops.scene.a0)  # remove v = -theta i sin a0
+    amp = np.abs(np.r_[u, v]).max()
+    scale = scale if scale is not None else (0.8 / amp if amp > 0 else 1.0)
+    phi = q[2 * n :]
+    pmax = max(phi.max(), 1e-300)
+    shade = np.clip(phi / pmax, 0, 1)
+    patches = [Circle((i + scale * du, j + scale * dv), 0.35) for i, j, du, dv in zip(lat.i, lat.j, u, v)]
+    pc = PatchCollection(patches, cmap="gray_r", edgecolor="0.3", linewidth=0.2)
+    pc.set_array(shade)
+    pc.set_clim(0, 1)
+    ax.add_collection(pc)
+    ax.set_xlim(-1, lat.L + 1)
+    ax.set_ylim(-1, lat.L + 1)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$i = \xi / 2a$")
+    ax.set_ylabel(r"$j = \eta / 2a$")
+    ax.set_title(rf"(b) deformation $\times${scale:.3g} (minus initial and uniform shear), shade: $\Phi > 0$",
+                 fontsize=9)
+
+
+def fig_slip(ax, res, theta, tag="(c)"):
+    s = res.state(theta)
+    draw_map(ax, eta_slip_image(res.ops.lat, s.Psi, res.Psi0),
+             rf"{tag} slip $\Psi_\eta - \Psi_\eta^0$, $\mu$ = {res.scene.mu:g}, $\theta$ = {s.theta:g}",
+             label=r"$\Psi_\eta - \Psi_\eta^0$")
+
+
+def make_figures(out: Path, L: int = 100, dtheta: float = 1e-4, theta: float = 20.0, progress=True):
+    """Run the paper scenes (mu = 0.5 and 0.1) and write fig3a/b/c.png and fig4.png."""
+    from .simulate import simulate
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    r5 = simulate(paper_scene(0.5, L), theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
+    for name, fn in (("fig3a_friction_angle", fig_friction_angle), ("fig3b_deformation", fig_deformation),
+                     ("fig3c_slip", fig_slip)):
+        fig, ax = plt.subplots(figsize=(6.4, 5.6))
+        fn(ax, r5, theta)
+        fig.tight_layout()
+        p = out / f"{name}.png"
+        fig.savefig(p, dpi=130)
+        plt.close(fig)
+        paths.append(p)
+    r1 = simulate(paper_scene(0.1, L), theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
+    fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    fig_slip(ax, r1, theta, tag="Fig. 4:")
+    fig.tight_layout()
+    p = out / "fig4_slip_mu0.1.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    paths.append(p)
+    return paths

@@ -1,0 +1,77 @@
+"""Observables of a state: particle stress, friction angle phi_c, tables in the paper's names."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .equilibrium import wall_reactions
+
+
+def project_null_mode(ops, q: np.ndarray) -> np.ndarray:
+    """q with the zero-energy alternating rotation removed from Phi (sum (-1)^(i+j) Phi = 0).
+
+    The solver pins Phi_00; which member of the null family is shown is a convention, and the
+    orthogonal one is the mirror-symmetric, pin-independent choice. No force changes.
+    """
+    n = ops.lat.n_sites
+    v = (-1.0) ** (ops.lat.i + ops.lat.j)
+    q = q.copy()
+    q[2 * n :] -= (q[2 * n :] @ v) / (v @ v) * v
+    return q
+
+
+def particle_stress(ops, N: np.ndarray, T: np.ndarray, q=None, theta=0.0) -> np.ndarray:
+    """Stress tensor per site, ``sigma = sum_c f_c (x) r_c`` (Sec. 3, with the printed index
+    misprints corrected as in the conventions note): each contact contributes its force on the
+    particle times the branch vector to the contact point (length 1/2); wall reactions count as
+    contacts at ``-xi_perp / 2`` and ``-eta_perp / 2``. Shape (n, 2, 2), compression negative."""
+    lat, sc = ops.lat, ops.scene
+    n = lat.n_sites
+    xi, eta, xp, ep = map(np.array, (sc.xi, sc.eta, sc.xi_perp, sc.eta_perp))
+    dirn = np.where(lat.is_eta[:, None], eta, xi)
+    perp = np.where(lat.is_eta[:, None], ep, xp)
+    f = N[:, None] * dirn + sc.kt * T[:, None] * perp  # force on the lower site
+    S = np.zeros((n, 2, 2))
+    contrib = np.einsum("ca,cb->cab", f, 0.5 * dirn)
+    np.add.at(S, lat.c1, contrib)  # lower site: force f at +dir/2
+    np.add.at(S, lat.c2, contrib)  # upper site: force -f at -dir/2
+    Rx, Re = wall_reactions(ops, N, T, q=q, theta=theta)
+    L = lat.L
+    xw, ew = lat.index[np.arange(L), 0], lat.index[0, np.arange(L)]
+    S[xw] += Rx[:, None, None] * np.einsum("a,b->ab", xp, -0.5 * xp)
+    S[ew] += Re[:, None, None] * np.einsum("a,b->ab", ep, -0.5 * ep)
+    return S
+
+
+def friction_angle(S: np.ndarray) -> np.ndarray:
+    """``phi_c`` in degrees from the symmetric part: ``cos phi_c = 2 sqrt(det s) / |tr s|``.
+    90 degrees where one principal stress is tensile (det s < 0)."""
+    s = 0.5 * (S + np.swapaxes(S, 1, 2))
+    det = s[:, 0, 0] * s[:, 1, 1] - s[:, 0, 1] ** 2
+    tr = np.abs(s[:, 0, 0] + s[:, 1, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.where(det > 0, 2 * np.sqrt(np.maximum(det, 0)) / tr, 0.0)
+    return np.degrees(np.arccos(np.clip(c, 0.0, 1.0)))
+
+
+def contact_table(ops, N, T, Psi, Psi0, slipped) -> pd.DataFrame:
+    lat = ops.lat
+    ci, cj = lat.contact_ij()
+    return pd.DataFrame({
+        "i": ci, "j": cj, "dir": np.where(lat.is_eta, "eta", "xi"),
+        "N": N, "T": T, "Psi": Psi, "Psi0": Psi0,
+        "slipped": np.asarray(slipped, bool), "tension": N > 0,
+    })
+
+
+def site_table(ops, q, N, T, theta, stress: bool = True) -> pd.DataFrame:
+    lat = ops.lat
+    n = lat.n_sites
+    qp = project_null_mode(ops, q)
+    df = pd.DataFrame({"i": lat.i, "j": lat.j, "U": qp[:n], "V": qp[n : 2 * n], "Phi": qp[2 * n :]})
+    if stress:
+        S = particle_stress(ops, N, T, q=q, theta=theta)
+        df["sigma_xx"], df["sigma_xy"] = S[:, 0, 0], S[:, 0, 1]
+        df["sigma_yx"], df["sigma_yy"] = S[:, 1, 0], S[:, 1, 1]
+        df["phi_c"] = friction_angle(S)
+    return df
