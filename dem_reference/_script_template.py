@@ -18,6 +18,12 @@ from yade.wrapper import (
 
 P = __PARAMS__
 
+# Starting displacements (DEM lengths, per site in lattice order, x then y), or None to start
+# from the undeformed lattice. When given, they are the linear model's frictionless
+# equilibrium with elastic walls as stiff as these: only the soft, slowly settling modes of
+# the normal-spring lattice are skipped; the DEM still settles to its own equilibrium.
+START = __START__
+
 # Script arguments as key=value (the stock launcher eats --options): out=DIR
 OUT = "dem_out"
 for _arg in sys.argv[1:]:
@@ -84,6 +90,11 @@ for (i, j) in SITES:
     # diagonal (i+1,j)-(i,j+1) pairs have equal parity, lattice neighbours opposite.
     mask = 0b011 if (P["include_diagonal"] or (i + j) % 2 == 0) else 0b101
     b = utils.sphere((x[0], x[1], 0.0), a, material=disk_mat, mask=mask)
+    b.state.refPos = Vector3(x[0], x[1], 0.0)   # displacements are measured from the lattice site
+    if START is not None:
+        # start near equilibrium (see START below); settling still has to reach the tolerance
+        k = len(ID_OF)
+        b.state.pos = Vector3(x[0] + START[2 * k], x[1] + START[2 * k + 1], 0.0)
     b.state.blockedDOFs = "zXY"
     b.state.mass = m
     b.state.inertia = Vector3(INERTIA, INERTIA, INERTIA)
@@ -138,10 +149,15 @@ O.engines = [
 
 # Time step: a Gershgorin bound of the largest eigenfrequency (springs to other disks count
 # twice, wall springs once; the corner particle's two walls at angle alpha0 give
-# kw (1 + |cos alpha0|)); rotations couple through ks at lever a.
+# kw (1 + |cos alpha0|)); rotations couple through ks at lever a. Cundall's local damping
+# multiplies the force by (1 + damping) whenever it decelerates a particle, which raises
+# the effective stiffness by that factor: without it, stiff walls (100 kn) at damping 0.7
+# ring intermittently (unbalanced force bursts of 0.1 in a settled packing).
 _cd = 1.0 + kt + kt * a * math.sqrt(m / INERTIA)
 OMEGA2 = kn / m * max(2 * 4 * _cd, 2 * 3 * _cd + kw, 2 * 2 * _cd + kw * (1 + abs(c0)))
-O.dt = P["dt_safety"] * 2.0 / math.sqrt(OMEGA2)
+DT_SETTLE = P["dt_safety"] * 2.0 / math.sqrt(OMEGA2 * (1.0 + P["settle_damping"]))
+DT_TURN = P["dt_safety"] * 2.0 / math.sqrt(OMEGA2 * (1.0 + P["damping"]))
+O.dt = DT_SETTLE
 T0 = math.sqrt(m / kn)
 
 
@@ -253,8 +269,9 @@ def check_bounds(row, where):
 # --- 1. settle frictionless ---------------------------------------------------------------
 t_start = time.time()
 RUN_ID = uuid.uuid4().hex
-log("SCENE L=%d n=%d dt=%.4g (%.4g sqrt(m/kn)) kw=%g kn" % (L, N_DISKS, O.dt, O.dt / T0, kw))
-max_settle = int(P["settle_max_t0"] * T0 / O.dt)
+log("SCENE L=%d n=%d dt=%.4g / %.4g (settle / turn, %.4g / %.4g sqrt(m/kn)) kw=%g kn"
+    % (L, N_DISKS, DT_SETTLE, DT_TURN, DT_SETTLE / T0, DT_TURN / T0, kw))
+max_settle = int(P["settle_max_t0"] * T0 / DT_SETTLE)
 CHUNK = 200
 last_print = time.time()
 while True:
@@ -294,6 +311,7 @@ for I in O.interactions:
         I.phys.shearForce = Vector3(0, 0, 0)
 O.materials[disk_mat].frictionAngle = math.atan(mu)   # contacts made later (walls stay at 0)
 O.engines[-1].damping = P["damping"]
+O.dt = DT_TURN
 
 history = []
 snaps = [snapshot(0.0, 0.0, 0)]
@@ -371,7 +389,7 @@ save_history()
 wall_angle = SPIN * O.bodies[TURNING].state.rot()[2]
 import yade.config
 meta = dict(
-    status="done", run_id=RUN_ID, params=P, dt=O.dt, dt_over_t0=O.dt / T0,
+    status="done", run_id=RUN_ID, params=P, dt_settle=DT_SETTLE, dt=DT_TURN, dt_over_t0=DT_TURN / T0,
     settle_iterations=settle_iter, settle_seconds=settle_seconds,
     rotation_iterations=O.iter - it_rot0, rotation_seconds=time.time() - t_rot,
     total_seconds=time.time() - t_start, snapshots=snaps,

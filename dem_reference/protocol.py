@@ -1,8 +1,10 @@
 """How a DEM scene is driven: settling, friction switch, wall rotation, outputs, safety bounds.
 
-All rates are wall angular velocities in rad per DEM time unit (see ``units``); with the
-default units (``k_n = 1e6``, ``m = g = 2a = 1``) ``1e-6`` rad per time unit is one theta per
-time unit, i.e. ``1e-3`` theta per elastic time ``sqrt(m / k_n)``.
+All rates are wall angular velocities in rad per DEM time unit (see ``units``). What makes
+a rate slow is theta per elastic time ``sqrt(m / k_n)``: with the default units
+(``k_n = 1e9``, ``m = g = 2a = 1``) ``RATE_T0 = 1e-3`` theta per ``sqrt(m/k_n)`` is
+``3.16e-8`` rad per time unit (``Units.rate_for`` converts; change ``units`` and the rates
+together).
 """
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ import json
 import math
 
 from .units import Units, DEFAULT_UNITS
+
+RATE_T0 = 1e-3  # theta per sqrt(m/kn): see benchmarks/bench_yade_rate.py
 
 
 class ProtocolError(ValueError):
@@ -24,8 +28,9 @@ class Protocol:
 
     settle_tol      stop settling once YADE's ``unbalancedForce()`` is below this
     settle_damping  Cundall local damping while settling (frictionless, so it cannot bias T)
-    damping         local damping while the wall turns; with local damping a steady drive
-                    leaves no viscous lag, so only the transients of slip events need time
+    damping         local damping while the wall turns. It lags the elastic response: at
+                    L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field is off the
+                    model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the rate)
     rate            wall angular rate (rad per time unit) where contacts slide
     rate_elastic    faster rate used while every contact is below ``elastic_ratio`` of its
                     Coulomb limit (the state is then linear, so speed costs no accuracy);
@@ -42,13 +47,15 @@ class Protocol:
     max_unbalanced  fail if ``unbalancedForce()`` exceeds this while the wall turns
     max_kinetic     fail if the kinetic energy per particle exceeds this (in m g 2a), anywhere
     settle_max_t0   give up settling after this many elastic times ``sqrt(m/k_n)``
+    settle_start    ``'lattice'`` (undeformed) or ``'model'`` (the linear model's frictionless
+                    equilibrium, skipping the slow soft modes of the normal-spring lattice)
     units           the DEM's physical units
     """
 
     settle_tol: float = 1e-5
     settle_damping: float = 0.7
-    damping: float = 0.7
-    rate: float = 1e-6
+    damping: float = 0.3
+    rate: float = DEFAULT_UNITS.rate_for(RATE_T0)
     rate_elastic: float | None = None
     elastic_ratio: float = 0.9
     kw_rigid: float = 100.0
@@ -61,6 +68,7 @@ class Protocol:
     max_unbalanced: float = 0.5
     max_kinetic: float = 1e-3
     settle_max_t0: float = 30000.0
+    settle_start: str = "lattice"
     units: Units = DEFAULT_UNITS
 
     def __post_init__(self):
@@ -83,6 +91,8 @@ class Protocol:
             v = getattr(self, name)
             if not 0.0 <= v < 1.0:
                 raise ProtocolError(f"{name} (local damping) must be in [0, 1), got {v}")
+        if self.settle_start not in ("lattice", "model"):
+            raise ProtocolError(f"settle_start must be 'lattice' or 'model', got {self.settle_start!r}")
         if not 0.0 < self.elastic_ratio < 1.0:
             raise ProtocolError(f"elastic_ratio must be in (0, 1), got {self.elastic_ratio}")
         if not (math.isfinite(self.theta_end) and self.theta_end >= 0):

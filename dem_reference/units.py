@@ -3,13 +3,19 @@
 The model (paper, Sec. 2) measures length in ``2a``, force in ``m g``, displacements (and
 ``2a Phi``, ``2a Psi``) in ``m g / k_n`` and the wall angle as
 ``theta = 2a k_n (alpha - alpha0) / (m g)``. A DEM engine needs dimensional numbers; we
-pick ``2a = 1``, ``m = 1``, ``g = 1`` and ``k_n = 1e6``, so forces are already in ``m g``.
+pick ``2a = 1``, ``m = 1``, ``g = 1`` and ``k_n = 1e9``, so forces are already in ``m g``.
 
-Why ``k_n = 1e6`` and not the ``1e5`` of the trial runs: the deepest contact at L = 100
-carries ``|N| ~ 2050 m g`` (frictionless equilibrium at the paper's parameters), i.e. an
-overlap of ``2050 m g / k_n``; with ``1e5`` that is 2% of a diameter, beyond the linear
-regime, with ``1e6`` it is 0.2% (0.02% at L = 30). The cost per unit theta does not depend on
-``k_n`` once the wall rate is scaled with it (both are set by ``sqrt(m / k_n)``).
+Why so stiff: the overlap criterion (largest overlap ``2050 m g / k_n`` at L = 100, well
+below 1% of a diameter already at ``k_n = 1e6``) is not the binding one. The normal-spring
+lattice is nearly a mechanism (soft shear of the rhombi, held only by the walls), so the
+prestress of the heavily loaded wall rows adds a geometric stiffness of relative size
+``|N| m g / (k_n 2a)`` that the linear model does not have. Measured on the settled
+frictionless state at L = 30 (walls 100 k_n, from the undeformed lattice), worst contact
+(an eta contact of column i = 1) against the model: ``k_n = 1e5``: 70%; ``1e6``: 6.3%;
+``1e7``: 0.6%; ``1e8``: 0.06% (the settling floor, ~6e-4, is reached at ``1e8``-``1e9``).
+L = 100 carries 11 times the load on softer modes, hence ``1e9``. Round-off is harmless:
+positions carry ~1e-14 of 2a against a displacement unit of 1e-9. The cost per unit theta
+does not depend on ``k_n`` once the wall rate is scaled with ``sqrt(m / k_n)``.
 """
 from __future__ import annotations
 
@@ -24,7 +30,7 @@ class Units:
     diameter: float = 1.0
     m: float = 1.0
     g: float = 1.0
-    kn: float = 1.0e6
+    kn: float = 1.0e9
 
     @property
     def a(self) -> float:
@@ -75,6 +81,10 @@ class Units:
     def rotation_to_model(self, rot):
         """A rotation angle in rad as the model's ``Phi`` (``2a Phi`` in ``m g / k_n``)."""
         return rot * self.diameter / self.displacement
+
+    def rate_for(self, theta_per_t0: float) -> float:
+        """Wall angular rate (rad per time unit) giving ``theta_per_t0`` theta per ``sqrt(m/k_n)``."""
+        return self.angle_from_theta(theta_per_t0) / self.t0
 
     def max_overlap_fraction(self, max_force_mg: float) -> float:
         """Overlap of a disk contact carrying ``max_force_mg`` (in m g), as a fraction of ``2a``."""

@@ -40,7 +40,7 @@ def script_params(scene: Scene, protocol: Protocol) -> dict:
         theta_end=protocol.theta_end, snapshots=list(protocol.snapshots),
         history_dtheta=protocol.history_dtheta, dt_safety=protocol.dt_safety,
         max_unbalanced=protocol.max_unbalanced, max_kinetic=protocol.max_kinetic,
-        settle_max_t0=protocol.settle_max_t0,
+        settle_max_t0=protocol.settle_max_t0, settle_start=protocol.settle_start,
     )
 
 
@@ -79,7 +79,37 @@ def script_text(scene: Scene, protocol: Protocol | None = None) -> str:
     text = TEMPLATE.read_text()
     text = text.replace("__HEADER__", _header(scene, protocol, p), 1)
     text = text.replace("__PARAMS__", pprint.pformat(p, sort_dicts=True, width=96), 1)
+    text = text.replace("__START__", _start_text(scene, protocol), 1)
     return text
+
+
+def start_displacements(scene: Scene, protocol: Protocol):
+    """Cartesian displacements (DEM lengths, shape (n, 2)) of the linear model's frictionless
+    equilibrium with elastic walls of the DEM's stiffness."""
+    import numpy as np
+
+    from linmodel.equilibrium import frictionless_equilibrium
+    from linmodel.operators import build_operators
+
+    model = dataclasses.replace(scene, kw=protocol.kw_for(scene), walls="sliding")
+    ops = build_operators(model)
+    q0 = frictionless_equilibrium(ops)
+    n = ops.lat.n_sites
+    U, V = q0[:n], q0[n:2 * n]
+    c, s = math.cos(scene.a0), math.sin(scene.a0)
+    # disp = alpha xi + beta eta with U = xi.disp, V = eta.disp
+    beta = (V - c * U) / (s * s)
+    alpha = U - c * beta
+    disp = np.column_stack([alpha + c * beta, s * beta]) * protocol.units.displacement
+    return disp
+
+
+def _start_text(scene: Scene, protocol: Protocol) -> str:
+    if protocol.settle_start == "lattice":
+        return "None"
+    d = start_displacements(scene, protocol).ravel()
+    body = ",".join(f"{v:.9e}" for v in d)
+    return "[" + body + "]"
 
 
 def write_script(scene: Scene, protocol: Protocol | None, path) -> Path:

@@ -74,6 +74,22 @@ def test_settled_state_matches_frictionless_model(cache, L, kw):
     assert np.abs(r.contacts(0)["Ft"]).max() < 1e-9
 
 
+def test_model_start_settles_to_the_same_state(cache):
+    """Starting from the model's displacements (used at large L) changes nothing measurable."""
+    a = load(run(Scene(L=10), Protocol(**SETTLE_ONLY), cache, progress=False))
+    b = load(run(Scene(L=10), Protocol(settle_start="model", **SETTLE_ONLY), cache, progress=False))
+    Na, Nb = model_N_order(a), model_N_order(b)
+    assert np.max(np.abs(Na - Nb) / np.abs(Na)) < 2e-3
+    assert b.meta["settle_iterations"] < a.meta["settle_iterations"]
+
+
+def test_diagonal_contacts_optional(cache):
+    """include_diagonal keeps the (i+1,j)-(i,j+1) pairs, which touch at alpha0 = 60."""
+    r = load(run(Scene(L=6), Protocol(include_diagonal=True, **SETTLE_ONLY), cache, progress=False))
+    c = r.contacts(0)
+    assert (c["dir"] == "diag").sum() > 0 and c["present"].iloc[:30].all()
+
+
 def test_rigid_model_close_to_stiff_walls(run10):
     r = load(run10)
     _, st = model_state(Scene(L=10))
@@ -206,7 +222,7 @@ def test_stock_yade_runs_generated_script(tmp_path, cache):
     scene, prot = Scene(L=6), Protocol(theta_end=0.5, snapshots=(0.5,))
     script = write_script(scene, prot, tmp_path / "scene.py")
     text = script.read_text()
-    assert "UNITS" in text and "kn = 1e+06" in text and "m g / kn" in text
+    assert "UNITS" in text and f"kn = {prot.units.kn:g}" in text and "m g / kn" in text
     # positive control of the port watcher: the stock launcher does listen (see yade.md)
     stop, seen, listeners = threading.Event(), {}, set()
     watcher = threading.Thread(target=_watch, args=(str(tmp_path), stop, seen, listeners), daemon=True)
