@@ -1,0 +1,95 @@
+"""Report figures: slip and N maps side by side, histories, orientation per window."""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from linmodel.figures import lattice_image  # noqa: E402
+
+from . import measures as M  # noqa: E402
+
+
+def _eta_image(lat, values):
+    e = lat.is_eta
+    ci, cj = lat.contact_ij()
+    return lattice_image(lat, values[e], (ci[e], cj[e]))
+
+
+def slip_maps(sides, thetas, path):
+    """``Psi_eta - Psi_eta^0`` for every side (rows) at several theta (columns), one colour scale per column."""
+    thetas = [t for t in thetas if all(round(t, 9) in {round(x, 9) for x in s.thetas} for s in sides)]
+    fig, axes = plt.subplots(len(sides), len(thetas), figsize=(2.6 * len(thetas), 2.5 * len(sides)), squeeze=False)
+    lat = sides[0].ops.lat
+    for c, th in enumerate(thetas):
+        vmax = max(np.abs(s.at(th)["dPsi"]).max() for s in sides) or 1.0
+        for r, s in enumerate(sides):
+            ax = axes[r, c]
+            ax.imshow(_eta_image(lat, np.abs(s.at(th)["dPsi"])), origin="lower", cmap="gray_r", vmin=0, vmax=vmax)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(rf"$\theta$ = {th:g} (max {vmax:.3g})", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(s.name, fontsize=8)
+    fig.suptitle(r"slip $|\Psi_\eta - \Psi_\eta^0|$ (i right, j up, as the paper draws it)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def n_maps(sides, thetas, path):
+    lat = sides[0].ops.lat
+    fig, axes = plt.subplots(len(sides), len(thetas), figsize=(3.0 * len(thetas), 2.7 * len(sides)), squeeze=False)
+    for c, th in enumerate(thetas):
+        vmin = min(s.at(th)["N"][lat.is_eta].min() for s in sides)
+        for r, s in enumerate(sides):
+            ax = axes[r, c]
+            im = ax.imshow(_eta_image(lat, s.at(th)["N"]), origin="lower", cmap="viridis", vmin=vmin, vmax=0)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(rf"$N_\eta$, $\theta$ = {th:g}", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(s.name, fontsize=8)
+        fig.colorbar(im, ax=axes[:, c].tolist(), fraction=0.05)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def histories(sides, path):
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for s in sides:
+        h = s.history
+        axes[0].plot(h["theta"], h["max_ratio"], label=s.name)
+        axes[1].plot(h["theta"], h["wall_torque"], label=s.name)
+        th = sorted(s.thetas)
+        axes[2].plot(th, [M.total_slip(s.at(t)["dPsi"]) for t in th], "o-", label=s.name, ms=3)
+    axes[0].set_ylabel(r"max $|F_t| / (\mu F_n)$")
+    axes[1].set_ylabel(r"wall torque about the pivot ($m g\, 2a$)")
+    axes[2].set_ylabel(r"total slip $\sum |\Psi - \Psi^0|$")
+    for ax in axes:
+        ax.set_xlabel(r"$\theta = 2a k_n (\alpha - \alpha_0) / m g$")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def orientation(per_side, path, names):
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, o in zip(names, per_side):
+        th = sorted(o)
+        ax.plot(th, [o[t]["mean"] if o[t]["mean"] is not None else np.nan for t in th], "o-", label=name)
+        for t in th:
+            for c in o[t]["clusters"]:
+                ax.scatter([t], [c["angle"]], s=4 + c["size"], alpha=0.3, color="gray")
+    ax.axhline(25, color="r", lw=0.8, ls="--", label="tolerance 25 deg")
+    ax.set_xlabel(r"window end $\theta$ (window $(\theta - 2, \theta]$)")
+    ax.set_ylabel("zone angle to the eta axis (deg)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,166 @@
+"""Measures of a slip history, one function each, applied unchanged to the model and to DEM.
+
+Every function takes plain arrays in the model's vocabulary (a ``linmodel.lattice.Lattice``,
+per-contact slips ``dPsi = Psi - Psi0`` in units of ``m g / k_n``, forces ``N`` in ``m g``), so
+neither side can be measured differently from the other.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from linmodel.lattice import contact_midpoints
+
+
+def onset_from_history(theta, max_ratio, level: float = 1.0 - 1e-3):
+    """First theta at which the largest ``|F_t| / (mu F_n)`` reaches the Coulomb limit
+    (linear interpolation between history rows); None if it never does."""
+    theta, r = np.asarray(theta, float), np.asarray(max_ratio, float)
+    hit = np.nonzero(r >= level)[0]
+    if hit.size == 0:
+        return None
+    k = hit[0]
+    if k == 0:
+        return float(theta[0])
+    t0, t1, r0, r1 = theta[k - 1], theta[k], r[k - 1], r[k]
+    return float(t0 + (level - r0) / (r1 - r0) * (t1 - t0)) if r1 > r0 else float(t1)
+
+
+def slip_scale(scene) -> float:
+    """Tangential displacement at the Coulomb limit of the least loaded eta contact,
+    ``mu g_eta / k_t``: the natural unit for deciding that a contact has slipped."""
+    return scene.mu * scene.g_eta / scene.kt if scene.mu > 0 else 1.0
+
+
+def slipped_set(dPsi, scene, rel: float = 1e-2):
+    """Contacts that carry plastic slip: ``|Psi - Psi0| > rel * mu g_eta / k_t``."""
+    return np.abs(np.asarray(dPsi)) > rel * slip_scale(scene)
+
+
+def jaccard(a, b):
+    """``|a & b| / |a | b|`` of two boolean masks (1 when both are empty)."""
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    u = (a | b).sum()
+    return 1.0 if u == 0 else float((a & b).sum() / u)
+
+
+def set_exceptions(lat, a, b):
+    """Contacts in exactly one of the two sets, as ``[(i, j, dir, 'a'|'b'), ...]``."""
+    ci, cj = lat.contact_ij()
+    out = []
+    for c in np.nonzero(np.asarray(a) ^ np.asarray(b))[0]:
+        out.append((int(ci[c]), int(cj[c]), "eta" if lat.is_eta[c] else "xi", "a" if a[c] else "b"))
+    return out
+
+
+def total_slip(dPsi) -> float:
+    """``sum |Psi - Psi0|`` over contacts."""
+    return float(np.abs(dPsi).sum())
+
+
+def eta_share(lat, dPsi) -> float:
+    """Share of the total slip carried by eta contacts (1 when nothing slipped)."""
+    tot = np.abs(dPsi).sum()
+    return 1.0 if tot == 0 else float(np.abs(dPsi[lat.is_eta]).sum() / tot)
+
+
+def zone_depth(lat, mask) -> int:
+    """Deepest slipped contact below the free surface, ``max(L - 1 - i - j)`` (-1 if none)."""
+    d = lat.depth()[np.asarray(mask, bool)]
+    return int(d.max()) if d.size else -1
+
+
+def _clusters(lat, members):
+    """Connected clusters of eta contacts whose lower sites are lattice neighbours (8-way)."""
+    ci, cj = lat.contact_ij()
+    where = {(int(ci[c]), int(cj[c])): c for c in members}
+    seen, clusters = set(), []
+    for start in members:
+        if start in seen:
+            continue
+        stack, comp = [start], []
+        seen.add(start)
+        while stack:
+            c = stack.pop()
+            comp.append(c)
+            i, j = int(ci[c]), int(cj[c])
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    nb = where.get((i + di, j + dj))
+                    if nb is not None and nb not in seen:
+                        seen.add(nb)
+                        stack.append(nb)
+        clusters.append(np.array(comp))
+    return clusters
+
+
+def zone_orientation(lat, alpha0_rad, increment, rel: float = 0.2, min_size: int = 4):
+    """Orientation of the active shear zones in one window of slip increments.
+
+    Keep eta contacts whose increment ``|dPsi(theta) - dPsi(theta - 2)|`` is at least ``rel`` of
+    the window's largest; connect those whose lower sites are lattice neighbours (diagonals
+    included); for each cluster of at least ``min_size`` contacts take the increment-weighted
+    principal axis of the contact midpoints in the real (oblique) geometry and its angle to the
+    eta axis (0 to 90 degrees). Returns ``(clusters, weighted_mean_angle)``, clusters as dicts
+    with ``size``, ``weight``, ``angle``, ``depth``.
+    """
+    inc = np.abs(np.asarray(increment, float))
+    eta = lat.is_eta
+    top = inc[eta].max(initial=0.0)
+    if top <= 0:
+        return [], None
+    members = np.nonzero(eta & (inc >= rel * top))[0]
+    X = contact_midpoints(lat, alpha0_rad)
+    e = np.array([np.cos(alpha0_rad), np.sin(alpha0_rad)])
+    out = []
+    for comp in _clusters(lat, members):
+        if comp.size < min_size:
+            continue
+        w = inc[comp]
+        x = X[comp]
+        mean = (w[:, None] * x).sum(0) / w.sum()
+        d = x - mean
+        C = (w[:, None, None] * np.einsum("ka,kb->kab", d, d)).sum(0) / w.sum()
+        ev, vec = np.linalg.eigh(C)
+        axis = vec[:, -1]
+        ang = float(np.degrees(np.arccos(min(1.0, abs(axis @ e)))))
+        out.append(dict(size=int(comp.size), weight=float(w.sum()), angle=ang,
+                        depth=int(lat.depth()[comp].max())))
+    if not out:
+        return [], None
+    W = np.array([c["weight"] for c in out])
+    A = np.array([c["angle"] for c in out])
+    return out, float((W * A).sum() / W.sum())
+
+
+def correlation_anisotropy(lat, increment):
+    """Threshold-free orientation check: the normalized neighbour correlation of the eta-slip
+    increment field along eta (j+1), xi (i+1) and the free surface (i+1, j-1).
+    A zone elongated along eta gives the largest value along eta."""
+    inc = np.abs(np.asarray(increment, float))
+    e = lat.is_eta
+    ci, cj = lat.contact_ij()
+    F = np.zeros((lat.L + 1, lat.L + 1))
+    F[ci[e], cj[e]] = inc[e]
+    norm = (F**2).sum()
+    if norm == 0:
+        return dict(eta=0.0, xi=0.0, surface=0.0)
+    c_eta = (F[:, :-1] * F[:, 1:]).sum() / norm
+    c_xi = (F[:-1, :] * F[1:, :]).sum() / norm
+    c_sf = (F[:-1, 1:] * F[1:, :-1]).sum() / norm
+    return dict(eta=float(c_eta), xi=float(c_xi), surface=float(c_sf))
+
+
+def first_tension(theta_list, N_list):
+    """First theta at which any contact has ``N > 0`` (opened, for DEM), and the count then."""
+    for th, N in zip(theta_list, N_list):
+        k = int((np.asarray(N) > 0).sum())
+        if k:
+            return float(th), k
+    return None, 0
+
+
+def relative_l2(a, b) -> float:
+    """``|a - b| / |b|`` (b is the reference)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    nb = np.linalg.norm(b)
+    return float(np.linalg.norm(a - b) / nb) if nb > 0 else float(np.linalg.norm(a))
