@@ -22,7 +22,7 @@ from linmodel.coulomb import onset_per_contact
 from linmodel.equilibrium import initial_state
 from linmodel.operators import build_operators
 
-from dem_reference import Protocol, load, run
+from dem_reference import Protocol, default_protocol, load, run
 from dem_reference.runner import DEFAULT_CACHE
 
 RESULTS = Path(__file__).with_name("results")
@@ -52,7 +52,7 @@ def main(argv=None):
     snaps = tuple(t for t in Protocol().snapshots if t <= a.theta_end)
     runs = {}
     for label, factor in (("rate", 1.0), ("half", 0.5)):
-        prot = Protocol(rate=a.rate * factor, theta_end=a.theta_end, snapshots=snaps,
+        prot = default_protocol(scene, rate=a.rate * factor, theta_end=a.theta_end, snapshots=snaps,
                         rate_elastic=None if a.rate_elastic is None else a.rate_elastic * factor)
         t = time.time()
         path = run(scene, prot, a.cache)

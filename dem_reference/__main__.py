@@ -9,7 +9,7 @@ from pathlib import Path
 
 from linmodel.scene import Scene, SceneError
 
-from .protocol import Protocol, ProtocolError
+from .protocol import Protocol, ProtocolError, default_protocol
 from .reader import load
 from .runner import DEFAULT_CACHE, DEMError, run
 from .yade_script import ScriptError, write_script
@@ -53,7 +53,7 @@ def _scene_protocol(a):
     for name in ("rate", "rate_elastic", "history_dtheta", "wall_time_limit"):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
-    return scene, Protocol(**kw)
+    return scene, default_protocol(scene, **kw)
 
 
 def main(argv=None):

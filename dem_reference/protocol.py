@@ -131,5 +131,15 @@ class Protocol:
         return dataclasses.replace(self, **kw)
 
 
-def default_protocol(**overrides) -> Protocol:
+MODEL_START_ABOVE_L = 40
+
+
+def default_protocol(scene=None, **overrides) -> Protocol:
+    """The default protocol, with the settling start chosen for the scene's size: from the
+    undeformed lattice up to L = 40 (an independent check of the model's initial state;
+    about 36,000 iterations, 6 s at L = 30), from the model's frictionless equilibrium above
+    (from the lattice, L = 100 still had an unbalanced force of 1e-2 after 40,000
+    iterations: the soft modes of the normal-spring lattice settle as 1/t)."""
+    if scene is not None and "settle_start" not in overrides and scene.L > MODEL_START_ABOVE_L:
+        overrides["settle_start"] = "model"
     return Protocol(**overrides)

@@ -15,6 +15,8 @@ order: xi contacts then eta contacts, each labelled by its lower site ``(i, j)``
 * ``fx, fy`` the whole contact force on the lower site (Cartesian);
 * ``cx, cy`` contact point, ``nx, ny`` unit normal from the lower to the upper site;
 * ``present`` False where the contact has opened (forces are then 0);
+* diagonal rows (``dir = 'diag'``, only with ``Protocol(include_diagonal=True)``) are labelled
+  by ``(i, j)`` for the pair ``(i+1,j)-(i,j+1)``; their "lower site" is ``(i+1, j)``;
 * ``ratio`` ``|F_t| / (mu F_n)``, ``sliding`` ratio at 1 (to 1e-6).
 """
 from __future__ import annotations
