@@ -54,6 +54,7 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
     import dem_reference
 
     out = Path(out)
+    cache = Path(cache).resolve()  # the engine runs in its own working directory
     t0 = time.perf_counter()
     snaps = snapshot_thetas(theta_end)
     protocol = protocol or dem_reference.Protocol(theta_end=theta_end, snapshots=tuple(snaps))

@@ -1,0 +1,285 @@
+"""Run time against error of the model's methods (issue 5). `make bench` runs it.
+
+Every configuration runs in its own subprocess (so peak memory is its own), one at a time.
+Parts (``--parts``):
+
+speed   the paper scene (L = 100, theta 0..20, dtheta = 1e-4): direct (one solve per step),
+        fast (certified incremental), fast with CHOLMOD when installed, and the paper's CG
+        (run over a theta window past the onset and extrapolated per step); fields compared
+        with the direct loop.
+ladder  L = 30 and L = 100, fast method on a dtheta ladder against a fine reference, with an
+        ensemble of reference runs perturbed at round-off (Psi0 * (1 + 1e-12 xi)) for the
+        spread of the late measures.
+stress  numerical stability over the parameter ranges of the issue (every run returns within
+        the residual / Coulomb tolerances or stops with a named limit).
+
+Results: ``<out>/bench_<part>.csv`` (with the command, date and machine in a comment header)
+and ``<out>/error_vs_time.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+
+
+# ---------------------------------------------------------------------------- worker
+def worker(cfg: dict) -> dict:
+    import resource
+
+    from linmodel import Scene, simulate
+    from linmodel.scene import SceneError
+    from linmodel.solver import SolverError
+
+    sc = Scene(**cfg["scene"])
+    snaps = cfg.get("snapshots", [])
+    t = time.perf_counter()
+    try:
+        r = simulate(sc, theta_end=cfg["theta_end"], dtheta=cfg["dtheta"], snapshots=snaps,
+                     method=cfg.get("method", "fast"), solver=cfg.get("solver", "splu"),
+                     psi0_perturbation=cfg.get("perturb", 0.0), seed=cfg.get("seed", 0),
+                     stress=False)
+    except (SceneError, SolverError, MemoryError) as e:
+        return dict(error=f"{type(e).__name__}: {e}", seconds=time.perf_counter() - t,
+                    peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    sec = time.perf_counter() - t
+    out = dict(seconds=sec, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+               summary={k: v for k, v in r.summary.items() if k != "scene"})
+    if cfg.get("save"):
+        e = r.ops.lat.is_eta
+        arrs = {f"slip_{th:g}": (r.state(th).Psi - r.Psi0)[e] for th in snaps}
+        h = r.history
+        np.savez(cfg["save"], theta=h["theta"].to_numpy(), torque=h["wall_torque"].to_numpy(),
+                 total_slip=h["total_slip"].to_numpy(), **arrs)
+    return out
+
+
+def run_cfg(cfg: dict) -> dict:
+    p = subprocess.run([sys.executable, __file__, "--worker", json.dumps(cfg)], capture_output=True, text=True)
+    if p.returncode != 0:
+        return dict(error=p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------- helpers
+PAPER = dict(L=100, mu=0.5, kt=0.1, alpha0=60.0, phig=-15.0)
+
+
+def header(cmd: str) -> str:
+    return (f"# command: {cmd}\n# date: {datetime.datetime.now().isoformat(timespec='seconds')}\n"
+            f"# machine: {platform.node()} {platform.machine()} {os.cpu_count()} cores, python {platform.python_version()}\n")
+
+
+def write_csv(path: Path, rows: list, cmd: str):
+    import pandas as pd
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as fh:
+        fh.write(header(cmd))
+        pd.DataFrame(rows).to_csv(fh, index=False, float_format="%.6g")
+    print(f"wrote {path}", flush=True)
+
+
+def load(path):
+    return dict(np.load(path))
+
+
+def rel(a, b):
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+
+
+def torque_at(d, th):
+    return float(np.interp(th, d["theta"], d["torque"]))
+
+
+def slip_total(d, th):
+    return float(np.abs(d[f"slip_{th:g}"]).sum())
+
+
+# ---------------------------------------------------------------------------- parts
+def part_speed(out: Path, cmd: str, repeats: int, tmp: Path):
+    rows = []
+    snaps = [5.0, 10.0, 20.0]
+    base = dict(scene=PAPER, theta_end=20.0, dtheta=1e-4, snapshots=snaps)
+    ref_path = tmp / "speed_direct.npz"
+    r = run_cfg({**base, "method": "direct", "save": str(ref_path)})
+    rows.append(dict(method="direct (splu, one solve per step)", repeats=1, **_flat(r)))
+    ref = load(ref_path)
+    from linmodel.solver import have_cholmod
+
+    variants = [("fast (splu)", dict(method="fast"))]
+    if have_cholmod():
+        variants.append(("fast (cholmod)", dict(method="fast", solver="cholmod")))
+    for name, extra in variants:
+        ts = []
+        for k in range(repeats):
+            p = tmp / f"speed_{k}.npz"
+            rr = run_cfg({**base, **extra, "save": str(p)})
+            ts.append(rr)
+        secs = [t["seconds"] for t in ts]
+        d = load(tmp / "speed_0.npz")
+        rr = ts[int(np.argsort(secs)[len(secs) // 2])]
+        row = dict(method=name, repeats=repeats, **_flat(rr))
+        row["seconds_median"] = float(np.median(secs))
+        row["speedup_vs_direct"] = rows[0]["seconds"] / row["seconds_median"]
+        row["slip_rel_l2_theta5"] = rel(d["slip_5"], ref["slip_5"])
+        row["slip_rel_l2_theta10"] = rel(d["slip_10"], ref["slip_10"])
+        row["slip_rel_l2_theta20"] = rel(d["slip_20"], ref["slip_20"])
+        row["total_slip20_rel"] = slip_total(d, 20.0) / slip_total(ref, 20.0) - 1
+        row["torque20_rel"] = torque_at(d, 20.0) / torque_at(ref, 20.0) - 1
+        rows.append(row)
+    # the paper's CG: a window past the onset, extrapolated per step to the whole run
+    onset = rows[0].get("onset_theta_exact") or 2.2
+    win = 0.3
+    rr = run_cfg(dict(scene=PAPER, theta_end=onset + win, dtheta=1e-4, method="cg", snapshots=[onset + win]))
+    row = dict(method=f"cg rtol 1e-6 (paper; theta {onset:.2f}..{onset + win:.2f}, extrapolated)", repeats=1,
+               **_flat(rr))
+    if "steps_computed" in row:
+        per = row["seconds"] / max(row["steps_computed"], 1)
+        row["seconds_extrapolated_0_20"] = per * 200001
+    rows.append(row)
+    write_csv(out / "bench_speed.csv", rows, cmd)
+
+
+def _flat(r):
+    if "error" in r:
+        return dict(error=r["error"])
+    s = r["summary"]
+    return dict(seconds=r["seconds"], peak_mb=r["peak_mb"], solves=s["solves"], steps=s["steps"],
+                steps_computed=s["steps_computed"], onset_theta=s["onset_theta"],
+                onset_theta_exact=s["onset_theta_exact"], max_residual=s["max_equilibrium_residual"],
+                max_coulomb_violation=s["max_coulomb_violation"], n_slipped_total=s["n_slipped_total"])
+
+
+def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
+    rows = []
+    for L in sizes:
+        sc = dict(PAPER, L=L)
+        det = 5.0  # deterministic window: before the zones compete
+        snaps = [det, 20.0]
+        ref_dt = 1.25e-5 if L <= 30 else 2.5e-5
+        refp = tmp / f"ladder_ref_L{L}.npz"
+        r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(refp)))
+        ref = load(refp)
+        rows.append(dict(L=L, method="fast", dtheta=ref_dt, role="reference", **_flat(r)))
+        # round-off ensemble of the reference: the spread of the late measures
+        ens = []
+        for s in range(ensemble):
+            p = tmp / f"ladder_ens_L{L}_{s}.npz"
+            run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(p), perturb=1e-12, seed=s))
+            ens.append(load(p))
+        spread_slip = float(np.std([slip_total(e, 20.0) / slip_total(ref, 20.0) for e in ens + [ref]]))
+        spread_torque = float(np.std([torque_at(e, 20.0) / torque_at(ref, 20.0) for e in ens + [ref]]))
+        spread_field = float(np.median([rel(e["slip_20"], ref["slip_20"]) for e in ens]))
+        # a second-order check that the reference has converged: its own error estimate
+        half = tmp / f"ladder_ref2_L{L}.npz"
+        r2 = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=2 * ref_dt, snapshots=snaps, save=str(half)))
+        ref_err = rel(load(half)[f"slip_{det:g}"], ref[f"slip_{det:g}"])  # ~ error of the reference (1st order)
+        rows.append(dict(L=L, method="fast", dtheta=2 * ref_dt, role="reference check", **_flat(r2),
+                         field_err_det=ref_err))
+        for dt in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4):
+            for method in (("fast", "direct") if L <= 30 else ("fast",)):
+                if method == "direct" and dt < 5e-4:
+                    continue
+                p = tmp / f"ladder_L{L}_{method}_{dt:g}.npz"
+                r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=dt, snapshots=snaps, save=str(p), method=method))
+                d = load(p)
+                rows.append(dict(
+                    L=L, method=method, dtheta=dt, role="ladder", **_flat(r),
+                    onset_err=(r["summary"]["onset_theta"] - r["summary"]["onset_theta_exact"]),
+                    field_err_det=rel(d[f"slip_{det:g}"], ref[f"slip_{det:g}"]),
+                    total_slip20_err=abs(slip_total(d, 20.0) / slip_total(ref, 20.0) - 1),
+                    torque20_err=abs(torque_at(d, 20.0) / torque_at(ref, 20.0) - 1),
+                    field20_err=rel(d["slip_20"], ref["slip_20"]),
+                    ensemble_spread_total_slip=spread_slip, ensemble_spread_torque=spread_torque,
+                    ensemble_field20_diff=spread_field))
+        write_csv(out / "bench_ladder.csv", rows, cmd)  # as it goes: nothing lost if interrupted
+    plot_ladder(rows, out / "error_vs_time.png")
+
+
+def plot_ladder(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for L in sorted({r["L"] for r in rows}):
+        for method in ("fast", "direct"):
+            rs = [r for r in rows if r["L"] == L and r["method"] == method and r["role"] == "ladder" and "seconds" in r]
+            if not rs:
+                continue
+            t = [r["seconds"] for r in rs]
+            axes[0].loglog(t, [r["field_err_det"] for r in rs], "o-", label=f"L={L} {method}")
+            axes[1].loglog(t, [max(r["total_slip20_err"], 1e-6) for r in rs], "o-", label=f"L={L} {method}")
+            spread = rs[0]["ensemble_spread_total_slip"]
+            axes[1].axhline(max(spread, 1e-6), ls=":", color=axes[1].lines[-1].get_color())
+    axes[0].set_title(r"slip field at $\theta$ = 5 (deterministic), rel. L2")
+    axes[1].set_title(r"total slip at $\theta$ = 20 (dotted: round-off ensemble spread)")
+    for ax in axes:
+        ax.set_xlabel("wall time (s)")
+        ax.set_ylabel("error against the reference")
+        ax.axhline(0.01, color="k", lw=0.6, ls="--")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}", flush=True)
+
+
+def part_stress(out: Path, cmd: str, big_L: int):
+    rows = []
+    base = dict(L=30, mu=0.5, kt=0.1, alpha0=60.0, phig=-15.0)
+    cases = [("kt", v) for v in (1e-6, 1e-4, 1e-2, 1.0)] + [("mu", v) for v in (1e-3, 0.1, 1.0, 10.0)] + \
+            [("alpha0", v) for v in (45.0, 75.0, 85.0)] + [("phig", v) for v in (-30.0, 0.0, 29.0)]
+    for name, v in cases:
+        sc = dict(base, **{name: v})
+        r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=1e-3))
+        rows.append(dict(param=name, value=v, L=30, dtheta=1e-3, **_flat(r)))
+        print(rows[-1], flush=True)
+    for dt in (0.01, 0.1):
+        r = run_cfg(dict(scene=base, theta_end=20.0, dtheta=dt))
+        rows.append(dict(param="dtheta", value=dt, L=30, dtheta=dt, **_flat(r)))
+    write_csv(out / "bench_stress.csv", rows, cmd)
+    if big_L:
+        r = run_cfg(dict(scene=dict(PAPER, L=big_L), theta_end=20.0, dtheta=1e-4))
+        rows.append(dict(param="L", value=big_L, L=big_L, dtheta=1e-4, **_flat(r)))
+        write_csv(out / "bench_stress.csv", rows, cmd)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--worker")
+    ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--parts", default="speed,ladder,stress")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--ladder-sizes", default="30,100")
+    ap.add_argument("--big-L", type=int, default=300, help="L of the large stress run (0: skip)")
+    a = ap.parse_args()
+    if a.worker:
+        print(json.dumps(worker(json.loads(a.worker)), default=float))
+        return
+    cmd = "python benchmarks/bench_model.py " + " ".join(sys.argv[1:])
+    out = Path(a.out)
+    tmp = out / "_arrays"
+    tmp.mkdir(parents=True, exist_ok=True)
+    parts = a.parts.split(",")
+    if "speed" in parts:
+        part_speed(out, cmd, a.repeats, tmp)
+    if "ladder" in parts:
+        part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")))
+    if "stress" in parts:
+        part_stress(out, cmd, a.big_L)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,117 @@
+"""The comparison: measures on synthetic fields with known answers, the mapping on the model's
+own kinematics, and the model against real YADE (small scene here, the default scene in
+``make validate``)."""
+import shutil
+
+import numpy as np
+import pytest
+
+from comparisons import measures as M
+from comparisons.compare import TOL
+from comparisons.mapping import dem_q
+from linmodel import Scene, simulate
+from linmodel.lattice import make_lattice
+
+HAVE_YADE = shutil.which("yade") is not None
+
+
+def test_zone_orientation_of_synthetic_zones():
+    """A zone along an eta column is at 0 degrees to eta; one along the free surface at
+    180 - alpha0 = 120 deg, i.e. 60 degrees as an axis; a tilted one in between."""
+    L, a0 = 30, np.radians(60)
+    lat = make_lattice(L)
+    ci, cj = lat.contact_ij()
+    inc = np.zeros(lat.n_contacts)
+    col = lat.is_eta & (ci == 10) & (cj >= 5) & (cj <= 15)
+    inc[col] = 1.0
+    clusters, mean = M.zone_orientation(lat, a0, inc)
+    assert len(clusters) == 1 and clusters[0]["size"] == 11 and mean == pytest.approx(0.0, abs=1e-5)
+    inc[:] = 0
+    surf = lat.is_eta & (ci + cj == L - 2) & (ci >= 5) & (ci <= 20)
+    inc[surf] = 1.0
+    _, mean = M.zone_orientation(lat, a0, inc)
+    assert mean == pytest.approx(60.0, abs=1e-6)
+    an = M.correlation_anisotropy(lat, inc)
+    assert an["surface"] > an["eta"] and an["surface"] > an["xi"]
+    inc[:] = 0
+    inc[col] = 1.0
+    an = M.correlation_anisotropy(lat, inc)
+    assert an["eta"] > 0.8 and an["xi"] == 0
+
+
+def test_small_clusters_and_weak_increments_are_ignored():
+    lat = make_lattice(20)
+    inc = np.zeros(lat.n_contacts)
+    eta = np.nonzero(lat.is_eta)[0]
+    inc[eta[:3]] = 1.0  # 3 contacts: below the cluster size of 4
+    inc[eta[50:60]] = 0.1  # below 0.2 of the largest
+    clusters, mean = M.zone_orientation(lat, np.radians(60), inc)
+    assert clusters == [] and mean is None
+
+
+def test_jaccard_and_onset_from_history():
+    a = np.array([1, 1, 0, 0], bool)
+    b = np.array([1, 0, 1, 0], bool)
+    assert M.jaccard(a, b) == pytest.approx(1 / 3)
+    assert M.jaccard(a & False, b & False) == 1.0
+    th = np.linspace(0, 4, 41)
+    assert M.onset_from_history(th, th / 2.5, level=1.0) == pytest.approx(2.5, abs=1e-12)
+    assert M.onset_from_history(th, th / 10) is None
+
+
+def test_mapping_recovers_the_model_slip_from_its_own_kinematics():
+    """Fed the model's own displacements, rotations and T, the DEM mapping returns exactly the
+    model's Psi - Psi0 (eqs. 6-7 inverted)."""
+    import pandas as pd
+
+    sc = Scene(L=14)
+    res = simulate(sc, theta_end=5, dtheta=1e-3, snapshots=[0.0, 5])
+    ops, n = res.ops, res.ops.lat.n_sites
+    s0, s = res.state(0.0), res.state(5)
+    c, si = np.cos(sc.a0), np.sin(sc.a0)
+
+    def bodies(q):  # Cartesian displacement from (U, V): U = ux, V = c ux + s uy
+        ux = q[:n]
+        return pd.DataFrame({"ux": ux, "uy": (q[n : 2 * n] - c * ux) / si, "Phi": q[2 * n :]})
+
+    q = dem_q(bodies(s.q), bodies(s0.q), sc)
+    dPsi = ops.sgn * (s.T - ops.BT @ q)
+    np.testing.assert_allclose(dPsi, s.Psi - res.Psi0, atol=1e-9 * np.abs(s.Psi - res.Psi0).max())
+    assert np.abs(s.Psi - res.Psi0).max() > 1
+
+
+def _all_asserted_rows_pass(rows):
+    bad = [r for r in rows if r.ok is False]
+    return bad
+
+
+@pytest.mark.dem
+@pytest.mark.skipif(not HAVE_YADE, reason="YADE is not installed (apt-get install -y yade)")
+def test_model_against_yade_small_scene(tmp_path):
+    """L = 10, theta 0..6, with the real engine: every asserted measure within its tolerance,
+    against the rigid-wall model and against the model with the DEM's wall stiffness."""
+    from comparisons.driver import run_compare
+
+    s = run_compare(Scene(L=10), engines=("yade",), theta_end=6.0, out=tmp_path / "cmp",
+                    cache=tmp_path / "dem", progress=False)
+    assert (tmp_path / "cmp" / "report.md").exists() and (tmp_path / "cmp" / "slip_maps.png").exists()
+    for comp in s["comparisons"]:
+        failed = [r for r in comp["rows"] if r["ok"] is False]
+        assert not failed, (comp["a"], comp["b"], failed)
+        assert comp["asserted"] >= 15
+        onset = next(r for r in comp["rows"] if r["measure"] == "onset theta")
+        assert abs(onset["diff"]) <= TOL["onset_rel"]
+
+
+@pytest.mark.validate
+@pytest.mark.dem
+@pytest.mark.skipif(not HAVE_YADE, reason="YADE is not installed (apt-get install -y yade)")
+def test_default_scene_model_against_yade(tmp_path):
+    """The default scene of `make compare` (L = 30, paper parameters, theta 0..20): the paper's
+    rigid-wall model against YADE with walls 100 times stiffer than the disks."""
+    from comparisons.driver import run_compare
+
+    s = run_compare(Scene(L=30), engines=("yade",), theta_end=20.0, out=tmp_path / "cmp", progress=False)
+    comp = s["comparisons"][0]
+    failed = [r for r in comp["rows"] if r["ok"] is False]
+    assert not failed, failed
