@@ -23,6 +23,7 @@ from .compare import TOL, compare_sides, rows_to_markdown, verdict
 from .sides import dem_side, model_side
 
 ENGINES = ("yade", "liggghts")
+SLIDING_RATE_FACTOR = 0.25  # of dem_reference's default rate; see run_compare
 
 
 def engine_version(engine: str) -> str:
@@ -57,7 +58,14 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
     cache = Path(cache).resolve()  # the engine runs in its own working directory
     t0 = time.perf_counter()
     snaps = snapshot_thetas(theta_end)
-    protocol = protocol or dem_reference.Protocol(theta_end=theta_end, snapshots=tuple(snaps))
+    if protocol is None:
+        base = dem_reference.default_protocol(scene)
+        # Where contacts slide the DEM must turn slower than the engine's default to follow the
+        # model's fingers: at L = 30 the slipped-set Jaccard at theta = 14 went 0.896 -> 0.939 ->
+        # 0.982 for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
+        # Until the first contact nears its limit the state is elastic and a faster rate is free.
+        protocol = base.replace(theta_end=theta_end, snapshots=tuple(snaps), rate=SLIDING_RATE_FACTOR * base.rate,
+                                rate_elastic=base.rate)
     kw = protocol.kw_for(scene)
     rigid = dataclasses.replace(scene, kw=None)
     elastic = dataclasses.replace(scene, kw=kw)
