@@ -35,8 +35,14 @@ from .runner import DEFAULT_CACHE, DEMError, TAIL_LINES
 
 LIGGGHTS = os.environ.get("DEM_LIGGGHTS", "liggghts")
 MPIRUN = os.environ.get("DEM_MPIRUN", "mpirun")
-# Open MPI on one node: shared memory between ranks and no TCP listener of its own
-MPI_ARGS = ["--allow-run-as-root", "--mca", "btl", "self,vader", "--mca", "oob", "^tcp"]
+# The Debian binary is linked with Open MPI 4.1: even a serial run calls MPI_Init, which by
+# default spawns an ``orted`` and listens on TCP on all interfaces (the tcp btl too). Serial
+# runs are isolated singletons with shared-memory transports only: no listening socket.
+SERIAL_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader"}
+# With np > 1 the ranks talk through shared memory, but mpirun's own runtime keeps TCP
+# listeners (out-of-band messages, confined to loopback here; its PMIx server binds all
+# interfaces and cannot be switched off in 4.1: "oob ^tcp" and "ptl usock" refuse to start).
+MPI_ARGS = ["--allow-run-as-root", "--mca", "btl", "self,vader", "--mca", "oob_tcp_if_include", "lo"]
 HIST_KEYS = ["theta", "max_ratio", "n_sliding", "torque_row", "torque_wall", "unbalanced",
              "kinetic", "n_contacts", "iteration", "rate"]
 
@@ -91,6 +97,8 @@ def execute(work: Path, *, np_: int = 1, wall_time_limit: float = 1800.0, progre
     timeout, with the last output lines."""
     cmd = command(np_, deck)
     env = dict(os.environ, OMP_NUM_THREADS="1")
+    if int(np_) <= 1:
+        env.update(SERIAL_ENV)
     env.pop("DISPLAY", None)
     tail = collections.deque(maxlen=TAIL_LINES)
     info = {"errors": []}
