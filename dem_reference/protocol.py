@@ -44,8 +44,10 @@ class Protocol:
     history_dtheta  theta spacing of the history
     dt_safety       time step as a fraction of a Gershgorin bound of the critical step
     wall_time_limit seconds before the runner kills the engine
-    max_unbalanced  fail if ``unbalancedForce()`` exceeds this while the wall turns
+    max_unbalanced  fail if ``unbalancedForce()`` exceeds this while the wall turns (stable
+                    runs at L = 30 and 100 stay below 3.3e-3, median 3e-4 to 8e-4)
     max_kinetic     fail if the kinetic energy per particle exceeds this (in m g 2a), anywhere
+                    (stable runs: below 1e-11 while turning; a blow-up catcher)
     settle_max_t0   give up settling after this many elastic times ``sqrt(m/k_n)``
     settle_start    ``'lattice'`` (undeformed) or ``'model'`` (the linear model's frictionless
                     equilibrium, skipping the slow soft modes of the normal-spring lattice)
@@ -65,7 +67,7 @@ class Protocol:
     history_dtheta: float = 0.02
     dt_safety: float = 0.8
     wall_time_limit: float = 1800.0
-    max_unbalanced: float = 0.5
+    max_unbalanced: float = 0.05
     max_kinetic: float = 1e-3
     settle_max_t0: float = 30000.0
     settle_start: str = "lattice"
@@ -132,14 +134,21 @@ class Protocol:
 
 
 MODEL_START_ABOVE_L = 40
+# The elastic lag grows with the system (its slowest mode): at RATE_T0, L = 100 has the
+# pre-onset T field 3.2% off the model at theta = 2 (0.98% at half the rate), L = 30 0.24%.
+RATE_FULL_UP_TO_L = 50
 
 
 def default_protocol(scene=None, **overrides) -> Protocol:
-    """The default protocol, with the settling start chosen for the scene's size: from the
+    """The default protocol, with the wall rate (``RATE_T0``, slowed as ``50 / L`` above
+    L = 50) and the settling start chosen for the scene's size: from the
     undeformed lattice up to L = 40 (an independent check of the model's initial state;
     about 36,000 iterations, 6 s at L = 30), from the model's frictionless equilibrium above
     (from the lattice, L = 100 still had an unbalanced force of 1e-2 after 40,000
     iterations: the soft modes of the normal-spring lattice settle as 1/t)."""
     if scene is not None and "settle_start" not in overrides and scene.L > MODEL_START_ABOVE_L:
         overrides["settle_start"] = "model"
+    if scene is not None and "rate" not in overrides:
+        units = overrides.get("units", DEFAULT_UNITS)
+        overrides["rate"] = units.rate_for(RATE_T0 * min(1.0, RATE_FULL_UP_TO_L / scene.L))
     return Protocol(**overrides)
