@@ -91,7 +91,8 @@ class FastStepper:
         self.cache = ResponseCache(ctx)
         self.sync_every = max(1, int(sync_every))
         self.safety = safety
-        self.sticky = np.zeros(ctx.nc, bool)  # contacts once found to need watching
+        self.use_prev = None  # slip part of the last certificate bound: predicts the next one
+        self.nsteps_prev = 1
         self.n_rollbacks = 0
         self.n_syncs = 0
         self.max_drift = 0.0  # incremental against exact forces at syncs (relative)
@@ -125,77 +126,95 @@ class FastStepper:
                 if k < m < kend:
                     kend = m
                     break
+            extra = np.zeros(ctx.nc, bool)
             while True:
                 events = []
-                ok, Psi_new, pend = self._interval(k, kend, Psi, F, q, events)
+                ok, Psi_new, pend = self._interval(k, kend, Psi, F, q, events, extra)
                 if ok:
                     break
                 self.n_rollbacks += 1
+                extra |= pend  # watch the contacts the certificate could not clear, and redo
             for kk, info in events:
                 on_step(kk, info)
             Psi, pending = Psi_new, (kend, pend[0], pend[1]) if pend is not None else None
             k = kend
         return Psi
 
-    def _interval(self, k, kend, Psi, F, q, events):
-        """Steps k..kend-1 from the exact forces F at step k; returns (certified, Psi, pending)."""
+    def _interval(self, k, kend, Psi, F, q, events, extra):
+        """Steps k..kend-1 from the exact forces F at step k.
+
+        Returns ``(True, Psi, (rows, FC))`` when certified, else ``(False, None, bad)``."""
         ctx, nc, cache = self.ctx, self.ctx.nc, self.cache
+        mu, kt = ctx.mu, ctx.kt
         N, T = F[:nc], F[nc:]
         Psi_eq = Psi
-        broken, dPsi, T_new = slip_update(N, T, ctx.ops.sgn, ctx.mu, ctx.kt)
+        broken, dPsi, T_new = slip_update(N, T, ctx.ops.sgn, mu, kt)
         idx = np.nonzero(broken)[0]
+        Psi = Psi + dPsi
         if idx.size:
             p = cache.ensure(idx)
             F = F + cache.cols[:, p] @ dPsi[idx]
-            Psi = Psi + dPsi
-        events.append((k, dict(exact=True, q=q, N=N, T=T_new, broken=idx, Psi=Psi, Psi_eq=Psi_eq, cand=None)))
+        events.append((k, dict(exact=True, q=q, N=N, T=T_new, broken=idx, Psi=Psi.copy(), Psi_eq=Psi_eq)))
         if kend == k + 1:
             return True, Psi, None
         F = F + ctx.dtheta * self.F1  # forces at step k+1, before its update
         nsteps = kend - k - 1
         m_start = self._margin(F[:nc], F[nc:])
-        drift = nsteps * ctx.dtheta * (ctx.mu * np.abs(self.F1[:nc]) + ctx.kt * np.abs(self.F1[nc:]))
-        cand = (m_start < self.safety * drift + 1e-14) | self.sticky
+        drift = nsteps * ctx.dtheta * (mu * np.abs(self.F1[:nc]) + kt * np.abs(self.F1[nc:]))
+        # the last interval's slip bound predicts this one's: watch whatever it could reach
+        expect = drift if self.use_prev is None else drift + self.use_prev * (nsteps / self.nsteps_prev)
+        cand = (m_start < self.safety * expect + 1e-14) | extra | broken
         C = np.nonzero(cand)[0]
         self.candidates_max = max(self.candidates_max, C.size)
         rows = np.r_[C, C + nc]
         nC = C.size
         FC = F[rows]
-        MC = cache.cols[rows, : cache.n] if cache.n else np.zeros((rows.size, 0))
-        F1C = self.F1[rows]
+        F1C = self.F1[rows] * ctx.dtheta
         sgnC = ctx.ops.sgn[C]
-        absslip = np.zeros(nc)  # sum of |dPsi| per contact over the interval, for the bound
+        # response columns of the cached candidates, restricted to candidate rows, contiguous:
+        # a dense product beats gathering columns once many of them slip in a step
+        posC = cache.pos[C]
+        H = np.nonzero(posC >= 0)[0]
+        MH = np.asfortranarray(cache.cols[np.ix_(rows, posC[H])])
+        locH = -np.ones(nC, dtype=np.int64)
+        locH[H] = np.arange(H.size)
+        absslip = np.zeros(nC)  # sum of |dPsi| per candidate over the interval, for the bound
         for kk in range(k + 1, kend):
             NC, TC = FC[:nC], FC[nC:]
-            lim = coulomb_limit(NC, ctx.mu, ctx.kt)
+            lim = np.maximum(-mu * NC, 0.0) / kt
             br = np.abs(TC) > lim
-            if br.any():
-                loc = np.nonzero(br)[0]
-                gidx = C[loc]
-                Tn = np.sign(TC[loc]) * lim[loc]
+            loc = np.flatnonzero(br)
+            if loc.size:
+                Tn = np.copysign(lim[loc], TC[loc])
                 d = sgnC[loc] * (Tn - TC[loc])
-                had = cache.n
-                p = cache.ensure(gidx)
-                if cache.n != had:
-                    MC = cache.cols[rows, : cache.n]
-                Psi = Psi.copy()
+                if (locH[loc] < 0).any():
+                    new = loc[locH[loc] < 0]
+                    p = cache.ensure(C[new])
+                    MH = np.asfortranarray(np.column_stack([MH, cache.cols[np.ix_(rows, p)]]))
+                    locH[new] = np.arange(MH.shape[1] - new.size, MH.shape[1])
+                gidx = C[loc]
                 Psi[gidx] += d
-                absslip[gidx] += np.abs(d)
-                FC = FC + MC[:, p] @ d
+                absslip[loc] += np.abs(d)
+                if 4 * loc.size > MH.shape[1]:
+                    dv = np.zeros(MH.shape[1])
+                    dv[locH[loc]] = d
+                    FC += MH @ dv
+                else:
+                    FC += MH[:, locH[loc]] @ d
                 Tout = TC.copy()
                 Tout[loc] = Tn
-                events.append((kk, dict(exact=False, N=NC, T=Tout, broken=gidx, Psi=Psi, cand=C)))
+                events.append((kk, dict(exact=False, N=NC, T=Tout, broken=gidx)))
             else:
-                events.append((kk, dict(exact=False, N=NC, T=TC, broken=C[:0], Psi=Psi, cand=C)))
-            FC = FC + ctx.dtheta * F1C
+                events.append((kk, dict(exact=False, N=NC, T=TC, broken=C[:0])))
+            FC += F1C
         # certificate: bound how far every non-candidate's margin can have moved
-        s = np.nonzero(absslip)[0]
-        use = drift.copy()
+        s = np.flatnonzero(absslip)
+        use_slip = np.zeros(nc)
         if s.size:
-            bound = np.abs(cache.cols[:, cache.pos[s]]) @ absslip[s]
-            use += ctx.mu * bound[:nc] + ctx.kt * bound[nc:]
-        bad = ~cand & (m_start - use < 0)
+            bound = np.abs(cache.cols[:, cache.pos[C[s]]]) @ absslip[s]
+            use_slip = mu * bound[:nc] + kt * bound[nc:]
+        self.use_prev, self.nsteps_prev = use_slip, nsteps
+        bad = ~cand & (m_start - drift - use_slip < 0)
         if bad.any():
-            self.sticky |= bad
-            return False, Psi, None
+            return False, None, bad
         return True, Psi, (rows, FC)
