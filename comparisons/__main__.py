@@ -18,6 +18,7 @@ def main(argv=None) -> int:
     r.add_argument("--out", default="reports/compare")
     r.add_argument("--cache", default=".cache/dem")
     r.add_argument("--quiet", action="store_true")
+    r.add_argument("--np", type=int, default=1, help="MPI processes for LIGGGHTS (mpirun)")
     a = p.parse_args(argv)
     engines = {"yade": ("yade",), "liggghts": ("liggghts",), "all": ("yade", "liggghts")}.get(a.engine)
     if engines is None:
@@ -30,7 +31,7 @@ def main(argv=None) -> int:
         from .driver import run_compare
 
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out,
-                        cache=a.cache, progress=not a.quiet)
+                        cache=a.cache, progress=not a.quiet, np=a.np)
     except SceneError as e:
         print(f"python -m comparisons: error: {e}", file=sys.stderr)
         return 2

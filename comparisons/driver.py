@@ -39,18 +39,22 @@ def snapshot_thetas(theta_end: float):
     return [float(t) for t in range(1, int(np.floor(theta_end)) + 1)]
 
 
-def run_engine(engine, scene, protocol, cache, progress):
+def run_engine(engine, scene, protocol, cache, progress, np=1):
+    """Run (or reuse from the cache) one engine on the scene; the loaded run."""
     import dem_reference
 
     if engine == "yade":
         return dem_reference.load(dem_reference.run(scene, protocol, cache_dir=cache, progress=progress))
-    from dem_reference import liggghts_runner  # noqa: the second engine (issue 6)
+    from dem_reference import liggghts_runner
 
-    return dem_reference.load(liggghts_runner.run(scene, protocol, cache_dir=cache, progress=progress))
+    # LIGGGHTS cannot switch rates on the contacts' Coulomb ratios (no such value inside the
+    # engine), so it turns at the sliding rate throughout.
+    return dem_reference.load(liggghts_runner.run(scene, protocol.replace(rate_elastic=None), cache_dir=cache,
+                                                  np=np, progress=progress))
 
 
 def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
-                cache=".cache/dem", progress=True, protocol=None):
+                cache=".cache/dem", progress=True, protocol=None, np=1):
     """Run everything, write ``out/report.md``, ``out/summary.json`` and the PNG figures."""
     import dem_reference
 
@@ -81,7 +85,7 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
     for eng in engines:
         if progress:
             print(f"[compare] {eng}: L = {scene.L}, walls k_w = {kw:g} k_n", flush=True)
-        run = run_engine(eng, scene, protocol, cache, progress)
+        run = run_engine(eng, scene, protocol, cache, progress, np=np)
         dem[eng] = dem_side(run, ops, eng.upper() if eng == "yade" else "LIGGGHTS", eng)
         dem[eng].info["version"] = engine_version(eng)
     # pairs: (reference, other)
@@ -140,6 +144,27 @@ def _summary(scene, protocol, dtheta, theta_end, sides, dem, results, figs, seco
     )
 
 
+def three_way(results) -> str:
+    """One row per measure, one column per pair: the difference and pass/fail."""
+    from .compare import _fmt
+
+    names = [f"{a.name} vs {b.name}" for a, b, _, _ in results]
+    order, cells, tols = [], {}, {}
+    for k, (_, _, rows, _) in enumerate(results):
+        for r in rows:
+            if r.measure not in cells:
+                order.append(r.measure)
+                cells[r.measure] = [""] * len(results)
+                tols[r.measure] = r.tolerance
+            res = "" if r.ok is None else (" pass" if r.ok else " **FAIL**")
+            val = _fmt(r.diff) if r.diff is not None else f"{_fmt(r.a)} / {_fmt(r.b)}"
+            cells[r.measure][k] = val + res
+    out = ["| measure | tolerance | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for m in order:
+        out.append(f"| {m} | {tols[m]} | " + " | ".join(cells[m]) + " |")
+    return "\n".join(out)
+
+
 def _report(scene, protocol, dtheta, sides, dem, results, figs, summary):
     lines = ["# Model against DEM: " + ", ".join(s.name for s in dem.values()), ""]
     lines += [
@@ -176,6 +201,8 @@ def _report(scene, protocol, dtheta, sides, dem, results, figs, summary):
                    "every asserted measure is within its tolerance." if ok else
                    "The paper's claim of consistency is **not** fully confirmed on this scene: the failing rows "
                    "below say where model and DEM part; see the notes after each table."), ""]
+    if len(results) > 2:
+        lines += ["## All comparisons side by side", "", three_way(results), ""]
     for a, b, rows, det in results:
         lines += [f"## {a.name} against {b.name}", "", f"Walls: {a.name}: {a.walls}; {b.name}: {b.walls}.", "",
                   rows_to_markdown(rows, a.name, b.name), ""]

@@ -31,8 +31,12 @@ def slip_scale(scene) -> float:
     return scene.mu * scene.g_eta / scene.kt if scene.mu > 0 else 1.0
 
 
-def slipped_set(dPsi, scene, rel: float = 1e-2):
-    """Contacts that carry plastic slip: ``|Psi - Psi0| > rel * mu g_eta / k_t``."""
+def slipped_set(dPsi, scene, rel: float = 5e-2):
+    """Contacts that carry plastic slip: ``|Psi - Psi0| > rel * mu g_eta / k_t``.
+
+    5% of the slip at the Coulomb limit of the least loaded eta contact: above the DEM
+    reconstruction noise before any slip (YADE 6e-4, LIGGGHTS 0.04 at L = 10, theta = 2, where
+    the scale is 1.5), and the model-YADE Jaccard index is the same from 0.1% to 10%."""
     return np.abs(np.asarray(dPsi)) > rel * slip_scale(scene)
 
 
