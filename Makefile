@@ -10,8 +10,9 @@ KT      ?= 0.1
 ALPHA0  ?= 60
 PHIG    ?= -15
 THETA_END ?= 20
+RATE_FACTOR ?= 0.25
 
-.PHONY: setup test validate compare figures bench engines clean
+.PHONY: setup test validate compare figures bench engines engine-yade engine-liggghts clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -22,24 +23,30 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # Debian packages for the DEM engines, installed only when missing (the machine runs as root).
-engines:
+engine-yade:
 	@command -v yade >/dev/null 2>&1 || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y yade; }
-	@if [ "$(ENGINE)" != "yade" ]; then command -v liggghts >/dev/null 2>&1 || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y liggghts openmpi-bin; }; fi
 
-test: $(STAMP) engines
+engine-liggghts:
+	@{ command -v liggghts >/dev/null 2>&1 && command -v mpirun >/dev/null 2>&1; } || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y liggghts openmpi-bin; }
+
+ENGINE_DEPS := $(if $(filter yade,$(ENGINE)),engine-yade,$(if $(filter liggghts,$(ENGINE)),engine-liggghts,engine-yade engine-liggghts))
+engines: $(ENGINE_DEPS)
+
+test: $(STAMP) engine-yade engine-liggghts
 	$(VPY) -m pytest -q
 
-validate: $(STAMP) engines
+validate: $(STAMP) engine-yade engine-liggghts
 	$(VPY) -m pytest -q -m validate -o addopts=''
 
 compare: $(STAMP) engines
-	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) --out reports/compare
+	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) --rate-factor $(RATE_FACTOR) --out reports/compare
 
 figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
 
-bench: $(STAMP)
+bench: $(STAMP) engines
 	$(VPY) benchmarks/bench_model.py --out benchmarks/results
+	$(VPY) benchmarks/bench_yade_rate.py --L 30
 
 clean:
 	rm -rf $(VENV) reports .cache

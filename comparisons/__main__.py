@@ -19,6 +19,8 @@ def main(argv=None) -> int:
     r.add_argument("--cache", default=".cache/dem")
     r.add_argument("--quiet", action="store_true")
     r.add_argument("--np", type=int, default=1, help="MPI processes for LIGGGHTS (mpirun)")
+    r.add_argument("--rate-factor", type=float, default=None,
+                   help="DEM wall rate where contacts slide, as a fraction of dem_reference's default (0.25)")
     a = p.parse_args(argv)
     engines = {"yade": ("yade",), "liggghts": ("liggghts",), "all": ("yade", "liggghts")}.get(a.engine)
     if engines is None:
@@ -31,7 +33,8 @@ def main(argv=None) -> int:
         from .driver import run_compare
 
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out,
-                        cache=a.cache, progress=not a.quiet, np=a.np)
+                        cache=a.cache, progress=not a.quiet, np=a.np,
+                        **({} if a.rate_factor is None else {"rate_factor": a.rate_factor}))
     except SceneError as e:
         print(f"python -m comparisons: error: {e}", file=sys.stderr)
         return 2

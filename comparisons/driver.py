@@ -54,7 +54,7 @@ def run_engine(engine, scene, protocol, cache, progress, np=1):
 
 
 def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
-                cache=".cache/dem", progress=True, protocol=None, np=1):
+                cache=".cache/dem", progress=True, protocol=None, np=1, rate_factor=SLIDING_RATE_FACTOR):
     """Run everything, write ``out/report.md``, ``out/summary.json`` and the PNG figures."""
     import dem_reference
 
@@ -68,7 +68,7 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
         # model's fingers: at L = 30 the slipped-set Jaccard at theta = 14 went 0.896 -> 0.939 ->
         # 0.982 for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
         # Until the first contact nears its limit the state is elastic and a faster rate is free.
-        protocol = base.replace(theta_end=theta_end, snapshots=tuple(snaps), rate=SLIDING_RATE_FACTOR * base.rate,
+        protocol = base.replace(theta_end=theta_end, snapshots=tuple(snaps), rate=rate_factor * base.rate,
                                 rate_elastic=base.rate)
     kw = protocol.kw_for(scene)
     rigid = dataclasses.replace(scene, kw=None)
