@@ -60,12 +60,18 @@ def fig_deformation(ax, res, theta, scale=None):
     q0 = initial_state(ops).q0
     u = q[:n] - q0[:n]
     v = q[n : 2 * n] - q0[n : 2 * n] + s.theta * lat.i * np.sin(ops.scene.a0)  # remove v = -theta i sin a0
-    amp = np.abs(np.r_[u, v]).max()
-    scale = scale if scale is not None else (0.8 / amp if amp > 0 else 1.0)
+    # robust scales: a few corner particles move far more than the bulk, and would hide it
+    amp = np.percentile(np.hypot(u, v), 99)
+    scale = scale if scale is not None else (0.6 / amp if amp > 0 else 1.0)
     phi = q[2 * n :]
-    pmax = max(phi.max(), 1e-300)
-    shade = np.clip(phi / pmax, 0, 1)
-    patches = [Circle((i + scale * du, j + scale * dv), 0.35) for i, j, du, dv in zip(lat.i, lat.j, u, v)]
+    pref = np.percentile(np.abs(phi), 98)
+    shade = np.clip(phi / pref, 0, 1) if pref > 0 else np.zeros_like(phi)
+    X, Y = lat.i + scale * u, lat.j + scale * v
+    from matplotlib.collections import LineCollection
+
+    seg = np.stack([np.column_stack([X[lat.c1], Y[lat.c1]]), np.column_stack([X[lat.c2], Y[lat.c2]])], axis=1)
+    ax.add_collection(LineCollection(seg, colors="0.55", linewidths=0.3))
+    patches = [Circle((x, y), 0.3) for x, y in zip(X, Y)]
     pc = PatchCollection(patches, cmap="gray_r", edgecolor="0.3", linewidth=0.2)
     pc.set_array(shade)
     pc.set_clim(0, 1)

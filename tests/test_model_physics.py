@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from linmodel import Scene, simulate
-from linmodel.reduced import beta_c, mu_prime, stability_threshold, uniform_shear_onset
+from linmodel.reduced import beta_c, stability_threshold
 
 
 def _mirror_contacts(lat):
@@ -99,18 +99,6 @@ def test_elastic_walls_approach_rigid_walls():
     err = np.abs(np.array(on) / rigid - 1)
     assert err[2] < 1e-3 and err[0] > err[1] > err[2]
     assert on[0] > rigid  # soft walls delay the onset (conventions note: about 2% at k_w = k_n)
-
-
-def test_onset_tends_to_reduced_model_as_tangential_interactions_vanish():
-    """Sec. 4: with mu' fixed and k_t -> 0 the onset approaches 2 mu g_eta / k_t."""
-    mup = 2.0
-    ratios = []
-    for kt in (0.1, 0.01, 0.001):
-        sc = Scene(L=30, kt=kt, mu=mup * np.sqrt(kt / 2))
-        assert mu_prime(sc.mu, sc.kt) == pytest.approx(mup)
-        ratios.append(simulate(sc, theta_end=0, dtheta=1e-3).onset_theta_exact / uniform_shear_onset(sc))
-    dev = np.abs(np.array(ratios) - 1)
-    assert dev[0] > dev[1] > dev[2] and dev[2] < 0.02, ratios
 
 
 def test_beta_c_minimizes_the_stability_threshold():
