@@ -67,8 +67,10 @@ class ResponseCache:
         new = idx[self.pos[idx] < 0]
         if new.size:
             ops, nc = self.ctx.ops, self.ctx.nc
-            while self.n + new.size > self.cols.shape[1]:
-                grown = np.zeros((2 * nc, 2 * self.cols.shape[1]), order="F")
+            if self.n + new.size > self.cols.shape[1]:
+                # grow by half, not double: at L = 300 a column is 1.4 MB and thousands slip
+                cap = max(self.n + new.size, int(1.5 * self.cols.shape[1]))
+                grown = np.zeros((2 * nc, cap), order="F")
                 grown[:, : self.n] = self.cols[:, : self.n]
                 self.cols = grown
             X = self.ctx.solver.solve_many(ops.Bpsi[:, new].toarray())
