@@ -263,6 +263,7 @@ def main():
     ap.add_argument("--parts", default="speed,ladder,stress")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ladder-sizes", default="30,100")
+    ap.add_argument("--ensemble", type=int, default=4, help="perturbed reference runs per size")
     ap.add_argument("--big-L", type=int, default=300, help="L of the large stress run (0: skip)")
     a = ap.parse_args()
     if a.worker:
@@ -276,7 +277,7 @@ def main():
     if "speed" in parts:
         part_speed(out, cmd, a.repeats, tmp)
     if "ladder" in parts:
-        part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")))
+        part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")), ensemble=a.ensemble)
     if "stress" in parts:
         part_stress(out, cmd, a.big_L)
 

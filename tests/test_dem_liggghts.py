@@ -1,15 +1,14 @@
 """dem_reference's LIGGGHTS side against the real engine (never mocked), on small scenes."""
 from __future__ import annotations
 
-import os
-import re
 import shutil
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from dem_reference.netwatch import watch_listeners
 from scipy.sparse.linalg import spsolve
 
 from linmodel import Scene
@@ -130,60 +129,9 @@ def test_cache_reuses_and_invalidates(cache, run10):
     assert result_dir(Scene(L=10), Protocol(**TURN), cache, np_=2) != run10
 
 
-def _listening_inodes():
-    out = set()
-    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
-        try:
-            lines = Path(f).read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            parts = line.split()
-            if len(parts) > 9 and parts[3] == "0A":
-                out.add(parts[9])
-    return out
-
-
-def _socket_inodes_of(cwd_part: str):
-    """pid -> socket inodes of processes whose working directory contains cwd_part."""
-    found = {}
-    for p in Path("/proc").iterdir():
-        if not p.name.isdigit():
-            continue
-        try:
-            if cwd_part not in os.readlink(p / "cwd"):
-                continue
-            inodes = set()
-            for fd in (p / "fd").iterdir():
-                m = re.match(r"socket:\[(\d+)\]", os.readlink(fd))
-                if m:
-                    inodes.add(m.group(1))
-            found[int(p.name)] = inodes
-        except OSError:
-            continue
-    return found
-
-
 def test_no_listening_socket_while_running(tmp_path):
-    stop, seen, listeners = threading.Event(), {}, set()
-
-    def watch():
-        while not stop.is_set():
-            procs = _socket_inodes_of(str(tmp_path))
-            if procs:
-                seen.update(procs)
-                listen = _listening_inodes()
-                for inodes in procs.values():
-                    listeners.update(inodes & listen)
-            time.sleep(0.02)
-
-    watcher = threading.Thread(target=watch, daemon=True)
-    watcher.start()
-    try:
+    with watch_listeners(str(tmp_path), by="cwd") as (seen, listeners):
         run(Scene(L=10), Protocol(theta_end=2.0, snapshots=()), tmp_path, progress=False)
-    finally:
-        stop.set()
-        watcher.join()
     assert seen, "the LIGGGHTS process was never observed: the check would be vacuous"
     assert not listeners, f"LIGGGHTS opened listening sockets {listeners}"
 

@@ -1,15 +1,14 @@
 """dem_reference against the real YADE engine (never mocked), on small scenes."""
 from __future__ import annotations
 
-import os
-import re
-import threading
 import warnings
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from dem_reference.netwatch import watch_listeners
 from scipy.sparse.linalg import spsolve
 
 from linmodel import Scene
@@ -157,62 +156,9 @@ def test_cache_reuses_and_invalidates(cache, run10):
     assert result_dir(scene, changed, cache) != run10
 
 
-def _listening_inodes():
-    """Socket inodes in LISTEN state (TCP, v4 and v6)."""
-    out = set()
-    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
-        try:
-            lines = Path(f).read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            parts = line.split()
-            if len(parts) > 9 and parts[3] == "0A":
-                out.add(parts[9])
-    return out
-
-
-def _socket_inodes_of(pattern: str):
-    """pid -> socket inodes of processes whose command line contains pattern."""
-    found = {}
-    for p in Path("/proc").iterdir():
-        if not p.name.isdigit():
-            continue
-        try:
-            cmd = (p / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            if pattern not in cmd:  # only the engine has the test's tmp dir on its command line
-                continue
-            inodes = set()
-            for fd in (p / "fd").iterdir():
-                m = re.match(r"socket:\[(\d+)\]", os.readlink(fd))
-                if m:
-                    inodes.add(m.group(1))
-            found[int(p.name)] = inodes
-        except OSError:
-            continue
-    return found
-
-
-def _watch(pattern, stop, seen, listeners):
-    while not stop.is_set():
-        procs = _socket_inodes_of(pattern)
-        if procs:
-            seen.update(procs)
-            listen = _listening_inodes()
-            for pid, inodes in procs.items():
-                listeners.update(inodes & listen)
-        time.sleep(0.05)
-
-
 def test_no_listening_socket_while_running(tmp_path):
-    stop, seen, listeners = threading.Event(), {}, set()
-    watcher = threading.Thread(target=_watch, args=(str(tmp_path), stop, seen, listeners), daemon=True)
-    watcher.start()
-    try:
+    with watch_listeners(str(tmp_path)) as (seen, listeners):
         run(Scene(L=10), Protocol(theta_end=2.0, snapshots=()), tmp_path, progress=False)
-    finally:
-        stop.set()
-        watcher.join()
     assert seen, "the YADE process was never observed: the check would be vacuous"
     assert not listeners, f"YADE opened listening sockets {listeners}"
 
@@ -224,14 +170,8 @@ def test_stock_yade_runs_generated_script(tmp_path, cache):
     text = script.read_text()
     assert "UNITS" in text and f"kn = {prot.units.kn:g}" in text and "m g / kn" in text
     # positive control of the port watcher: the stock launcher does listen (see yade.md)
-    stop, seen, listeners = threading.Event(), {}, set()
-    watcher = threading.Thread(target=_watch, args=(str(tmp_path), stop, seen, listeners), daemon=True)
-    watcher.start()
-    try:
+    with watch_listeners(str(tmp_path)) as (seen, listeners):
         run_stock_yade(script, tmp_path / "out", wall_time_limit=300)
-    finally:
-        stop.set()
-        watcher.join()
     if not listeners:
         warnings.warn("stock yade was not seen listening: the no-port check may be blind")
     stock = load(tmp_path / "out")
