@@ -58,13 +58,19 @@ def fig_deformation(ax, res, theta, scale=None):
     n = lat.n_sites
     q = project_null_mode(ops, s.q)
     q0 = initial_state(ops).q0
-    u = q[:n] - q0[:n]
-    v = q[n : 2 * n] - q0[n : 2 * n] + s.theta * lat.i * np.sin(ops.scene.a0)  # remove v = -theta i sin a0
+    # the uniform shear (v' = -theta i at the wall, Sec. 4) generalised: the best affine field
+    # a + b i + c j of each component, fitted and removed, leaves the non-affine part, where the
+    # shear zones show as kinks
+    A = np.column_stack([np.ones(n), lat.i, lat.j]).astype(float)
+    du, dv = q[:n] - q0[:n], q[n : 2 * n] - q0[n : 2 * n]
+    u = du - A @ np.linalg.lstsq(A, du, rcond=None)[0]
+    v = dv - A @ np.linalg.lstsq(A, dv, rcond=None)[0]
     # robust scales: a few corner particles move far more than the bulk, and would hide it
     amp = np.percentile(np.hypot(u, v), 99)
-    scale = scale if scale is not None else (0.6 / amp if amp > 0 else 1.0)
+    scale = scale if scale is not None else (1.5 / amp if amp > 0 else 1.0)
     phi = q[2 * n :]
-    pref = np.percentile(np.abs(phi), 98)
+    pos = phi[phi > 0]
+    pref = np.percentile(pos, 98) if pos.size else 0.0  # counter-clockwise darker, clockwise white
     shade = np.clip(phi / pref, 0, 1) if pref > 0 else np.zeros_like(phi)
     X, Y = lat.i + scale * u, lat.j + scale * v
     from matplotlib.collections import LineCollection
@@ -81,8 +87,8 @@ def fig_deformation(ax, res, theta, scale=None):
     ax.set_aspect("equal")
     ax.set_xlabel(r"$i = \xi / 2a$")
     ax.set_ylabel(r"$j = \eta / 2a$")
-    ax.set_title(rf"(b) deformation $\times${scale:.3g} (minus initial and uniform shear), shade: $\Phi > 0$",
-                 fontsize=9)
+    ax.set_title(rf"(b) deformation $\times${scale:.3g} minus initial state and best uniform (affine) field;"
+                 "\n" rf"shade: counter-clockwise $\Phi$, $\theta$ = {s.theta:g}", fontsize=9)
 
 
 def fig_slip(ax, res, theta, tag="(c)"):
