@@ -23,7 +23,12 @@ from .compare import TOL, compare_sides, rows_to_markdown, verdict
 from .sides import dem_side, model_side
 
 ENGINES = ("yade", "liggghts")
-SLIDING_RATE_FACTOR = 0.25  # of dem_reference's default rate; see run_compare
+SLIDING_RATE_FACTOR = 0.25  # YADE, of dem_reference's default rate; see run_compare
+# LIGGGHTS turns at its default rate: slowing it *adds* error. Its kinematic slip reconstruction
+# before the onset (max |dPsi| at theta = 2, L = 10) is 5e-4 at the default rate and 0.038 at a
+# quarter of it (position increments per step shrink towards the round-off of the coordinates),
+# and at L = 30 the default rate passes 58/58 measures, half of it 57/58, a quarter 41/58.
+LIGGGHTS_RATE_FACTOR = 1.0
 
 
 def engine_version(engine: str) -> str:
@@ -39,7 +44,7 @@ def snapshot_thetas(theta_end: float):
     return [float(t) for t in range(1, int(np.floor(theta_end)) + 1)]
 
 
-def run_engine(engine, scene, protocol, cache, progress, np=1):
+def run_engine(engine, scene, protocol, cache, progress, np=1, liggghts_rate=None):
     """Run (or reuse from the cache) one engine on the scene; the loaded run."""
     import dem_reference
 
@@ -47,10 +52,9 @@ def run_engine(engine, scene, protocol, cache, progress, np=1):
         return dem_reference.load(dem_reference.run(scene, protocol, cache_dir=cache, progress=progress))
     from dem_reference import liggghts_runner
 
-    # LIGGGHTS cannot switch rates on the contacts' Coulomb ratios (no such value inside the
-    # engine), so it turns at the sliding rate throughout.
-    return dem_reference.load(liggghts_runner.run(scene, protocol.replace(rate_elastic=None), cache_dir=cache,
-                                                  np=np, progress=progress))
+    # one rate throughout: LIGGGHTS has no Coulomb ratio inside the engine to switch on
+    p = protocol.replace(rate_elastic=None, rate=liggghts_rate or protocol.rate)
+    return dem_reference.load(liggghts_runner.run(scene, p, cache_dir=cache, np=np, progress=progress))
 
 
 def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
@@ -70,6 +74,9 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
         # Until the first contact nears its limit the state is elastic and a faster rate is free.
         protocol = base.replace(theta_end=theta_end, snapshots=tuple(snaps), rate=rate_factor * base.rate,
                                 rate_elastic=base.rate)
+        liggghts_rate = LIGGGHTS_RATE_FACTOR * base.rate
+    else:
+        liggghts_rate = None
     kw = protocol.kw_for(scene)
     rigid = dataclasses.replace(scene, kw=None)
     elastic = dataclasses.replace(scene, kw=kw)
@@ -85,9 +92,10 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
     for eng in engines:
         if progress:
             print(f"[compare] {eng}: L = {scene.L}, walls k_w = {kw:g} k_n", flush=True)
-        run = run_engine(eng, scene, protocol, cache, progress, np=np)
+        run = run_engine(eng, scene, protocol, cache, progress, np=np, liggghts_rate=liggghts_rate)
         dem[eng] = dem_side(run, ops, eng.upper() if eng == "yade" else "LIGGGHTS", eng)
         dem[eng].info["version"] = engine_version(eng)
+        dem[eng].info["rate"] = protocol.rate if eng == "yade" else (liggghts_rate or protocol.rate)
     # pairs: (reference, other)
     m_rigid, m_el = sides["model, rigid walls"], sides[f"model, k_w = {kw:g}"]
     pairs = []
@@ -138,6 +146,7 @@ def _summary(scene, protocol, dtheta, theta_end, sides, dem, results, figs, seco
         scene=scene.to_dict(), protocol=protocol.to_dict(), model_dtheta=dtheta, theta_end=theta_end,
         run_seconds={**{k: s.seconds for k, s in sides.items()}, **{k: s.seconds for k, s in dem.items()}},
         engines={k: s.info.get("version") for k, s in dem.items()},
+        dem_rates={k: s.info.get("rate") for k, s in dem.items()},
         onset={**{k: s.onset for k, s in sides.items()}, **{k: s.onset for k, s in dem.items()}},
         comparisons=comps, figures=figs, total_seconds=seconds,
         machine=dict(python=platform.python_version(), node=platform.node(), cpu=platform.processor()),
@@ -181,7 +190,9 @@ def _report(scene, protocol, dtheta, sides, dem, results, figs, summary):
         f"Settled frictionless under gravity, friction switched on with every shear force zero, the "
         f"{scene.rotating}-wall turned about the model's pivot. Wall rate {protocol.rate:.3g} rad per time unit"
         + (f" ({protocol.rate_elastic:.3g} while every contact is below {protocol.elastic_ratio:g} of its limit)"
-           if protocol.rate_elastic else "") + f", local damping {protocol.damping:g}.",
+           if protocol.rate_elastic else "") + f", local damping {protocol.damping:g} (YADE)"
+        + ("".join(f"; {k}: {v:.3g} rad per time unit throughout" for k, v in summary["dem_rates"].items()
+                   if k != "yade")) + ".",
         "- Mapping: N = -F_n / (m g); T = F_t / (k_t m g) along xi_perp / eta_perp; U, V, Phi from the body "
         "displacements and rotations since the settled state; Psi - Psi0 = sgn (T - B_T dq) (eqs. 6-7).",
         "- Slipped set: |Psi - Psi0| > 1% of mu g_eta / k_t (the slip at the Coulomb limit of the least "

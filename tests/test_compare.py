@@ -115,3 +115,18 @@ def test_default_scene_model_against_yade(tmp_path):
     comp = s["comparisons"][0]
     failed = [r for r in comp["rows"] if r["ok"] is False]
     assert not failed, failed
+
+
+@pytest.mark.dem
+@pytest.mark.skipif(not (HAVE_YADE and shutil.which("liggghts")), reason="needs YADE and LIGGGHTS (apt-get install -y yade liggghts)")
+def test_three_way_small_scene(tmp_path):
+    """ENGINE=all on L = 10: model-YADE, model-LIGGGHTS and YADE-LIGGGHTS, every asserted row passes."""
+    from comparisons.driver import run_compare
+
+    s = run_compare(Scene(L=10), engines=("yade", "liggghts"), theta_end=6.0, out=tmp_path / "cmp",
+                    cache=tmp_path / "dem", progress=False)
+    assert len(s["comparisons"]) == 5
+    assert "All comparisons side by side" in (tmp_path / "cmp" / "report.md").read_text()
+    for comp in s["comparisons"]:
+        failed = [r for r in comp["rows"] if r["ok"] is False]
+        assert not failed, (comp["a"], comp["b"], failed)
