@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from .scene import Scene, SceneError
+from .solver import SolverError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -81,4 +82,7 @@ def main(argv=None) -> int:
     except SceneError as e:
         print(f"python -m linmodel: error: {e}", file=sys.stderr)
         return 2
+    except SolverError as e:  # a limit hit during the run (or a solver that is not installed)
+        print(f"python -m linmodel: stopped: {e}", file=sys.stderr)
+        return 1
     return 0
