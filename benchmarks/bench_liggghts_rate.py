@@ -16,12 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse.linalg import spsolve
-
-from linmodel import Scene
-from linmodel.coulomb import onset_per_contact
-from linmodel.equilibrium import initial_state
-from linmodel.operators import build_operators
+from linmodel import Scene, simulate
 
 from dem_reference import Protocol, load
 from dem_reference.liggghts_deck import LiggghtsOptions
@@ -32,10 +27,8 @@ RESULTS = Path(__file__).with_name("results")
 
 
 def model_onset(scene):
-    ops = build_operators(scene)
-    st = initial_state(ops)
-    q1 = ops.expand(spsolve(ops.K, ops.b1), 1.0)
-    return float(onset_per_contact(st.N0, ops.BN @ q1, ops.BT @ q1, scene.mu, scene.kt).min())
+    """The model's exact onset (closed form, no stepping)."""
+    return simulate(scene, theta_end=0.0).onset_theta_exact
 
 
 def rel_l2(a, b):
