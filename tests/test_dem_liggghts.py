@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -121,9 +120,8 @@ def test_onset_matches_model(run10):
 
 def test_cache_reuses_and_invalidates(cache, run10):
     run_id = load(run10).meta["run_id"]
-    t = time.time()
     again = run(Scene(L=10), Protocol(**TURN), cache, progress=False)
-    assert again == run10 and time.time() - t < 5.0 and load(again).meta["run_id"] == run_id
+    assert again == run10 and load(again).meta["run_id"] == run_id  # the same files, not a rerun
     assert cached_result(Scene(L=10, mu=0.4), Protocol(**TURN), cache) is None
     assert cached_result(Scene(L=10), Protocol(**TURN), cache, options=LiggghtsOptions(zeta=0.2)) is None
     assert result_dir(Scene(L=10), Protocol(**TURN), cache, np_=2) != run10

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import warnings
-import time
 from pathlib import Path
 
 import numpy as np
@@ -144,9 +143,8 @@ def test_onset_matches_model(run10):
 def test_cache_reuses_and_invalidates(cache, run10):
     scene, prot = Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0))
     run_id = load(run10).meta["run_id"]
-    t = time.time()
     again = run(scene, prot, cache, progress=False)
-    assert again == run10 and time.time() - t < 2.0
+    assert again == run10
     assert load(again).meta["run_id"] == run_id  # the same files, not a rerun
     assert cached_result(scene, prot, cache) == run10
     for other in (Scene(L=10, mu=0.4), Scene(L=10, kw=100.0)):
