@@ -106,15 +106,19 @@ def test_model_against_yade_small_scene(tmp_path):
 @pytest.mark.validate
 @pytest.mark.dem
 @pytest.mark.skipif(not HAVE_YADE, reason="YADE is not installed (apt-get install -y yade)")
-def test_default_scene_model_against_yade(tmp_path):
+def test_default_scene_model_against_dem(tmp_path):
     """The default scene of `make compare` (L = 30, paper parameters, theta 0..20): the paper's
-    rigid-wall model against YADE with walls 100 times stiffer than the disks."""
+    rigid-wall model and the elastic-wall model against YADE and (when installed) LIGGGHTS with
+    walls 100 times stiffer than the disks, and engine against engine: every asserted row passes."""
     from comparisons.driver import run_compare
 
-    s = run_compare(Scene(L=30), engines=("yade",), theta_end=20.0, out=tmp_path / "cmp", progress=False)
-    comp = s["comparisons"][0]
-    failed = [r for r in comp["rows"] if r["ok"] is False]
-    assert not failed, failed
+    engines = ("yade", "liggghts") if shutil.which("liggghts") else ("yade",)
+    s = run_compare(Scene(L=30), engines=engines, theta_end=20.0, out=tmp_path / "cmp", progress=False)
+    assert len(s["comparisons"]) == (5 if len(engines) == 2 else 2)
+    for comp in s["comparisons"]:
+        failed = [r for r in comp["rows"] if r["ok"] is False]
+        assert not failed, (comp["a"], comp["b"], failed)
+        assert comp["asserted"] >= 50
 
 
 @pytest.mark.dem
