@@ -1,5 +1,4 @@
 """``python -m comparisons run --engine yade --L 30 ... --out reports/compare``."""
-import argparse
 import sys
 
 from linmodel.cli import _Parser, add_scene_args, scene_from_args

@@ -7,7 +7,6 @@ against each engine (like with like), and engine against engine when there are t
 from __future__ import annotations
 
 import dataclasses
-import json
 import platform
 import subprocess
 import time
@@ -186,7 +185,7 @@ def _report(scene, protocol, dtheta, sides, dem, results, figs, summary):
         f"- Model (`linmodel`, paper loop, dtheta = {dtheta:g}) with the paper's **rigid walls**, and with "
         f"**elastic walls** of the DEM's stiffness (k_w = {protocol.kw_for(scene):g} k_n), so each DEM run is "
         "compared with the paper's model and with the model of the same walls.",
-        f"- DEM: " + "; ".join(f"{s.name} ({s.info.get('version')}), walls {s.walls}" for s in dem.values()) + ". "
+        "- DEM: " + "; ".join(f"{s.name} ({s.info.get('version')}), walls {s.walls}" for s in dem.values()) + ". "
         f"Settled frictionless under gravity, friction switched on with every shear force zero, the "
         f"{scene.rotating}-wall turned about the model's pivot. Wall rate {protocol.rate:.3g} rad per time unit"
         + (f" ({protocol.rate_elastic:.3g} while every contact is below {protocol.elastic_ratio:g} of its limit)"

@@ -368,7 +368,6 @@ def deck_text(scene: Scene, protocol: Protocol | None = None, options: LiggghtsO
     # LIGGGHTS' gamman / gammat are per effective mass: c = gamma m_eff; critical c = 2 sqrt(k m_eff)
     gn_dd, gt_dd = 2 * z * math.sqrt(kn / meff_dd), 2 * zt * math.sqrt(kt / meff_dd)
     gn_dw, gt_dw = 2 * z * math.sqrt(kw / meff_dw), 2 * zt * math.sqrt(kt / meff_dw)
-    dd, dw = (1, 2), 3
 
     def pair(v_dd, v_dw):
         return [[v_dd, v_dd, v_dw], [v_dd, v_dd, v_dw], [v_dw, v_dw, v_dw]]

@@ -28,7 +28,7 @@ import numpy as np
 
 from linmodel.scene import Scene
 
-from .liggghts_deck import (BODY_OFFSET, DATA, DECK, DUMP_DIR, KIND, WALL_BODY, Geometry,
+from .liggghts_deck import (BODY_OFFSET, DECK, DUMP_DIR, KIND, WALL_BODY, Geometry,
                             LiggghtsOptions, deck_params, input_texts, write_deck)
 from .protocol import Protocol
 from .runner import DEFAULT_CACHE, DEMError, TAIL_LINES

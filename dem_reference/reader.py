@@ -85,7 +85,6 @@ class DemRun:
         lat = make_lattice(sc.L)
         ci, cj = lat.contact_ij()
         body_ij = {int(b): (int(i), int(j)) for b, i, j in zip(d["body_id"], d["i"], d["j"])}
-        xp, ep = np.array(sc.xi_perp), np.array(sc.eta_perp)
         rows = {}
         for r in np.nonzero(kind <= 2)[0]:
             k = kind[r]

@@ -1,8 +1,6 @@
 """dem_reference's LIGGGHTS side against the real engine (never mocked), on small scenes."""
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest

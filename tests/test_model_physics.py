@@ -31,7 +31,7 @@ def test_mirror_symmetry():
     assert np.abs(sa.T - sb.T[m]).max() < 1e-9 * scale
     assert np.abs((sa.Psi - ra.Psi0) + (sb.Psi - rb.Psi0)[m]).max() < 1e-9 * max(1, np.abs(sa.Psi - ra.Psi0).max())
     assert sa.slipped.sum() > 0 and np.array_equal(sa.slipped, sb.slipped[m])
-    lat, n = ra.ops.lat, ra.ops.lat.n_sites
+    lat = ra.ops.lat
     site_m = lat.index[lat.j, lat.i]
     _, sites_a = ra.snapshot(4, stress=False)
     _, sites_b = rb.snapshot(4, stress=False)
