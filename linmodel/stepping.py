@@ -107,9 +107,9 @@ class FastStepper:
     def run(self, k0: int, k1: int, Psi: np.ndarray, on_step, must_sync=()):
         """Advance steps k0..k1 (inclusive), calling ``on_step(k, info)`` after each update.
 
-        ``info``: ``exact`` (a sync step: ``q``, ``N``, ``T`` complete), else ``N``, ``T``
-        only on the candidate contacts ``cand``; ``broken`` (global indices) and ``Psi``.
-        Steps in ``must_sync`` (snapshots) are always syncs.
+        ``info``: at a sync step ``exact`` is True and ``q, N, T, Psi, Psi_eq`` are complete;
+        between syncs ``N, T`` hold the candidate contacts only. ``broken`` (global contact
+        indices) is always there. Steps in ``must_sync`` (snapshots) are always syncs.
         """
         ctx = self.ctx
         marks = sorted(int(m) for m in must_sync if k0 < m <= k1)
