@@ -211,10 +211,11 @@ class FastStepper:
             FC += F1C
         # certificate: bound how far every non-candidate's margin can have moved
         s = np.flatnonzero(absslip)
-        use_slip = np.zeros(nc)
-        if s.size:
-            bound = np.abs(cache.cols[:, cache.pos[C[s]]]) @ absslip[s]
-            use_slip = mu * bound[:nc] + kt * bound[nc:]
+        bound = np.zeros(2 * nc)
+        for b in range(0, s.size, 128):  # in blocks: at L = 300 one column is 1.4 MB
+            sb = s[b : b + 128]
+            bound += np.abs(cache.cols[:, cache.pos[C[sb]]]) @ absslip[sb]
+        use_slip = mu * bound[:nc] + kt * bound[nc:]
         self.use_prev, self.nsteps_prev = use_slip, nsteps
         bad = ~cand & (m_start - drift - use_slip < 0)
         if bad.any():
