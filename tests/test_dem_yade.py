@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 
 from dem_reference.netwatch import watch_listeners
-from scipy.sparse.linalg import spsolve
 
-from linmodel import Scene
-from linmodel.coulomb import onset_per_contact
+from linmodel import Scene, simulate
 from linmodel.equilibrium import initial_state
 from linmodel.operators import build_operators
 
@@ -33,9 +31,8 @@ def model_state(scene):
 
 
 def model_onset(scene):
-    ops, st = model_state(scene)
-    q1 = ops.expand(spsolve(ops.K, ops.b1), 1.0)
-    return float(onset_per_contact(st.N0, ops.BN @ q1, ops.BT @ q1, scene.mu, scene.kt).min())
+    """The model's exact onset (closed form)."""
+    return simulate(scene, theta_end=0.0).onset_theta_exact
 
 
 @pytest.fixture(scope="module")
