@@ -47,6 +47,8 @@ figures: $(STAMP)
 bench: $(STAMP) engines
 	$(VPY) benchmarks/bench_model.py --out benchmarks/results
 	$(VPY) benchmarks/bench_yade_rate.py --L 30
+	$(VPY) benchmarks/bench_liggghts_rate.py --L 30
+	$(VPY) benchmarks/bench_liggghts_noise.py --L 10
 
 clean:
 	rm -rf $(VENV) reports .cache
