@@ -44,7 +44,7 @@ compare: $(STAMP) engines
 figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
 
-bench: $(STAMP) engines
+bench: $(STAMP) engine-yade engine-liggghts
 	$(VPY) benchmarks/bench_model.py --out benchmarks/results
 	$(VPY) benchmarks/bench_yade_rate.py --L 30
 	$(VPY) benchmarks/bench_liggghts_rate.py --L 30
