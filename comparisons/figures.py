@@ -18,45 +18,48 @@ def _eta_image(lat, values):
     return lattice_image(lat, values[e], (ci[e], cj[e]))
 
 
-def slip_maps(sides, thetas, path):
-    """``Psi_eta - Psi_eta^0`` for every side (rows) at several theta (columns), one colour scale per column."""
-    thetas = [t for t in thetas if all(round(t, 9) in {round(x, 9) for x in s.thetas} for s in sides)]
-    fig, axes = plt.subplots(len(sides), len(thetas), figsize=(2.6 * len(thetas), 2.5 * len(sides)), squeeze=False)
+def _map_grid(sides, thetas, path, field, title, cmap, limits, size, suptitle=None, colorbar=False):
+    """One lattice image per side (rows) and theta (columns), one colour range per column."""
     lat = sides[0].ops.lat
+    fig, axes = plt.subplots(len(sides), len(thetas), figsize=(size[0] * len(thetas), size[1] * len(sides)),
+                             squeeze=False)
     for c, th in enumerate(thetas):
-        vmax = max(np.abs(s.at(th)["dPsi"]).max() for s in sides) or 1.0
+        vmin, vmax = limits([field(s, th) for s in sides])
         for r, s in enumerate(sides):
             ax = axes[r, c]
-            ax.imshow(_eta_image(lat, np.abs(s.at(th)["dPsi"])), origin="lower", cmap="gray_r", vmin=0, vmax=vmax)
+            im = ax.imshow(_eta_image(lat, field(s, th)), origin="lower", cmap=cmap, vmin=vmin, vmax=vmax)
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
-                ax.set_title(rf"$\theta$ = {th:g} (max {vmax:.3g})", fontsize=9)
+                ax.set_title(title(th, vmin, vmax), fontsize=9)
             if c == 0:
                 ax.set_ylabel(s.name, fontsize=8)
-    fig.suptitle(r"slip $|\Psi_\eta - \Psi_\eta^0|$ (i right, j up, as the paper draws it)", fontsize=10)
-    fig.tight_layout()
+        if colorbar:
+            fig.colorbar(im, ax=axes[:, c].tolist(), fraction=0.05)
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=10)
+    if not colorbar:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def slip_maps(sides, thetas, path):
+    """``|Psi_eta - Psi_eta^0|`` for every side (rows) at several theta (columns)."""
+    have = lambda s: {round(x, 9) for x in s.thetas}  # noqa: E731
+    thetas = [t for t in thetas if all(round(t, 9) in have(s) for s in sides)]
+    _map_grid(sides, thetas, path, lambda s, th: np.abs(s.at(th)["dPsi"]),
+              lambda th, lo, hi: rf"$\theta$ = {th:g} (max {hi:.3g})", "gray_r",
+              lambda fs: (0, max(f.max() for f in fs) or 1.0), (2.6, 2.5),
+              suptitle=r"slip $|\Psi_\eta - \Psi_\eta^0|$ (i right, j up, as the paper draws it)")
 
 
 def n_maps(sides, thetas, path):
+    """``N_eta`` for every side and theta, one shared colour range per theta."""
     lat = sides[0].ops.lat
-    fig, axes = plt.subplots(len(sides), len(thetas), figsize=(3.0 * len(thetas), 2.7 * len(sides)), squeeze=False)
-    for c, th in enumerate(thetas):
-        vmin = min(s.at(th)["N"][lat.is_eta].min() for s in sides)
-        for r, s in enumerate(sides):
-            ax = axes[r, c]
-            im = ax.imshow(_eta_image(lat, s.at(th)["N"]), origin="lower", cmap="viridis", vmin=vmin, vmax=0)
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if r == 0:
-                ax.set_title(rf"$N_\eta$, $\theta$ = {th:g}", fontsize=9)
-            if c == 0:
-                ax.set_ylabel(s.name, fontsize=8)
-        fig.colorbar(im, ax=axes[:, c].tolist(), fraction=0.05)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _map_grid(sides, thetas, path, lambda s, th: s.at(th)["N"],
+              lambda th, lo, hi: rf"$N_\eta$, $\theta$ = {th:g}", "viridis",
+              lambda fs: (min(f[lat.is_eta].min() for f in fs), 0), (3.0, 2.7), colorbar=True)
 
 
 def histories(sides, path):

@@ -21,7 +21,7 @@ from .equilibrium import initial_state, linear_response, site_force_operator, wa
 from .observables import contact_table, site_table
 from .operators import build_operators
 from .progress import Progress
-from .scene import Scene, SceneError
+from .scene import Scene, SceneError, _finite
 from .solver import LinearSolver
 from .stepping import FastStepper, StepContext, step_direct
 
@@ -69,13 +69,7 @@ class Result:
 
 
 def _check_run(theta_end, dtheta, snapshots, method, solver):
-    for name, v in (("theta_end", theta_end), ("dtheta", dtheta)):
-        try:
-            fv = float(v)
-        except (TypeError, ValueError):
-            raise SceneError(f"{name} must be a number, got {v!r}") from None
-        if not math.isfinite(fv):
-            raise SceneError(f"{name} must be finite, got {v!r}")
+    theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
     if theta_end < 0:
