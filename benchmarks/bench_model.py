@@ -12,6 +12,7 @@ ladder  L = 30 and L = 100, fast method on a dtheta ladder against a fine refere
         spread of the late measures.
 stress  numerical stability over the parameter ranges of the issue (every run returns within
         the residual / Coulomb tolerances or stops with a named limit).
+big     L = 300 (45,150 particles), paper loop to theta = 20: wall time and peak memory.
 
 Results: ``<out>/bench_<part>.csv`` (with the command, date and machine in a comment header)
 and ``<out>/error_vs_time.png``.
@@ -236,7 +237,7 @@ def plot_ladder(rows, path):
     print(f"wrote {path}", flush=True)
 
 
-def part_stress(out: Path, cmd: str, big_L: int):
+def part_stress(out: Path, cmd: str):
     rows = []
     base = dict(L=30, mu=0.5, kt=0.1, alpha0=60.0, phig=-15.0)
     cases = [("kt", v) for v in (1e-6, 1e-4, 1e-2, 1.0)] + [("mu", v) for v in (1e-3, 0.1, 1.0, 10.0)] + \
@@ -250,17 +251,24 @@ def part_stress(out: Path, cmd: str, big_L: int):
         r = run_cfg(dict(scene=base, theta_end=20.0, dtheta=dt))
         rows.append(dict(param="dtheta", value=dt, L=30, dtheta=dt, **_flat(r)))
     write_csv(out / "bench_stress.csv", rows, cmd)
-    if big_L:
-        r = run_cfg(dict(scene=dict(PAPER, L=big_L), theta_end=20.0, dtheta=1e-4))
-        rows.append(dict(param="L", value=big_L, L=big_L, dtheta=1e-4, **_flat(r)))
-        write_csv(out / "bench_stress.csv", rows, cmd)
+
+
+def part_big(out: Path, cmd: str, big_L: int):
+    """The large scene of the issue (L = 300, paper loop to theta = 20): time and peak memory."""
+    r = run_cfg(dict(scene=dict(PAPER, L=big_L), theta_end=20.0, dtheta=1e-4))
+    row = dict(L=big_L, dtheta=1e-4, **_flat(r))
+    if "summary" in r:
+        row.update({k: r["summary"][k] for k in ("stepper", "fast_response_columns", "fast_candidates_max",
+                                                  "fast_rollbacks") if k in r["summary"]})
+    print(row, flush=True)
+    write_csv(out / "bench_big.csv", [row], cmd)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worker")
     ap.add_argument("--out", default=str(HERE / "results"))
-    ap.add_argument("--parts", default="speed,ladder,stress")
+    ap.add_argument("--parts", default="speed,ladder,stress,big")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ladder-sizes", default="30,100")
     ap.add_argument("--ensemble", type=int, default=4, help="perturbed reference runs per size")
@@ -279,7 +287,9 @@ def main():
     if "ladder" in parts:
         part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")), ensemble=a.ensemble)
     if "stress" in parts:
-        part_stress(out, cmd, a.big_L)
+        part_stress(out, cmd)
+    if "big" in parts and a.big_L:
+        part_big(out, cmd, a.big_L)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from .solver import LinearSolver
 from .stepping import FastStepper, StepContext, step_direct
 
 METHODS = ("fast", "direct", "cg")
+FAST_MIN_STEPS_PER_SYNC = 6
 
 
 @dataclass
@@ -182,8 +183,12 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     Psi = Psi0.copy()
     stepper = None
     ctx = StepContext(ops, lin if method != "cg" else LinearSolver(ops.K, "cg"), dtheta)
+    # the fast stepper pays for itself over many steps per sync; below ~6 (measured at L = 100,
+    # dtheta = 0.008 with the 0.05 history grid) one solve per step is as fast and simpler
+    stepper_kind = "fast" if method == "fast" and hist_every >= FAST_MIN_STEPS_PER_SYNC else (
+        "direct" if method == "fast" else method)
     if k_start <= K:
-        if method == "fast":
+        if stepper_kind == "fast":
             stepper = FastStepper(ctx, np.concatenate([N1, T1]), sync_every=hist_every)
             Psi = stepper.run(k_start, K, Psi, on_step, must_sync=snap_k.keys())
         else:
@@ -197,7 +202,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     onset_k = rec["onset_k"]
     ci, cj = lat.contact_ij()
     summary = dict(
-        scene=scene.to_dict(), method=method, solver=ctx.solver.method, dtheta=dtheta, theta_end=K * dtheta,
+        scene=scene.to_dict(), method=method, stepper=stepper_kind, solver=ctx.solver.method, dtheta=dtheta, theta_end=K * dtheta,
         onset_theta=None if onset_k is None else round(onset_k * dtheta, 12),
         onset_theta_exact=onset_exact if math.isfinite(onset_exact) else None,
         onset_contact=dict(i=int(ci[c_on]), j=int(cj[c_on]), dir="eta" if lat.is_eta[c_on] else "xi",

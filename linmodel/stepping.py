@@ -52,40 +52,87 @@ def step_direct(ctx: StepContext, k: int, Psi: np.ndarray):
 
 
 class ResponseCache:
-    """Columns ``M[:, c] = d[N; T]/dPsi_c`` (length 2 nc), solved once per contact that slips."""
+    """Columns ``M[:, c] = d[N; T]/dPsi_c`` (length 2 nc), solved once per contact that slips.
+
+    Columns live in fixed-size blocks that are never copied or regrown: at L = 300 one column is
+    1.4 MB and ~1,700 of them slip, so a regrowing array would hold two copies at its peak.
+    Beside each column the cache keeps its *tile maxima* ``W[c, t] = max over contacts r in
+    lattice tile t of (mu |M_N[r, c]| + k_t |M_T[r, c]|)``: a bound on how far a slip at c can move
+    any margin in tile t, which lets the certificate skip reading whole columns.
+    """
+
+    BLOCK = 64
+    TILE = 8  # lattice sites per tile side
 
     def __init__(self, ctx: StepContext):
         self.ctx = ctx
         nc = ctx.nc
         self.pos = -np.ones(nc, dtype=np.int64)
-        self.cols = np.zeros((2 * nc, 64), order="F")
+        self.blocks: list[np.ndarray] = []
         self.n = 0
         self.n_solves = 0
+        ci, cj = ctx.ops.lat.contact_ij()
+        ti, tj = ci // self.TILE, cj // self.TILE
+        tile = ti * (int(tj.max()) + 1) + tj
+        _, self.tile_of = np.unique(tile, return_inverse=True)
+        self.n_tiles = int(self.tile_of.max()) + 1
+        self._tile_order = np.argsort(self.tile_of, kind="stable")
+        self._tile_starts = np.searchsorted(self.tile_of[self._tile_order], np.arange(self.n_tiles))
+        self.W = np.zeros((0, self.n_tiles))
 
     def ensure(self, idx: np.ndarray) -> np.ndarray:
         """Column positions of contacts ``idx``, solving for those not cached yet."""
-        new = idx[self.pos[idx] < 0]
-        if new.size:
-            ops, nc = self.ctx.ops, self.ctx.nc
-            if self.n + new.size > self.cols.shape[1]:
-                # grow by half, not double: at L = 300 a column is 1.4 MB and thousands slip
-                cap = max(self.n + new.size, int(1.5 * self.cols.shape[1]))
-                grown = np.zeros((2 * nc, cap), order="F")
-                grown[:, : self.n] = self.cols[:, : self.n]
-                self.cols = grown
-            X = self.ctx.solver.solve_many(ops.Bpsi[:, new].toarray())
-            self.n_solves += new.size
-            Q = ops.P @ X  # no theta part: a slip moves no wall
-            block = np.vstack([ops.BN @ Q, ops.BT @ Q])
-            block[nc + new, np.arange(new.size)] += ops.sgn[new]  # the direct sgn Psi term of T
-            self.cols[:, self.n : self.n + new.size] = block
-            self.pos[new] = np.arange(self.n, self.n + new.size)
-            self.n += new.size
+        new = np.unique(idx[self.pos[idx] < 0])
+        for b in range(0, new.size, self.BLOCK):
+            self._add(new[b : b + self.BLOCK])
         return self.pos[idx]
+
+    def _add(self, new: np.ndarray):
+        ops, nc = self.ctx.ops, self.ctx.nc
+        X = self.ctx.solver.solve_many(ops.Bpsi[:, new].toarray())
+        self.n_solves += new.size
+        Q = ops.P @ X  # no theta part: a slip moves no wall
+        block = np.vstack([ops.BN @ Q, ops.BT @ Q])
+        block[nc + new, np.arange(new.size)] += ops.sgn[new]  # the direct sgn Psi term of T
+        v = self.ctx.mu * np.abs(block[:nc]) + self.ctx.kt * np.abs(block[nc:])
+        W = np.maximum.reduceat(v[self._tile_order], self._tile_starts, axis=0).T
+        self.W = np.vstack([self.W, W])
+        done = 0
+        while done < new.size:
+            if self.n % self.BLOCK == 0:
+                self.blocks.append(np.zeros((2 * nc, self.BLOCK), order="F"))
+            off = self.n % self.BLOCK
+            take = min(self.BLOCK - off, new.size - done)
+            self.blocks[-1][:, off : off + take] = block[:, done : done + take]
+            self.pos[new[done : done + take]] = np.arange(self.n, self.n + take)
+            self.n += take
+            done += take
+
+    def _by_block(self, p: np.ndarray):
+        b, l = np.divmod(p, self.BLOCK)
+        for bb in np.unique(b):
+            sel = np.flatnonzero(b == bb)
+            yield self.blocks[bb], l[sel], sel
+
+    def matvec(self, p: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """``sum_k M[:, p_k] w_k`` over all 2 nc rows."""
+        out = np.zeros(2 * self.ctx.nc)
+        for blk, l, sel in self._by_block(p):
+            out += blk[:, l] @ w[sel]
+        return out
+
+    def gather(self, rows: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The dense block ``M[rows][:, p]`` (Fortran order)."""
+        out = np.empty((rows.size, p.size), order="F")
+        for blk, l, sel in self._by_block(p):
+            out[:, sel] = blk[np.ix_(rows, l)]
+        return out
 
 
 class FastStepper:
     """The paper loop with incremental contact forces and certified candidate sets."""
+
+    resolve_above = 48  # slips at a sync above which one solve beats reading their columns (L = 100)
 
     def __init__(self, ctx: StepContext, F1: np.ndarray, sync_every: int = 200, safety: float = 3.0):
         self.ctx = ctx
@@ -153,9 +200,13 @@ class FastStepper:
         broken, dPsi, T_new = slip_update(N, T, ctx.ops.sgn, mu, kt)
         idx = np.nonzero(broken)[0]
         Psi = Psi + dPsi
-        if idx.size:
+        if idx.size > self.resolve_above:
+            # many slips at once: one solve is cheaper than reading that many 2 nc columns
+            _, N2, T2 = ctx.solve_state(ctx.theta(k), Psi)
+            F = np.concatenate([N2, T2])
+        elif idx.size:
             p = cache.ensure(idx)
-            F = F + cache.cols[:, p] @ dPsi[idx]
+            F = F + cache.matvec(p, dPsi[idx])
         events.append((k, dict(exact=True, q=q, N=N, T=T_new, broken=idx, Psi=Psi.copy(), Psi_eq=Psi_eq)))
         if kend == k + 1:
             return True, Psi, None
@@ -177,7 +228,7 @@ class FastStepper:
         # a dense product beats gathering columns once many of them slip in a step
         posC = cache.pos[C]
         H = np.nonzero(posC >= 0)[0]
-        MH = np.asfortranarray(cache.cols[np.ix_(rows, posC[H])])
+        MH = cache.gather(rows, posC[H])
         locH = -np.ones(nC, dtype=np.int64)
         locH[H] = np.arange(H.size)
         absslip = np.zeros(nC)  # sum of |dPsi| per candidate over the interval, for the bound
@@ -192,7 +243,7 @@ class FastStepper:
                 if (locH[loc] < 0).any():
                     new = loc[locH[loc] < 0]
                     p = cache.ensure(C[new])
-                    MH = np.asfortranarray(np.column_stack([MH, cache.cols[np.ix_(rows, p)]]))
+                    MH = np.asfortranarray(np.column_stack([MH, cache.gather(rows, p)]))
                     locH[new] = np.arange(MH.shape[1] - new.size, MH.shape[1])
                 gidx = C[loc]
                 Psi[gidx] += d
@@ -209,13 +260,16 @@ class FastStepper:
             else:
                 events.append((kk, dict(exact=False, N=NC, T=TC, broken=C[:0])))
             FC += F1C
-        # certificate: bound how far every non-candidate's margin can have moved
+        # certificate: bound how far every non-candidate's margin can have moved. The tile maxima
+        # give a bound per tile for the price of (slipped x tiles); only the contacts that bound
+        # cannot clear by a wide margin get the exact bound |M[r, s]| |dPsi_s|, from their rows.
         s = np.flatnonzero(absslip)
-        bound = np.zeros(2 * nc)
-        for b in range(0, s.size, 128):  # in blocks: at L = 300 one column is 1.4 MB
-            sb = s[b : b + 128]
-            bound += np.abs(cache.cols[:, cache.pos[C[sb]]]) @ absslip[sb]
-        use_slip = mu * bound[:nc] + kt * bound[nc:]
+        ps, a = cache.pos[C[s]], absslip[s]
+        use_slip = (a @ cache.W[ps])[cache.tile_of] if s.size else np.zeros(nc)
+        # candidates too: their exact bound is the next interval's prediction (use_prev)
+        R = np.flatnonzero(cand | (m_start - drift < self.safety * use_slip))
+        if R.size and s.size:
+            use_slip[R] = mu * (np.abs(cache.gather(R, ps)) @ a) + kt * (np.abs(cache.gather(R + nc, ps)) @ a)
         self.use_prev, self.nsteps_prev = use_slip, nsteps
         bad = ~cand & (m_start - drift - use_slip < 0)
         if bad.any():
