@@ -49,7 +49,7 @@ def worker(cfg: dict) -> dict:
         r = simulate(sc, theta_end=cfg["theta_end"], dtheta=cfg["dtheta"], snapshots=snaps,
                      method=cfg.get("method", "fast"), solver=cfg.get("solver", "splu"),
                      psi0_perturbation=cfg.get("perturb", 0.0), seed=cfg.get("seed", 0),
-                     stress=False)
+                     stress=False, **cfg.get("extra", {}))
     except (SceneError, SolverError, MemoryError) as e:
         return dict(error=f"{type(e).__name__}: {e}", seconds=time.perf_counter() - t,
                     peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
@@ -156,7 +156,7 @@ def _flat(r):
     if "error" in r:
         return dict(error=r["error"])
     s = r["summary"]
-    return dict(seconds=r["seconds"], peak_mb=r["peak_mb"], solves=s["solves"], steps=s["steps"],
+    return dict(seconds=r["seconds"], peak_mb=r["peak_mb"], stepper=s.get("stepper"), solves=s["solves"], steps=s["steps"],
                 steps_computed=s["steps_computed"], onset_theta=s["onset_theta"],
                 onset_theta_exact=s["onset_theta_exact"], max_residual=s["max_equilibrium_residual"],
                 max_coulomb_violation=s["max_coulomb_violation"], n_slipped_total=s["n_slipped_total"])
@@ -188,24 +188,64 @@ def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
         ref_err = rel(load(half)[f"slip_{det:g}"], ref[f"slip_{det:g}"])  # ~ error of the reference (1st order)
         rows.append(dict(L=L, method="fast", dtheta=2 * ref_dt, role="reference check", **_flat(r2),
                          field_err_det=ref_err))
-        for dt in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4):
-            for method in (("fast", "direct") if L <= 30 else ("fast",)):
-                if method == "direct" and dt < 5e-4:
-                    continue
-                p = tmp / f"ladder_L{L}_{method}_{dt:g}.npz"
-                r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=dt, snapshots=snaps, save=str(p), method=method))
-                d = load(p)
-                rows.append(dict(
-                    L=L, method=method, dtheta=dt, role="ladder", **_flat(r),
-                    onset_err=(r["summary"]["onset_theta"] - r["summary"]["onset_theta_exact"]),
-                    field_err_det=rel(d[f"slip_{det:g}"], ref[f"slip_{det:g}"]),
-                    total_slip20_err=abs(slip_total(d, 20.0) / slip_total(ref, 20.0) - 1),
-                    torque20_err=abs(torque_at(d, 20.0) / torque_at(ref, 20.0) - 1),
-                    field20_err=rel(d["slip_20"], ref["slip_20"]),
-                    ensemble_spread_total_slip=spread_slip, ensemble_spread_torque=spread_torque,
-                    ensemble_field20_diff=spread_field))
-        write_csv(out / "bench_ladder.csv", rows, cmd)  # as it goes: nothing lost if interrupted
+        runs = [(method, dt, {}) for dt in (2e-2, 1e-2, 8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4)
+                for method in ("fast", "direct") if method == "fast" or dt >= (5e-4 if L <= 30 else 1e-3)]
+        # the graded loop (linmodel.graded): coarse steps, refined toward theta = 5 and 20
+        runs += [("graded", H, dict(grading=c, dtheta_min=1e-4)) for H in (0.1, 0.05, 0.02)
+                 for c in (0.5, 0.1, 0.05, 0.02, 0.01)]
+        for method, dt, extra in runs:
+            tag = "_".join(f"{k}{v:g}" for k, v in extra.items())
+            p = tmp / f"ladder_L{L}_{method}_{dt:g}{tag}.npz"
+            r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=dt, snapshots=snaps, save=str(p), method=method,
+                             extra=extra))
+            if "error" in r:
+                rows.append(dict(L=L, method=method, dtheta=dt, role="ladder", **extra, **_flat(r)))
+                continue
+            d = load(p)
+            rows.append(dict(
+                L=L, method=method, dtheta=dt, role="ladder", **extra, **_flat(r),
+                onset_err=(r["summary"]["onset_theta"] - r["summary"]["onset_theta_exact"]),
+                field_err_det=rel(d[f"slip_{det:g}"], ref[f"slip_{det:g}"]),
+                total_slip20_err=abs(slip_total(d, 20.0) / slip_total(ref, 20.0) - 1),
+                torque20_err=abs(torque_at(d, 20.0) / torque_at(ref, 20.0) - 1),
+                field20_err=rel(d["slip_20"], ref["slip_20"]),
+                ensemble_spread_total_slip=spread_slip, ensemble_spread_torque=spread_torque,
+                ensemble_field20_diff=spread_field))
+            write_csv(out / "bench_ladder.csv", rows, cmd)  # as it goes: nothing lost if interrupted
     plot_ladder(rows, out / "error_vs_time.png")
+    write_csv(out / "bench_target.csv", target_rows(rows), cmd + "   (from bench_ladder.csv; rule: "
+              "field at theta=5 and onset within 1%; total slip and torque at theta=20 within max(1%, ensemble spread))")
+
+
+def _meets(r, late=True):
+    ok = r.get("field_err_det", 1) <= 0.01 and abs(r.get("onset_err", 1)) <= 0.01 * r.get("onset_theta_exact", 0)
+    if late:
+        ok = ok and r["total_slip20_err"] <= max(0.01, r["ensemble_spread_total_slip"]) \
+            and r["torque20_err"] <= max(0.01, r["ensemble_spread_torque"])
+    return ok
+
+
+def target_rows(rows):
+    """Fastest uniform-dtheta paper loop and fastest graded loop reaching the error target."""
+    out = []
+    for L in sorted({r["L"] for r in rows}):
+        for late in (True, False):
+            rs = [r for r in rows if r["L"] == L and r.get("role") == "ladder" and "seconds" in r and _meets(r, late)]
+            uni = [r for r in rs if r["method"] in ("fast", "direct")]
+            gra = [r for r in rs if r["method"] == "graded"]
+            best_u = min(uni, key=lambda r: r["seconds"]) if uni else None
+            best_g = min(gra, key=lambda r: r["seconds"]) if gra else None
+            row = dict(L=L, criterion="field@5 + onset + late measures@20" if late else "field@5 + onset only")
+            for name, b in (("uniform", best_u), ("graded", best_g)):
+                if b is not None:
+                    row.update({f"{name}_method": b["method"], f"{name}_dtheta": b["dtheta"],
+                                f"{name}_grading": b.get("grading"), f"{name}_seconds": b["seconds"],
+                                f"{name}_solves": b["solves"], f"{name}_field_err_det": b["field_err_det"],
+                                f"{name}_total_slip20_err": b["total_slip20_err"]})
+            if best_u is not None and best_g is not None:
+                row["speedup_graded_vs_uniform"] = best_u["seconds"] / best_g["seconds"]
+            out.append(row)
+    return out
 
 
 def plot_ladder(rows, path):
@@ -225,6 +265,11 @@ def plot_ladder(rows, path):
             axes[1].loglog(t, [max(r["total_slip20_err"], 1e-6) for r in rs], "o-", label=f"L={L} {method}")
             spread = rs[0]["ensemble_spread_total_slip"]
             axes[1].axhline(max(spread, 1e-6), ls=":", color=axes[1].lines[-1].get_color())
+        rs = [r for r in rows if r["L"] == L and r["method"] == "graded" and "seconds" in r]
+        if rs:
+            t = [r["seconds"] for r in rs]
+            axes[0].loglog(t, [r["field_err_det"] for r in rs], "^", mfc="none", label=f"L={L} graded")
+            axes[1].loglog(t, [max(r["total_slip20_err"], 1e-6) for r in rs], "^", mfc="none", label=f"L={L} graded")
     axes[0].set_title(r"slip field at $\theta$ = 5 (deterministic), rel. L2")
     axes[1].set_title(r"total slip at $\theta$ = 20 (dotted: round-off ensemble spread)")
     for ax in axes:

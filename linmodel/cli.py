@@ -50,7 +50,10 @@ def main(argv=None) -> int:
     r.add_argument("--dtheta", type=float, default=1e-4)
     r.add_argument("--theta-end", type=float, default=20.0)
     r.add_argument("--snapshots", type=_floats, default=[])
-    r.add_argument("--method", default="fast", help="fast (default), direct or cg (the paper's)")
+    r.add_argument("--method", default="fast",
+                   help="fast (default), direct, cg (the paper's) or graded (coarse steps, refined toward snapshots)")
+    r.add_argument("--grading", type=float, default=0.05, help="graded: step / distance to the next output")
+    r.add_argument("--dtheta-min", type=float, default=1e-4, help="graded: smallest step")
     r.add_argument("--solver", default="splu", help="splu or cholmod")
     r.add_argument("--no-stress", action="store_true", help="skip the stress tensor and phi_c")
     r.add_argument("--out", required=True)
@@ -66,11 +69,11 @@ def main(argv=None) -> int:
             from .simulate import _check_run, simulate
 
             scene = scene_from_args(a)
-            _check_run(a.theta_end, a.dtheta, a.snapshots, a.method, a.solver)
+            _check_run(a.theta_end, a.dtheta, a.snapshots, a.method, a.solver, a.grading, a.dtheta_min)
             out = Path(a.out)
             res = simulate(scene, theta_end=a.theta_end, dtheta=a.dtheta, snapshots=a.snapshots,
                            method=a.method, solver=a.solver, out=out, progress=not a.quiet,
-                           stress=not a.no_stress)
+                           stress=not a.no_stress, grading=a.grading, dtheta_min=a.dtheta_min)
             s = res.summary
             print(json.dumps({k: s[k] for k in ("onset_theta", "onset_theta_exact", "n_slipped_total",
                                                 "steps", "solves", "wall_seconds")}))

@@ -17,15 +17,16 @@ import pandas as pd
 
 from . import io
 from .coulomb import coulomb_violation, onset_per_contact
+from .graded import graded_grid
 from .equilibrium import initial_state, linear_response, site_force_operator, wall_reactions, wall_torque
 from .observables import contact_table, site_table
 from .operators import build_operators
 from .progress import Progress
 from .scene import Scene, SceneError, _finite
 from .solver import LinearSolver
-from .stepping import FastStepper, StepContext, step_direct
+from .stepping import FastStepper, StepContext, step_at, step_direct
 
-METHODS = ("fast", "direct", "cg")
+METHODS = ("fast", "direct", "cg", "graded")
 FAST_MIN_STEPS_PER_SYNC = 6
 
 
@@ -69,8 +70,14 @@ class Result:
         return self._snap(theta)
 
 
-def _check_run(theta_end, dtheta, snapshots, method, solver):
+def _check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4):
     theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
+    if method == "graded":
+        grading, dtheta_min = _finite("grading", grading), _finite("dtheta_min", dtheta_min)
+        if grading <= 0:
+            raise SceneError(f"grading must be > 0, got {grading}")
+        if not 0 < dtheta_min <= dtheta:
+            raise SceneError(f"dtheta_min must be in (0, dtheta = {dtheta}], got {dtheta_min}")
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
     if theta_end < 0:
@@ -89,11 +96,16 @@ def _check_run(theta_end, dtheta, snapshots, method, solver):
 def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapshots=(),
              method: str = "fast", solver: str = "splu", out=None, progress: bool | None = False,
              history_dtheta: float = 0.05, skip_to_onset: bool = True, stress: bool = True,
-             psi0_perturbation: float = 0.0, seed: int = 0) -> Result:
+             psi0_perturbation: float = 0.0, seed: int = 0, grading: float = 0.05,
+             dtheta_min: float = 1e-4) -> Result:
     """Rotate the wall from 0 to ``theta_end`` in steps of ``dtheta`` (the paper's loop).
 
     method     'fast' (incremental, certified; default), 'direct' (one factorized solve per
-               step) or 'cg' (the paper's CG to 1e-6, warm-started)
+               step), 'cg' (the paper's CG to 1e-6, warm-started), or 'graded': the same loop
+               on a graded grid (linmodel.graded): steps of ``dtheta`` between outputs, shrinking
+               as ``grading`` x distance (down to ``dtheta_min``) toward each snapshot and
+               theta_end. Accurate at the snapshots in the deterministic window with far fewer
+               solves; history rows between snapshots carry the coarse steps' error.
     snapshots  theta values (mapped to the nearest step) at which full fields are kept
     out        folder for summary.json, history.csv and one folder per snapshot
     psi0_perturbation  relative random change of Psi^0 (round-off ensembles; 0 = exact)
@@ -101,7 +113,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     if not isinstance(scene, Scene):
         raise SceneError(f"scene must be a linmodel.Scene, got {type(scene).__name__}")
     snapshots = sorted(float(s) for s in snapshots)
-    _check_run(theta_end, dtheta, snapshots, method, solver)
+    _check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min)
     t_start = time.perf_counter()
     out = Path(out) if out is not None else None
 
@@ -130,13 +142,12 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     A = site_force_operator(ops)
     hist_rows = []
     snaps: dict = {}
-    rec = dict(onset_k=None, onset_broken=None, slipped_ever=np.zeros(nc, bool), last_broken=0,
+    rec = dict(onset_theta=None, onset_broken=None, slipped_ever=np.zeros(nc, bool), last_broken=0,
                coulomb=0.0, steps=0)
     prog = Progress(theta_end, enabled=progress)
 
-    def observe(k, q, N, T, Psi, broken_idx, Psi_eq):
-        theta = k * dtheta
-        if k % hist_every == 0 or k in snap_k or k == K:
+    def observe(theta, hist, snap, q, N, T, Psi, broken_idx, Psi_eq):
+        if hist or snap:
             Rx, Re = wall_reactions(ops, N, T, q=q, theta=theta, A=A)
             lim = np.maximum(-scene.mu * N, 0.0)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -147,7 +158,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
                                   n_tension=int((N > 0).sum()), total_slip=float(dpsi.sum()),
                                   eta_slip=float(dpsi[lat.is_eta].sum()),
                                   max_ratio=float(ratio.max()), wall_torque=wall_torque(ops, Rx, Re)))
-        if k in snap_k:
+        if snap:
             slipped = np.zeros(nc, bool)
             slipped[broken_idx] = True
             s = Snapshot(theta=theta, q=q.copy(), N=N.copy(), T=T.copy(), Psi=Psi.copy(), slipped=slipped,
@@ -157,28 +168,46 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
                 _write_snapshot(out, ops, s, Psi0, stress)
                 io.write_csv(out / "history.csv", pd.DataFrame(hist_rows))
 
-    def on_step(k, info):
+    def on_theta(theta, info, hist, snap):
         broken = info["broken"]
         rec["steps"] += 1
         if len(broken):
             rec["slipped_ever"][broken] = True
-            if rec["onset_k"] is None:
-                rec["onset_k"] = k
+            if rec["onset_theta"] is None:
+                rec["onset_theta"] = theta
                 rec["onset_broken"] = np.asarray(broken).copy()
         rec["last_broken"] = len(broken)
         if info["exact"]:
             rec["coulomb"] = max(rec["coulomb"], coulomb_violation(info["N"], info["T"], scene.mu, scene.kt))
-            observe(k, info["q"], info["N"], info["T"], info["Psi"], broken, info["Psi_eq"])
-        prog.update(k * dtheta, rec["steps"], len(broken))
+            observe(theta, hist, snap, info["q"], info["N"], info["T"], info["Psi"], broken, info["Psi_eq"])
+        prog.update(theta, rec["steps"], len(broken))
+
+    def on_step(k, info):  # the uniform grid theta_k = k dtheta
+        on_theta(k * dtheta, info, k % hist_every == 0 or k == K, k in snap_k)
+
+    graded = method == "graded"
+    if graded:  # starts at the exact onset: nothing before it can change
+        start = onset_exact if skip_to_onset else 0.0
+        k_start = K + 1 if start > theta_end else 0
 
     # --- before the loop: closed form (linear in theta, Psi = Psi^0)
-    for k in sorted(set(list(range(0, min(k_start, K + 1), hist_every)) + [kk for kk in snap_k if kk < k_start]
-                        + ([K] if k_start > K else []))):
-        th = k * dtheta
+    if graded:
+        end = min(start, theta_end)
+        pre = {i * history_dtheta: True for i in range(int(math.floor(end / history_dtheta + 1e-9)) + 1)
+               if i * history_dtheta < start}
+        pre.update({s: False for s in snapshots if s < start and s not in pre})
+        if start > theta_end:
+            pre.setdefault(theta_end, True)
+        pre_thetas = [(th, pre[th], th in snapshots) for th in sorted(pre)]
+    else:
+        pre_thetas = [(k * dtheta, k % hist_every == 0 or k == K, k in snap_k) for k in sorted(set(
+            list(range(0, min(k_start, K + 1), hist_every)) + [kk for kk in snap_k if kk < k_start]
+            + ([K] if k_start > K else [])))]
+    for th, hist, snap in pre_thetas:
         q = st.q0 + th * q1
         N = st.N0 + th * N1
         T = ops.BT @ q + ops.sgn * Psi0
-        observe(k, q, N, T, Psi0, np.zeros(0, np.int64), Psi0)
+        observe(th, hist, snap, q, N, T, Psi0, np.zeros(0, np.int64), Psi0)
 
     Psi = Psi0.copy()
     stepper = None
@@ -187,7 +216,25 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     # dtheta = 0.008 with the 0.05 history grid) one solve per step is as fast and simpler
     stepper_kind = "fast" if method == "fast" and hist_every >= FAST_MIN_STEPS_PER_SYNC else (
         "direct" if method == "fast" else method)
-    if k_start <= K:
+    n_grid = 0
+    if graded and start <= theta_end:
+        # one dtheta_min step off the onset, so the stepped onset is within dtheta_min of the exact one
+        first = start + dtheta_min if start > 0 and start + dtheta_min < theta_end else start
+        grid = graded_grid(first, list(snapshots) + [theta_end], dtheta, grading, dtheta_min)
+        if first > start:
+            grid = np.r_[start, grid]
+        n_grid = grid.size
+        snapset = set(snapshots)
+        next_hist = math.ceil(start / history_dtheta - 1e-9)  # the closed form covered the rows below start
+        for th in grid:
+            Psi_eq = Psi
+            q, N, T, broken, Psi = step_at(ctx, float(th), Psi)
+            hist = th >= next_hist * history_dtheta - 1e-12 or th == grid[-1]
+            if hist:
+                next_hist = math.floor(th / history_dtheta + 1e-9) + 1
+            on_theta(float(th), dict(exact=True, q=q, N=N, T=T, broken=np.nonzero(broken)[0], Psi=Psi,
+                                     Psi_eq=Psi_eq), hist, float(th) in snapset)
+    elif k_start <= K:
         if stepper_kind == "fast":
             stepper = FastStepper(ctx, np.concatenate([N1, T1]), sync_every=hist_every)
             Psi = stepper.run(k_start, K, Psi, on_step, must_sync=snap_k.keys())
@@ -199,11 +246,11 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     prog.close()
 
     hist = pd.DataFrame(hist_rows).drop_duplicates("theta", keep="last").sort_values("theta").reset_index(drop=True)
-    onset_k = rec["onset_k"]
     ci, cj = lat.contact_ij()
     summary = dict(
-        scene=scene.to_dict(), method=method, stepper=stepper_kind, solver=ctx.solver.method, dtheta=dtheta, theta_end=K * dtheta,
-        onset_theta=None if onset_k is None else round(onset_k * dtheta, 12),
+        scene=scene.to_dict(), method=method, stepper=stepper_kind, solver=ctx.solver.method, dtheta=dtheta,
+        theta_end=theta_end if graded else K * dtheta,
+        onset_theta=None if rec["onset_theta"] is None else round(rec["onset_theta"], 12),
         onset_theta_exact=onset_exact if math.isfinite(onset_exact) else None,
         onset_contact=dict(i=int(ci[c_on]), j=int(cj[c_on]), dir="eta" if lat.is_eta[c_on] else "xi",
                            depth=int(lat.L - 1 - ci[c_on] - cj[c_on])),
@@ -211,7 +258,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
         n_slipped_total=int(rec["slipped_ever"].sum()),
         n_tension_end=int(hist["n_tension"].iloc[-1]) if len(hist) else 0,
         total_slip_end=float(hist["total_slip"].iloc[-1]) if len(hist) else 0.0,
-        steps=K + 1, steps_computed=rec["steps"],
+        steps=n_grid if graded else K + 1, steps_computed=rec["steps"],
         solves=lin.n_solves + (ctx.solver.n_solves if ctx.solver is not lin else 0),
         max_equilibrium_residual=max(lin.max_residual, ctx.solver.max_residual),
         max_coulomb_violation=rec["coulomb"],
@@ -222,6 +269,8 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
         summary.update(fast_syncs=stepper.n_syncs, fast_rollbacks=stepper.n_rollbacks,
                        fast_max_drift=stepper.max_drift, fast_response_columns=stepper.cache.n,
                        fast_candidates_max=stepper.candidates_max)
+    if graded:
+        summary.update(grading=grading, dtheta_min=dtheta_min)
     if psi0_perturbation:
         summary.update(psi0_perturbation=psi0_perturbation, seed=seed)
     res = Result(scene=scene, ops=ops, Psi0=Psi0, onset_theta=summary["onset_theta"],

@@ -44,11 +44,18 @@ class StepContext:
         return q, N, T
 
 
-def step_direct(ctx: StepContext, k: int, Psi: np.ndarray):
-    """One paper step at ``theta_k``; returns q, N, T (after the update), broken mask and new Psi."""
-    q, N, T = ctx.solve_state(ctx.theta(k), Psi)
+def step_at(ctx: StepContext, theta: float, Psi: np.ndarray):
+    """One paper step at wall angle ``theta``: equilibrium, then eq. 14's slip update.
+
+    Returns q, N, T (after the update), the broken mask and the new Psi."""
+    q, N, T = ctx.solve_state(theta, Psi)
     broken, dPsi, T_new = slip_update(N, T, ctx.ops.sgn, ctx.mu, ctx.kt)
     return q, N, T_new, broken, Psi + dPsi
+
+
+def step_direct(ctx: StepContext, k: int, Psi: np.ndarray):
+    """One paper step at ``theta_k = k dtheta``."""
+    return step_at(ctx, ctx.theta(k), Psi)
 
 
 class ResponseCache:

@@ -23,6 +23,8 @@ BAD = [
     (["--snapshots", "25"], "snapshots must lie in"),
     (["--walls", "glued"], "walls must be one of"),
     (["--method", "magic"], "method must be one of"),
+    (["--method", "graded", "--grading", "0"], "grading must be > 0"),
+    (["--method", "graded", "--dtheta", "1e-3", "--dtheta-min", "1e-2"], "dtheta_min must be in"),
     (["--frobnicate", "1"], "unrecognized arguments"),
 ]
 

@@ -97,7 +97,7 @@ def test_null_mode_costs_no_energy_and_pinning_changes_no_force():
     assert np.abs(Ta - Tb).max() < 1e-8 * np.abs(Nb).max()
 
 
-@pytest.mark.parametrize("method", ["direct", "fast"])
+@pytest.mark.parametrize("method", ["direct", "fast", "graded"])
 def test_equilibrium_residual_and_coulomb_at_every_snapshot(method):
     scene = Scene(L=20)
     res = simulate(scene, theta_end=8, dtheta=2e-3, snapshots=[1, 3, 5, 8], method=method)

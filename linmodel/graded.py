@@ -1,0 +1,46 @@
+"""The graded wall-angle grid: the paper loop (Sec. 3) with coarse steps between the requested
+outputs and steps shrinking geometrically toward each of them.
+
+Why it works (benchmarks/results/bench_ladder.csv, the `graded` rows): in the deterministic window
+the paper loop's first-order error in dtheta is *local in theta*. A run with dtheta = 4e-3 up to
+theta = 4 and 1.25e-4 from there to 5 has the fine run's slip field at theta = 5 (error 1.1e-4),
+while fine steps to 4 and coarse ones after it keep the coarse error (4.9e-3). The state forgets
+how it was stepped, so only the steps just before an output need to be small. Late, chaotic
+measures (total slip, torque at theta = 20) carry the history of the zones' competition and heal
+only with a long fine approach; see the benchmark before using it for them.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .scene import SceneError, _finite
+
+
+def graded_grid(theta_start: float, targets, dtheta: float, grading: float, dtheta_min: float) -> np.ndarray:
+    """Wall angles from ``theta_start`` through every target (sorted, each on the grid).
+
+    Step toward the next target ``t``: ``h = min(dtheta, max(dtheta_min, grading (t - theta)))``;
+    a step that would leave less than ``dtheta_min / 2`` before ``t`` lands on ``t`` instead.
+    """
+    dtheta, grading, dtheta_min = (_finite(n, v) for n, v in
+                                   (("dtheta", dtheta), ("grading", grading), ("dtheta_min", dtheta_min)))
+    if not (dtheta > 0 and dtheta_min > 0 and grading > 0):
+        raise SceneError(f"dtheta, dtheta_min and grading must be > 0, got {dtheta}, {dtheta_min}, {grading}")
+    if dtheta_min > dtheta:
+        raise SceneError(f"dtheta_min must be <= dtheta, got {dtheta_min} > {dtheta}")
+    tg = sorted({float(t) for t in targets if t > theta_start})
+    # steps: coarse part + a geometric approach of about log(dtheta/dtheta_min)/grading per target
+    span = (tg[-1] - theta_start) if tg else 0.0
+    est = span / dtheta + len(tg) * (math.log(dtheta / dtheta_min) / min(grading, 1.0) + 2)
+    if est > 5e7:
+        raise SceneError(f"the graded grid would need about {est:.3g} steps (limit 5e7)")
+    pts = [float(theta_start)]
+    th = float(theta_start)
+    for t in tg:
+        while th < t:
+            h = min(dtheta, max(dtheta_min, grading * (t - th)))
+            th = t if th + h > t - 0.5 * dtheta_min else th + h
+            pts.append(th)
+    return np.array(pts)

@@ -1,0 +1,60 @@
+"""The graded loop: its grid, and that grading the steps toward an output buys the fine loop's
+accuracy there (deterministic window) for a fraction of the solves."""
+import numpy as np
+import pytest
+
+from linmodel import Scene, SceneError, simulate
+from linmodel.graded import graded_grid
+
+
+def test_graded_grid_lands_on_every_target_and_shrinks_toward_it():
+    H, c, hmin = 0.1, 0.05, 1e-4
+    targets = [3.0, 3.05, 5.0, 20.0]
+    g = graded_grid(2.2, targets, H, c, hmin)
+    assert g[0] == 2.2 and g[-1] == 20.0
+    assert all(t in g for t in targets)
+    h = np.diff(g)
+    assert np.all(h > 0.5 * hmin - 1e-12) and np.all(h <= H * (1 + 1e-12) + 0.5 * hmin)
+    nxt = np.array([min(t for t in targets if t >= x) for x in g[1:]])  # target each step heads to
+    dist = nxt - g[:-1]
+    # away from landings every step is min(H, max(hmin, c * distance))
+    free = (g[1:] != nxt)
+    np.testing.assert_allclose(h[free], np.minimum(H, np.maximum(hmin, c * dist[free])), rtol=1e-9, atol=1e-12)
+    # and the approach is geometric: about log(H / hmin) / c steps per target, not H / hmin
+    assert g.size < (20.0 - 2.2) / H + len(targets) * (np.log(H / hmin) / c + 2)
+
+
+@pytest.mark.parametrize("kw,msg", [(dict(grading=0.0), "grading"), (dict(dtheta_min=1.0), "dtheta_min"),
+                                    (dict(grading=float("nan")), "grading must be finite")])
+def test_graded_loop_rejects_bad_parameters(kw, msg):
+    with pytest.raises(SceneError, match=msg):
+        simulate(Scene(L=6), theta_end=3, dtheta=0.1, method="graded", **kw)
+
+
+def _field(r, th):
+    s = r.state(th)
+    return (s.Psi - r.Psi0)[r.ops.lat.is_eta]
+
+
+def test_graded_steps_reach_the_fine_field_at_the_output_with_few_solves():
+    """L = 30, theta = 5 (deterministic): steps of 0.1 graded toward theta = 5 beat uniform steps
+    of 4e-3 in both error and solves (measured: 0.11% with 164 solves against 0.49% with 691)."""
+    scene = Scene(L=30)
+    ref = _field(simulate(scene, theta_end=5, dtheta=1.25e-4, snapshots=[5]), 5)
+    gr = simulate(scene, theta_end=5, dtheta=0.1, method="graded", grading=0.05, snapshots=[5])
+    un = simulate(scene, theta_end=5, dtheta=4e-3, method="direct", snapshots=[5])
+    err_g = np.linalg.norm(_field(gr, 5) - ref) / np.linalg.norm(ref)
+    err_u = np.linalg.norm(_field(un, 5) - ref) / np.linalg.norm(ref)
+    assert err_g < 0.003 and err_g < err_u / 2, (err_g, err_u)
+    assert gr.summary["solves"] < un.summary["solves"] / 3
+    assert 0 < gr.onset_theta - gr.onset_theta_exact <= 1e-4 + 1e-12
+
+
+def test_graded_loop_writes_history_on_its_grid_and_closed_form_before_onset():
+    r = simulate(Scene(L=16), theta_end=6, dtheta=0.1, method="graded", snapshots=[1.0, 6.0])
+    h = r.history
+    assert h.theta.iloc[0] == 0 and h.theta.iloc[-1] == 6.0
+    assert np.all(np.diff(h.theta) > 0)
+    before = h[h.theta < r.onset_theta_exact]
+    assert np.allclose(before.theta / 0.05, np.round(before.theta / 0.05))  # the 0.05 grid
+    assert (before.total_slip == 0).all() and (h.total_slip.iloc[-1] > 0)
