@@ -13,6 +13,9 @@ ladder  L = 30 and L = 100, fast method on a dtheta ladder against a fine refere
 stress  numerical stability over the parameter ranges of the issue (every run returns within
         the residual / Coulomb tolerances or stops with a named limit).
 big     L = 300 (45,150 particles), paper loop to theta = 20: wall time and peak memory.
+solvers factorization and solve time of the reduced stiffness for each solver and ordering
+        (SuperLU orderings, CHOLMOD simplicial/supernodal when scikit-sparse is installed) at
+        L = 30, 100, 300: medians of repeated solves, one and 64 right-hand sides.
 
 Results: ``<out>/bench_<part>.csv`` (with the command, date and machine in a comment header)
 and ``<out>/error_vs_time.png``.
@@ -179,8 +182,12 @@ def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
             p = tmp / f"ladder_ens_L{L}_{s}.npz"
             run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(p), perturb=1e-12, seed=s))
             ens.append(load(p))
-        spread_slip = float(np.std([slip_total(e, 20.0) / slip_total(ref, 20.0) for e in ens + [ref]]))
-        spread_torque = float(np.std([torque_at(e, 20.0) / torque_at(ref, 20.0) for e in ens + [ref]]))
+        # the late measures are chaotic: the ensemble (with the reference) gives their mean and spread
+        slips = np.array([slip_total(e, 20.0) for e in ens + [ref]])
+        torques = np.array([torque_at(e, 20.0) for e in ens + [ref]])
+        mean_slip, mean_torque = float(slips.mean()), float(torques.mean())
+        spread_slip = float(np.std(slips / mean_slip, ddof=1))
+        spread_torque = float(np.std(torques / mean_torque, ddof=1))
         spread_field = float(np.median([rel(e["slip_20"], ref["slip_20"]) for e in ens]))
         # a second-order check that the reference has converged: its own error estimate
         half = tmp / f"ladder_ref2_L{L}.npz"
@@ -208,40 +215,43 @@ def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
                 field_err_det=rel(d[f"slip_{det:g}"], ref[f"slip_{det:g}"]),
                 total_slip20_err=abs(slip_total(d, 20.0) / slip_total(ref, 20.0) - 1),
                 torque20_err=abs(torque_at(d, 20.0) / torque_at(ref, 20.0) - 1),
+                total_slip20_dev=abs(slip_total(d, 20.0) / mean_slip - 1),
+                torque20_dev=abs(torque_at(d, 20.0) / mean_torque - 1),
                 field20_err=rel(d["slip_20"], ref["slip_20"]),
                 ensemble_spread_total_slip=spread_slip, ensemble_spread_torque=spread_torque,
                 ensemble_field20_diff=spread_field))
             write_csv(out / "bench_ladder.csv", rows, cmd)  # as it goes: nothing lost if interrupted
     plot_ladder(rows, out / "error_vs_time.png")
-    write_csv(out / "bench_target.csv", target_rows(rows), cmd + "   (from bench_ladder.csv; rule: "
-              "field at theta=5 and onset within 1%; total slip and torque at theta=20 within max(1%, ensemble spread))")
+    write_csv(out / "bench_target.csv", target_rows(rows), cmd + "   (from bench_ladder.csv; rule: slip field "
+              "at theta=5 within tol and onset within 1%; with 'late', total slip and wall torque at theta=20 within "
+              "max(1%, 2 ensemble std) of the ensemble mean)")
 
 
-def _meets(r, late=True):
-    ok = r.get("field_err_det", 1) <= 0.01 and abs(r.get("onset_err", 1)) <= 0.01 * r.get("onset_theta_exact", 0)
+def _meets(r, tol, late):
+    ok = r.get("field_err_det", 1) <= tol and abs(r.get("onset_err", 1)) <= 0.01 * r.get("onset_theta_exact", 0)
     if late:
-        ok = ok and r["total_slip20_err"] <= max(0.01, r["ensemble_spread_total_slip"]) \
-            and r["torque20_err"] <= max(0.01, r["ensemble_spread_torque"])
+        ok = ok and r["total_slip20_dev"] <= max(0.01, 2 * r["ensemble_spread_total_slip"]) \
+            and r["torque20_dev"] <= max(0.01, 2 * r["ensemble_spread_torque"])
     return ok
 
 
 def target_rows(rows):
-    """Fastest uniform-dtheta paper loop and fastest graded loop reaching the error target."""
+    """Fastest uniform-dtheta paper loop and fastest graded loop reaching each error target."""
     out = []
     for L in sorted({r["L"] for r in rows}):
-        for late in (True, False):
-            rs = [r for r in rows if r["L"] == L and r.get("role") == "ladder" and "seconds" in r and _meets(r, late)]
+        for tol, late in ((0.01, True), (0.01, False), (0.001, True), (0.001, False)):
+            rs = [r for r in rows if r["L"] == L and r.get("role") == "ladder" and "seconds" in r and _meets(r, tol, late)]
             uni = [r for r in rs if r["method"] in ("fast", "direct")]
             gra = [r for r in rs if r["method"] == "graded"]
             best_u = min(uni, key=lambda r: r["seconds"]) if uni else None
             best_g = min(gra, key=lambda r: r["seconds"]) if gra else None
-            row = dict(L=L, criterion="field@5 + onset + late measures@20" if late else "field@5 + onset only")
+            row = dict(L=L, field_tol=tol, late=late)
             for name, b in (("uniform", best_u), ("graded", best_g)):
                 if b is not None:
                     row.update({f"{name}_method": b["method"], f"{name}_dtheta": b["dtheta"],
                                 f"{name}_grading": b.get("grading"), f"{name}_seconds": b["seconds"],
                                 f"{name}_solves": b["solves"], f"{name}_field_err_det": b["field_err_det"],
-                                f"{name}_total_slip20_err": b["total_slip20_err"]})
+                                f"{name}_total_slip20_dev": b["total_slip20_dev"], f"{name}_torque20_dev": b["torque20_dev"]})
             if best_u is not None and best_g is not None:
                 row["speedup_graded_vs_uniform"] = best_u["seconds"] / best_g["seconds"]
             out.append(row)
@@ -309,11 +319,67 @@ def part_big(out: Path, cmd: str, big_L: int):
     write_csv(out / "bench_big.csv", [row], cmd)
 
 
+def solver_worker(cfg: dict) -> dict:
+    """Time one solver configuration on the paper scene's reduced stiffness at size L."""
+    import resource
+
+    import scipy.sparse.linalg as spla
+
+    from linmodel import Scene
+    from linmodel.operators import build_operators
+
+    K = build_operators(Scene(**dict(PAPER, L=cfg["L"]))).K.tocsc()
+    rng = np.random.default_rng(0)
+    b, B = rng.standard_normal(K.shape[0]), rng.standard_normal((K.shape[0], 64))
+    t = time.perf_counter()
+    if cfg["solver"] == "splu":
+        lu = spla.splu(K, permc_spec=cfg["ordering"], diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        solve, nnz = lu.solve, lu.L.nnz + lu.U.nnz
+    else:
+        from sksparse.cholmod import cholesky
+
+        f = cholesky(K, mode=cfg["ordering"])
+        solve, nnz = f, f.L().nnz
+    t_fact = time.perf_counter() - t
+    one, many = [], []
+    for _ in range(cfg.get("repeats", 15)):
+        t = time.perf_counter()
+        x = solve(b)
+        one.append(time.perf_counter() - t)
+    for _ in range(3):
+        t = time.perf_counter()
+        solve(B)
+        many.append(time.perf_counter() - t)
+    return dict(n=K.shape[0], factor_s=t_fact, solve_ms=1e3 * float(np.median(one)),
+                solve64_ms_per_rhs=1e3 * float(np.median(many)) / 64, factor_nnz=int(nnz),
+                residual=float(np.linalg.norm(K @ x - b) / np.linalg.norm(b)),
+                peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
+def part_solvers(out: Path, cmd: str, sizes=(30, 100, 300)):
+    from linmodel.solver import have_cholmod
+
+    confs = [("splu", o) for o in ("MMD_AT_PLUS_A", "COLAMD", "MMD_ATA")]
+    confs += [("cholmod", m) for m in ("simplicial", "supernodal")] if have_cholmod() else []
+    rows = []
+    for L in sizes:
+        for solver, ordering in confs:
+            if L >= 300 and ordering == "MMD_ATA":
+                continue  # minutes to factorize; it loses at L = 100 already
+            p = subprocess.run([sys.executable, __file__, "--solver-worker", json.dumps(dict(L=L, solver=solver, ordering=ordering))],
+                               capture_output=True, text=True)
+            r = json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else dict(error=p.stderr.strip()[-300:])
+            rows.append(dict(L=L, solver=solver, ordering=ordering, **r))
+            print(rows[-1], flush=True)
+            write_csv(out / "bench_solvers.csv", rows, cmd)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worker")
+    ap.add_argument("--solver-worker")
     ap.add_argument("--out", default=str(HERE / "results"))
-    ap.add_argument("--parts", default="speed,ladder,stress,big")
+    ap.add_argument("--parts", default="solvers,speed,ladder,stress,big")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ladder-sizes", default="30,100")
     ap.add_argument("--ensemble", type=int, default=4, help="perturbed reference runs per size")
@@ -321,6 +387,9 @@ def main():
     a = ap.parse_args()
     if a.worker:
         print(json.dumps(worker(json.loads(a.worker)), default=float))
+        return
+    if a.solver_worker:
+        print(json.dumps(solver_worker(json.loads(a.solver_worker)), default=float))
         return
     cmd = "python benchmarks/bench_model.py " + " ".join(sys.argv[1:])
     out = Path(a.out)
@@ -333,6 +402,8 @@ def main():
         part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")), ensemble=a.ensemble)
     if "stress" in parts:
         part_stress(out, cmd)
+    if "solvers" in parts:
+        part_solvers(out, cmd)
     if "big" in parts and a.big_L:
         part_big(out, cmd, a.big_L)
 

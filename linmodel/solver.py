@@ -54,7 +54,8 @@ class LinearSolver:
         elif method == "cholmod":
             from sksparse.cholmod import cholesky
 
-            self._chol = cholesky(self.K)
+            # simplicial: no BLAS threads (they fight over 2 shared cores), and measured faster here
+            self._chol = cholesky(self.K, mode="simplicial")
             self._direct = self._chol
         else:
             self._direct = None
