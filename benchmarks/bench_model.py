@@ -68,7 +68,21 @@ def worker(cfg: dict) -> dict:
     return out
 
 
-def run_cfg(cfg: dict) -> dict:
+def run_cfg(cfg: dict, reuse: bool = False) -> dict:
+    """Run one configuration in a fresh process. With ``reuse``, a saved run of the very same
+    configuration (its arrays and a JSON sidecar holding this cfg) is returned instead."""
+    side = Path(cfg["save"]).with_suffix(".json") if cfg.get("save") else None
+    if reuse and side is not None and side.exists() and Path(cfg["save"]).exists():
+        rec = json.loads(side.read_text())
+        if rec.get("cfg") == cfg:
+            return {**rec["result"], "reused": True}
+    r = _run_cfg(cfg)
+    if side is not None and "error" not in r:
+        side.write_text(json.dumps(dict(cfg=cfg, result=r), default=float))
+    return r
+
+
+def _run_cfg(cfg: dict) -> dict:
     p = subprocess.run([sys.executable, __file__, "--worker", json.dumps(cfg)], capture_output=True, text=True)
     if p.returncode != 0:
         return dict(error=p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}")
@@ -165,7 +179,7 @@ def _flat(r):
                 max_coulomb_violation=s["max_coulomb_violation"], n_slipped_total=s["n_slipped_total"])
 
 
-def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
+def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4, reuse=False):
     rows = []
     for L in sizes:
         sc = dict(PAPER, L=L)
@@ -173,14 +187,14 @@ def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
         snaps = [det, 20.0]
         ref_dt = 1.25e-5 if L <= 30 else 2.5e-5
         refp = tmp / f"ladder_ref_L{L}.npz"
-        r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(refp)))
+        r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(refp)), reuse)
         ref = load(refp)
-        rows.append(dict(L=L, method="fast", dtheta=ref_dt, role="reference", **_flat(r)))
+        rows.append(dict(L=L, method="fast", dtheta=ref_dt, role="reference", reused=r.get("reused", False), **_flat(r)))
         # round-off ensemble of the reference: the spread of the late measures
         ens = []
         for s in range(ensemble):
             p = tmp / f"ladder_ens_L{L}_{s}.npz"
-            run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(p), perturb=1e-12, seed=s))
+            run_cfg(dict(scene=sc, theta_end=20.0, dtheta=ref_dt, snapshots=snaps, save=str(p), perturb=1e-12, seed=s), reuse)
             ens.append(load(p))
         # the late measures are chaotic: the ensemble (with the reference) gives their mean and spread
         slips = np.array([slip_total(e, 20.0) for e in ens + [ref]])
@@ -191,15 +205,17 @@ def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4):
         spread_field = float(np.median([rel(e["slip_20"], ref["slip_20"]) for e in ens]))
         # a second-order check that the reference has converged: its own error estimate
         half = tmp / f"ladder_ref2_L{L}.npz"
-        r2 = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=2 * ref_dt, snapshots=snaps, save=str(half)))
+        r2 = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=2 * ref_dt, snapshots=snaps, save=str(half)), reuse)
         ref_err = rel(load(half)[f"slip_{det:g}"], ref[f"slip_{det:g}"])  # ~ error of the reference (1st order)
-        rows.append(dict(L=L, method="fast", dtheta=2 * ref_dt, role="reference check", **_flat(r2),
+        rows.append(dict(L=L, method="fast", dtheta=2 * ref_dt, role="reference check", reused=r2.get("reused", False), **_flat(r2),
                          field_err_det=ref_err))
         runs = [(method, dt, {}) for dt in (2e-2, 1e-2, 8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4)
                 for method in ("fast", "direct") if method == "fast" or dt >= (5e-4 if L <= 30 else 1e-3)]
         # the graded loop (linmodel.graded): coarse steps, refined toward theta = 5 and 20
         runs += [("graded", H, dict(grading=c, dtheta_min=1e-4)) for H in (0.1, 0.05, 0.02)
                  for c in (0.5, 0.1, 0.05, 0.02, 0.01)]
+        runs += [("graded", H, dict(grading=c, dtheta_min=hm)) for H in (1.0, 0.5, 0.2)
+                 for c in (0.5, 0.2) for hm in (1e-4, 1e-3)]
         for method, dt, extra in runs:
             tag = "_".join(f"{k}{v:g}" for k, v in extra.items())
             p = tmp / f"ladder_L{L}_{method}_{dt:g}{tag}.npz"
@@ -272,16 +288,16 @@ def plot_ladder(rows, path):
                 continue
             t = [r["seconds"] for r in rs]
             axes[0].loglog(t, [r["field_err_det"] for r in rs], "o-", label=f"L={L} {method}")
-            axes[1].loglog(t, [max(r["total_slip20_err"], 1e-6) for r in rs], "o-", label=f"L={L} {method}")
+            axes[1].loglog(t, [max(r["total_slip20_dev"], 1e-6) for r in rs], "o-", label=f"L={L} {method}")
             spread = rs[0]["ensemble_spread_total_slip"]
-            axes[1].axhline(max(spread, 1e-6), ls=":", color=axes[1].lines[-1].get_color())
+            axes[1].axhline(max(2 * spread, 1e-6), ls=":", color=axes[1].lines[-1].get_color())
         rs = [r for r in rows if r["L"] == L and r["method"] == "graded" and "seconds" in r]
         if rs:
             t = [r["seconds"] for r in rs]
             axes[0].loglog(t, [r["field_err_det"] for r in rs], "^", mfc="none", label=f"L={L} graded")
-            axes[1].loglog(t, [max(r["total_slip20_err"], 1e-6) for r in rs], "^", mfc="none", label=f"L={L} graded")
+            axes[1].loglog(t, [max(r["total_slip20_dev"], 1e-6) for r in rs], "^", mfc="none", label=f"L={L} graded")
     axes[0].set_title(r"slip field at $\theta$ = 5 (deterministic), rel. L2")
-    axes[1].set_title(r"total slip at $\theta$ = 20 (dotted: round-off ensemble spread)")
+    axes[1].set_title(r"total slip at $\theta$ = 20 vs ensemble mean (dotted: 2 std)")
     for ax in axes:
         ax.set_xlabel("wall time (s)")
         ax.set_ylabel("error against the reference")
@@ -382,7 +398,9 @@ def main():
     ap.add_argument("--parts", default="solvers,speed,ladder,stress,big")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ladder-sizes", default="30,100")
-    ap.add_argument("--ensemble", type=int, default=4, help="perturbed reference runs per size")
+    ap.add_argument("--ensemble", type=int, default=6, help="perturbed reference runs per size")
+    ap.add_argument("--reuse-reference", action="store_true",
+                    help="ladder: reuse saved reference/ensemble runs of the same configuration")
     ap.add_argument("--big-L", type=int, default=300, help="L of the large stress run (0: skip)")
     a = ap.parse_args()
     if a.worker:
@@ -398,8 +416,15 @@ def main():
     parts = a.parts.split(",")
     if "speed" in parts:
         part_speed(out, cmd, a.repeats, tmp)
+    if "plot" in parts:  # redraw error_vs_time.png from the committed bench_ladder.csv
+        import pandas as pd
+
+        df = pd.read_csv(out / "bench_ladder.csv", comment="#")
+        plot_ladder([{k: v for k, v in r.items() if not (isinstance(v, float) and np.isnan(v))}
+                     for r in df.to_dict("records")], out / "error_vs_time.png")
     if "ladder" in parts:
-        part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")), ensemble=a.ensemble)
+        part_ladder(out, cmd, tmp, sizes=tuple(int(x) for x in a.ladder_sizes.split(",")), ensemble=a.ensemble,
+                    reuse=a.reuse_reference)
     if "stress" in parts:
         part_stress(out, cmd)
     if "solvers" in parts:
