@@ -12,7 +12,7 @@ PHIG    ?= -15
 THETA_END ?= 20
 RATE_FACTOR ?= 0.25
 
-.PHONY: setup test validate compare figures bench engines engine-yade engine-liggghts clean
+.PHONY: setup setup-cholmod test validate compare figures bench engines engine-yade engine-liggghts clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 setup: $(STAMP)
+
+# optional: CHOLMOD for solver='cholmod' (Debian's SuiteSparse headers, then scikit-sparse 0.4)
+setup-cholmod: $(STAMP)
+	@dpkg -s libsuitesparse-dev >/dev/null 2>&1 || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y libsuitesparse-dev; }
+	$(VPY) -m pip install --quiet -e '.[test,cholmod]'
 
 # Debian packages for the DEM engines, installed only when missing (the machine runs as root).
 engine-yade:

@@ -85,3 +85,28 @@ def test_coarse_steps_run_the_direct_loop():
     assert b.summary["stepper"] == "direct" and a.summary["stepper"] == "direct"
     assert np.array_equal(a.state(4).Psi, b.state(4).Psi)
     assert np.array_equal(a.history.to_numpy(), b.history.to_numpy())
+
+
+def test_cholmod_gives_the_splu_states_in_the_deterministic_window():
+    from linmodel.solver import have_cholmod
+
+    if not have_cholmod():
+        pytest.skip("scikit-sparse is not installed (make setup-cholmod); solver='cholmod' is optional")
+    scene = Scene(L=24)
+    kw = dict(theta_end=5, dtheta=1e-3, snapshots=[5])
+    a = simulate(scene, solver="splu", **kw)
+    b = simulate(scene, solver="cholmod", **kw)
+    assert b.summary["solver"] == "cholmod" and b.summary["max_equilibrium_residual"] < 1e-9
+    assert np.array_equal(a.state(5).slipped, b.state(5).slipped)
+    fa, fb = (r.state(5).Psi - r.Psi0 for r in (a, b))
+    assert np.linalg.norm(fa - fb) / np.linalg.norm(fa) < 1e-8
+
+
+def test_cholmod_missing_is_a_clear_error(monkeypatch):
+    import linmodel.solver as solver
+    from linmodel.solver import SolverError
+
+    monkeypatch.setattr(solver, "have_cholmod", lambda: False)
+    ops = build_operators(Scene(L=6))
+    with pytest.raises(SolverError, match="scikit-sparse"):
+        solver.LinearSolver(ops.K, "cholmod")
