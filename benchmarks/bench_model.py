@@ -12,7 +12,8 @@ ladder  L = 30 and L = 100, fast method on a dtheta ladder against a fine refere
         spread of the late measures.
 stress  numerical stability over the parameter ranges of the issue (every run returns within
         the residual / Coulomb tolerances or stops with a named limit).
-big     L = 300 (45,150 particles), paper loop to theta = 20: wall time and peak memory.
+big     L = 300 (45,150 particles), paper loop to theta = 20: wall time and peak memory; and
+        Fig. 4's scene (L = 100, mu = 0.1), where most of the time over 1,000 contacts slide.
 solvers factorization and solve time of the reduced stiffness for each solver and ordering
         (SuperLU orderings, CHOLMOD simplicial/supernodal when scikit-sparse is installed) at
         L = 30, 100, 300: medians of repeated solves, one and 64 right-hand sides.
@@ -325,14 +326,19 @@ def part_stress(out: Path, cmd: str):
 
 
 def part_big(out: Path, cmd: str, big_L: int):
-    """The large scene of the issue (L = 300, paper loop to theta = 20): time and peak memory."""
-    r = run_cfg(dict(scene=dict(PAPER, L=big_L), theta_end=20.0, dtheta=1e-4))
-    row = dict(L=big_L, dtheta=1e-4, **_flat(r))
-    if "summary" in r:
-        row.update({k: r["summary"][k] for k in ("stepper", "fast_response_columns", "fast_candidates_max",
-                                                  "fast_rollbacks") if k in r["summary"]})
-    print(row, flush=True)
-    write_csv(out / "bench_big.csv", [row], cmd)
+    """The large scene of the issue (L = 300, paper loop to theta = 20): time and peak memory;
+    and Fig. 4's scene (L = 100, mu = 0.1), where over a thousand contacts slide in every step."""
+    rows = []
+    for sc in (dict(PAPER, L=big_L), dict(PAPER, mu=0.1)):
+        r = run_cfg(dict(scene=sc, theta_end=20.0, dtheta=1e-4))
+        row = dict(L=sc["L"], mu=sc["mu"], dtheta=1e-4, **_flat(r))
+        if "summary" in r:
+            row.update({k: r["summary"][k] for k in ("fast_response_columns", "fast_candidates_max",
+                                                      "fast_rollbacks") if k in r["summary"]})
+            row["steps_per_second"] = row["steps_computed"] / row["seconds"]
+        print(row, flush=True)
+        rows.append(row)
+        write_csv(out / "bench_big.csv", rows, cmd)
 
 
 def solver_worker(cfg: dict) -> dict:
