@@ -58,3 +58,6 @@ def test_graded_loop_writes_history_on_its_grid_and_closed_form_before_onset():
     before = h[h.theta < r.onset_theta_exact]
     assert np.allclose(before.theta / 0.05, np.round(before.theta / 0.05))  # the 0.05 grid
     assert (before.total_slip == 0).all() and (h.total_slip.iloc[-1] > 0)
+    assert r.state(6.0).theta == 6.0
+    with pytest.raises(KeyError, match="no snapshot at theta = 5.9"):
+        r.state(5.9)  # within a coarse step of 6, but not a snapshot
