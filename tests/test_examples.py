@@ -32,3 +32,10 @@ def test_ex03_reduced_model_limit():
     rows = _load("ex03_reduced_model").main(L=30)
     dev = [abs(full / red - 1) for _, full, red in rows]
     assert dev[0] > dev[1] > dev[2] and dev[2] < 0.02
+
+
+def test_ex04_graded_loop_beats_uniform_steps_of_its_cost():
+    rows = {name.split(" (")[0]: (solves, err) for name, solves, err in _load("ex04_graded_loop").main(L=30)}
+    g, u16, u4 = rows["graded"], rows["uniform dtheta 0.016"], rows["uniform dtheta 0.004"]
+    assert g[0] <= 1.2 * u16[0] and g[1] < u16[1] / 5  # same cost, several times more accurate
+    assert g[1] < u4[1] and g[0] < u4[0] / 3  # more accurate than 4x finer uniform steps

@@ -1,5 +1,5 @@
-"""The graded loop: its grid, and that grading the steps toward an output buys the fine loop's
-accuracy there (deterministic window) for a fraction of the solves."""
+"""The graded loop: its grid, its parameters, its onset, history and snapshots. That it buys the
+fine loop's accuracy at the outputs for a fraction of the solves is example 4's test."""
 import numpy as np
 import pytest
 
@@ -36,18 +36,11 @@ def _field(r, th):
     return (s.Psi - r.Psi0)[r.ops.lat.is_eta]
 
 
-def test_graded_steps_reach_the_fine_field_at_the_output_with_few_solves():
-    """L = 30, theta = 5 (deterministic): steps of 0.1 graded toward theta = 5 beat uniform steps
-    of 4e-3 in both error and solves (measured: 0.11% with 164 solves against 0.49% with 691)."""
-    scene = Scene(L=30)
-    ref = _field(simulate(scene, theta_end=5, dtheta=1.25e-4, snapshots=[5]), 5)
-    gr = simulate(scene, theta_end=5, dtheta=0.1, method="graded", grading=0.05, snapshots=[5])
-    un = simulate(scene, theta_end=5, dtheta=4e-3, method="direct", snapshots=[5])
-    err_g = np.linalg.norm(_field(gr, 5) - ref) / np.linalg.norm(ref)
-    err_u = np.linalg.norm(_field(un, 5) - ref) / np.linalg.norm(ref)
-    assert err_g < 0.003 and err_g < err_u / 2, (err_g, err_u)
-    assert gr.summary["solves"] < un.summary["solves"] / 3
-    assert 0 < gr.onset_theta - gr.onset_theta_exact <= 1e-4 + 1e-12
+def test_graded_onset_is_within_dtheta_min_of_the_exact_one():
+    """The grid starts at the closed-form onset and steps dtheta_min off it. (Accuracy at the
+    outputs against a fine run and against uniform steps: tests/test_examples.py, example 4.)"""
+    r = simulate(Scene(L=20), theta_end=4, dtheta=0.5, method="graded", dtheta_min=1e-4)
+    assert 0 < r.onset_theta - r.onset_theta_exact <= 1e-4 + 1e-12
 
 
 def test_graded_loop_writes_history_on_its_grid_and_closed_form_before_onset():
