@@ -225,9 +225,15 @@ def part_ladder(out: Path, cmd: str, tmp: Path, sizes=(30, 100), ensemble=4, reu
             if "error" in r:
                 rows.append(dict(L=L, method=method, dtheta=dt, role="ladder", **extra, **_flat(r)))
                 continue
+            repeats = 1
+            if r["seconds"] < 5.0:  # cheap: the median of 3, since short runs are the noisiest
+                more = [run_cfg(dict(scene=sc, theta_end=20.0, dtheta=dt, snapshots=snaps, method=method,
+                                     extra=extra)) for _ in range(2)]
+                r = {**r, "seconds": float(np.median([r["seconds"]] + [m["seconds"] for m in more]))}
+                repeats = 3
             d = load(p)
             rows.append(dict(
-                L=L, method=method, dtheta=dt, role="ladder", **extra, **_flat(r),
+                L=L, method=method, dtheta=dt, role="ladder", repeats=repeats, **extra, **_flat(r),
                 onset_err=(r["summary"]["onset_theta"] - r["summary"]["onset_theta_exact"]),
                 field_err_det=rel(d[f"slip_{det:g}"], ref[f"slip_{det:g}"]),
                 total_slip20_err=abs(slip_total(d, 20.0) / slip_total(ref, 20.0) - 1),
