@@ -14,6 +14,8 @@ stress  numerical stability over the parameter ranges of the issue (every run re
         the residual / Coulomb tolerances or stops with a named limit).
 big     L = 300 (45,150 particles), paper loop to theta = 20: wall time and peak memory; and
         Fig. 4's scene (L = 100, mu = 0.1), where most of the time over 1,000 contacts slide.
+memory  the finding behind the graded loop: at L = 30, coarse steps (4e-3) up to theta_s and fine
+        ones (1.25e-4) after it, or the reverse, and the slip field error at theta = 5.
 solvers factorization and solve time of the reduced stiffness for each solver and ordering
         (SuperLU orderings, CHOLMOD simplicial/supernodal when scikit-sparse is installed) at
         L = 30, 100, 300: medians of repeated solves, one and 64 right-hand sides.
@@ -347,6 +349,55 @@ def part_big(out: Path, cmd: str, big_L: int):
         write_csv(out / "bench_big.csv", rows, cmd)
 
 
+def loop_on_grid(scene, grid):
+    """The paper loop (solve, eq. 14 update) on an arbitrary increasing grid of wall angles from
+    the exact onset; returns eta slips at the grid's last point and the number of solves."""
+    from linmodel.coulomb import onset_per_contact
+    from linmodel.equilibrium import initial_state, linear_response
+    from linmodel.operators import build_operators
+    from linmodel.solver import LinearSolver
+    from linmodel.stepping import StepContext, step_at
+
+    ops = build_operators(scene)
+    st = initial_state(ops)
+    lin = LinearSolver(ops.K, "splu")
+    q1 = linear_response(ops, lin.solve)
+    ctx = StepContext(ops, lin, 1.0)
+    Psi = st.Psi0.copy()
+    for th in grid:
+        Psi = step_at(ctx, float(th), Psi)[4]
+    return (Psi - st.Psi0)[ops.lat.is_eta], len(grid)
+
+
+def part_memory(out: Path, cmd: str, tmp: Path):
+    from linmodel import Scene, simulate
+    from linmodel.coulomb import onset_per_contact
+
+    sc = Scene(**dict(PAPER, L=30))
+    end, coarse, fine = 5.0, 4e-3, 1.25e-4
+    ref_res = simulate(sc, theta_end=end, dtheta=fine / 4, snapshots=[end])
+    ref = (ref_res.state(end).Psi - ref_res.Psi0)[ref_res.ops.lat.is_eta]
+    on = ref_res.onset_theta_exact
+
+    def grid(h1, h2, ts):  # steps h1 from the onset to ts, then h2 to the end (both land on ts, end)
+        a = np.arange(on, ts, h1)
+        b = np.arange(ts, end, h2)
+        return np.r_[a, b, end]
+
+    rows = []
+    for ts in (2.3, 2.5, 3.0, 4.0, 4.5, 4.9, 4.98):
+        for order, (h1, h2) in (("coarse then fine", (coarse, fine)), ("fine then coarse", (fine, coarse))):
+            f, n = loop_on_grid(sc, grid(h1, h2, ts))
+            rows.append(dict(L=30, switch_theta=ts, order=order, coarse=coarse, fine=fine, solves=n,
+                             field_err_theta5=rel(f, ref)))
+            print(rows[-1], flush=True)
+    for h in (coarse, fine):
+        f, n = loop_on_grid(sc, grid(h, h, 3.0))
+        rows.append(dict(L=30, switch_theta=None, order=f"uniform {h:g}", coarse=coarse, fine=fine, solves=n,
+                         field_err_theta5=rel(f, ref)))
+    write_csv(out / "bench_memory.csv", rows, cmd + f"   (reference: fast loop at dtheta {fine / 4:g})")
+
+
 def solver_worker(cfg: dict) -> dict:
     """Time one solver configuration on the paper scene's reduced stiffness at size L."""
     import resource
@@ -407,7 +458,7 @@ def main():
     ap.add_argument("--worker")
     ap.add_argument("--solver-worker")
     ap.add_argument("--out", default=str(HERE / "results"))
-    ap.add_argument("--parts", default="solvers,speed,ladder,stress,big")
+    ap.add_argument("--parts", default="solvers,speed,ladder,memory,stress,big")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ladder-sizes", default="30,100")
     ap.add_argument("--ensemble", type=int, default=6, help="perturbed reference runs per size")
@@ -439,6 +490,8 @@ def main():
                     reuse=a.reuse_reference)
     if "stress" in parts:
         part_stress(out, cmd)
+    if "memory" in parts:
+        part_memory(out, cmd, tmp)
     if "solvers" in parts:
         part_solvers(out, cmd)
     if "big" in parts and a.big_L:

@@ -1,11 +1,12 @@
 """The graded wall-angle grid: the paper loop (Sec. 3) with coarse steps between the requested
 outputs and steps shrinking geometrically toward each of them.
 
-Why it works (benchmarks/results/bench_ladder.csv, the `graded` rows): in the deterministic window
-the paper loop's first-order error in dtheta is *local in theta*. A run with dtheta = 4e-3 up to
-theta = 4 and 1.25e-4 from there to 5 has the fine run's slip field at theta = 5 (error 1.1e-4),
-while fine steps to 4 and coarse ones after it keep the coarse error (4.9e-3). The state forgets
-how it was stepped, so only the steps just before an output need to be small. Late, chaotic
+Why it works (benchmarks/results/bench_memory.csv): in the deterministic window the paper loop's
+first-order error in dtheta is *local in theta*. At L = 30 a run with dtheta = 4e-3 up to
+theta = 4.9 and 1.25e-4 for the last 0.1 has the slip field at theta = 5 of fine steps all the
+way, to six digits, while fine steps to 4.9 and coarse ones after it keep most of the coarse
+error (4.5e-3 against 4.9e-3). The state forgets how it was stepped within about 0.1 in theta,
+so only the steps just before an output need to be small (bench_ladder.csv, `graded` rows). Late, chaotic
 measures (total slip, torque at theta = 20) carry the history of the zones' competition and heal
 only with a long fine approach; see the benchmark before using it for them.
 """
