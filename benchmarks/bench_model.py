@@ -350,23 +350,11 @@ def part_big(out: Path, cmd: str, big_L: int):
 
 
 def loop_on_grid(scene, grid):
-    """The paper loop (solve, eq. 14 update) on an arbitrary increasing grid of wall angles from
-    the exact onset; returns eta slips at the grid's last point and the number of solves."""
-    from linmodel.coulomb import onset_per_contact
-    from linmodel.equilibrium import initial_state, linear_response
-    from linmodel.operators import build_operators
-    from linmodel.solver import LinearSolver
-    from linmodel.stepping import StepContext, step_at
+    """Eta slips at the grid's last point and the number of solves (linmodel.graded.loop_on_grid)."""
+    from linmodel.graded import loop_on_grid as run
 
-    ops = build_operators(scene)
-    st = initial_state(ops)
-    lin = LinearSolver(ops.K, "splu")
-    q1 = linear_response(ops, lin.solve)
-    ctx = StepContext(ops, lin, 1.0)
-    Psi = st.Psi0.copy()
-    for th in grid:
-        Psi = step_at(ctx, float(th), Psi)[4]
-    return (Psi - st.Psi0)[ops.lat.is_eta], len(grid)
+    ops, Psi0, Psi = run(scene, grid)
+    return (Psi - Psi0)[ops.lat.is_eta], len(grid)
 
 
 def part_memory(out: Path, cmd: str, tmp: Path):

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .scene import SceneError, _finite
+from .scene import Scene, SceneError, _finite
 
 
 def graded_grid(theta_start: float, targets, dtheta: float, grading: float, dtheta_min: float) -> np.ndarray:
@@ -45,3 +45,26 @@ def graded_grid(theta_start: float, targets, dtheta: float, grading: float, dthe
             th = t if th + h > t - 0.5 * dtheta_min else th + h
             pts.append(th)
     return np.array(pts)
+
+
+def loop_on_grid(scene: Scene, grid):
+    """The paper loop (equilibrium, then eq. 14's slip update) on any increasing grid of wall
+    angles, from the initial state ``Psi^0``; returns ``(ops, Psi0, Psi)`` at the last point.
+
+    For experiments with step sequences (benchmarks/bench_model.py, part ``memory``); the grid
+    should start at or after the onset, since nothing before it slips."""
+    from .equilibrium import initial_state
+    from .operators import build_operators
+    from .solver import LinearSolver
+    from .stepping import StepContext, step_at
+
+    grid = np.asarray(grid, dtype=float)
+    if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0) or grid[0] < 0:
+        raise SceneError("grid must be a non-empty, finite, strictly increasing sequence of wall angles >= 0")
+    ops = build_operators(scene)
+    Psi0 = initial_state(ops).Psi0
+    ctx = StepContext(ops, LinearSolver(ops.K, "splu"), 1.0)
+    Psi = Psi0.copy()
+    for th in grid:
+        Psi = step_at(ctx, float(th), Psi)[4]
+    return ops, Psi0, Psi

@@ -54,3 +54,11 @@ def test_graded_loop_writes_history_on_its_grid_and_closed_form_before_onset():
     assert r.state(6.0).theta == 6.0
     with pytest.raises(KeyError, match="no snapshot at theta = 5.9"):
         r.state(5.9)  # within a coarse step of 6, but not a snapshot
+
+
+@pytest.mark.parametrize("grid", [[], [1.0, 0.5], [0.5, float("nan")], [-1.0, 1.0]])
+def test_loop_on_grid_rejects_bad_grids(grid):
+    from linmodel.graded import loop_on_grid
+
+    with pytest.raises(SceneError, match="grid must be"):
+        loop_on_grid(Scene(L=6), grid)

@@ -107,3 +107,21 @@ def test_beta_c_minimizes_the_stability_threshold():
         thr = stability_threshold(b, mup)
         assert b[np.argmin(thr)] == pytest.approx(beta_c(mup), abs=1e-3)
         assert thr.min() == pytest.approx(1 / beta_c(mup) ** 2, rel=1e-6)
+
+
+def test_paper_loop_forgets_how_it_was_stepped_within_a_tenth_in_theta():
+    """The finding behind the graded loop (L = 30, deterministic window): steps of 4e-3 up to
+    theta = 4.9 and of 1.25e-4 after it end in the very state of fine steps all the way (measured
+    1.2e-12), while coarse steps all the way are off by 4.6e-3."""
+    from linmodel.graded import loop_on_grid
+
+    scene = Scene(L=30)
+    fine = simulate(scene, theta_end=5, dtheta=1.25e-4, snapshots=[5])
+    on = fine.onset_theta_exact
+    f_ref = _slip_field(fine, 5)
+    errs = {}
+    for name, grid in (("switch at 4.9", np.r_[np.arange(on, 4.9, 4e-3), np.arange(4.9, 5.0, 1.25e-4), 5.0]),
+                       ("coarse", np.r_[np.arange(on, 5.0, 4e-3), 5.0])):
+        ops, Psi0, Psi = loop_on_grid(scene, grid)
+        errs[name] = np.linalg.norm((Psi - Psi0)[ops.lat.is_eta] - f_ref) / np.linalg.norm(f_ref)
+    assert errs["switch at 4.9"] < 1e-9 and errs["coarse"] > 1e-3, errs
