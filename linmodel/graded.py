@@ -19,18 +19,26 @@ import numpy as np
 from .scene import Scene, SceneError, _finite
 
 
+def check_grading(dtheta: float, grading: float, dtheta_min: float):
+    """The graded grid's parameters as floats, or a SceneError naming the one out of range."""
+    dtheta, grading, dtheta_min = (_finite(n, v) for n, v in
+                                   (("dtheta", dtheta), ("grading", grading), ("dtheta_min", dtheta_min)))
+    if dtheta <= 0:
+        raise SceneError(f"dtheta must be > 0, got {dtheta}")
+    if grading <= 0:
+        raise SceneError(f"grading must be > 0, got {grading}")
+    if not 0 < dtheta_min <= dtheta:
+        raise SceneError(f"dtheta_min must be in (0, dtheta = {dtheta}], got {dtheta_min}")
+    return dtheta, grading, dtheta_min
+
+
 def graded_grid(theta_start: float, targets, dtheta: float, grading: float, dtheta_min: float) -> np.ndarray:
     """Wall angles from ``theta_start`` through every target (sorted, each on the grid).
 
     Step toward the next target ``t``: ``h = min(dtheta, max(dtheta_min, grading (t - theta)))``;
     a step that would leave less than ``dtheta_min / 2`` before ``t`` lands on ``t`` instead.
     """
-    dtheta, grading, dtheta_min = (_finite(n, v) for n, v in
-                                   (("dtheta", dtheta), ("grading", grading), ("dtheta_min", dtheta_min)))
-    if not (dtheta > 0 and dtheta_min > 0 and grading > 0):
-        raise SceneError(f"dtheta, dtheta_min and grading must be > 0, got {dtheta}, {dtheta_min}, {grading}")
-    if dtheta_min > dtheta:
-        raise SceneError(f"dtheta_min must be <= dtheta, got {dtheta_min} > {dtheta}")
+    dtheta, grading, dtheta_min = check_grading(dtheta, grading, dtheta_min)
     tg = sorted({float(t) for t in targets if t > theta_start})
     # steps: coarse part + a geometric approach of about log(dtheta/dtheta_min)/grading per target
     span = (tg[-1] - theta_start) if tg else 0.0

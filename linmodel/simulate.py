@@ -17,14 +17,14 @@ import pandas as pd
 
 from . import io
 from .coulomb import coulomb_violation, onset_per_contact
-from .graded import graded_grid
+from .graded import check_grading, graded_grid
 from .equilibrium import initial_state, linear_response, site_force_operator, wall_reactions, wall_torque
 from .observables import contact_table, site_table
 from .operators import build_operators
 from .progress import Progress
 from .scene import Scene, SceneError, _finite
 from .solver import LinearSolver
-from .stepping import FastStepper, StepContext, step_at, step_direct
+from .stepping import FastStepper, StepContext, step_at
 
 METHODS = ("fast", "direct", "cg", "graded")
 FAST_MIN_STEPS_PER_SYNC = 6
@@ -74,14 +74,10 @@ class Result:
 
 def _check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4):
     theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
-    if method == "graded":
-        grading, dtheta_min = _finite("grading", grading), _finite("dtheta_min", dtheta_min)
-        if grading <= 0:
-            raise SceneError(f"grading must be > 0, got {grading}")
-        if not 0 < dtheta_min <= dtheta:
-            raise SceneError(f"dtheta_min must be in (0, dtheta = {dtheta}], got {dtheta_min}")
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
+    if method == "graded":
+        check_grading(dtheta, grading, dtheta_min)
     if theta_end < 0:
         raise SceneError(f"theta_end must be >= 0, got {theta_end}")
     if theta_end / dtheta > 5e7:
@@ -190,7 +186,6 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     graded = method == "graded"
     if graded:  # starts at the exact onset: nothing before it can change
         start = onset_exact if skip_to_onset else 0.0
-        k_start = K + 1 if start > theta_end else 0
 
     # --- before the loop: closed form (linear in theta, Psi = Psi^0)
     if graded:
@@ -214,10 +209,20 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     Psi = Psi0.copy()
     stepper = None
     ctx = StepContext(ops, lin if method != "cg" else LinearSolver(ops.K, "cg"), dtheta)
-    # the fast stepper pays for itself over many steps per sync; below ~6 (measured at L = 100,
-    # dtheta = 0.008 with the 0.05 history grid) one solve per step is as fast and simpler
+    # the fast stepper pays for itself over many steps per sync. bench_ladder.csv: at 12 steps per
+    # sync (dtheta 4e-3) it wins at L = 30 and 100; at 6 (8e-3) it wins at L = 30 (0.40 s against
+    # 0.83 s) and loses at L = 100 (7.0 s against 5.1 s); at 5 and fewer the direct loop runs
     stepper_kind = "fast" if method == "fast" and hist_every >= FAST_MIN_STEPS_PER_SYNC else (
         "direct" if method == "fast" else method)
+    def direct_loop(points, Psi):
+        """One solve and eq. 14's update per point ``(theta, history row?, snapshot?)``."""
+        for th, hist, snap in points:
+            Psi_eq = Psi
+            q, N, T, broken, Psi = step_at(ctx, th, Psi)
+            on_theta(th, dict(exact=True, q=q, N=N, T=T, broken=np.nonzero(broken)[0], Psi=Psi, Psi_eq=Psi_eq),
+                     hist, snap)
+        return Psi
+
     n_grid = 0
     if graded and start <= theta_end:
         # one dtheta_min step off the onset, so the stepped onset is within dtheta_min of the exact one
@@ -226,25 +231,21 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
         if first > start:
             grid = np.r_[start, grid]
         n_grid = grid.size
+        # a history row at the first step past each multiple of history_dtheta (the closed form
+        # wrote those below start), and at the end
+        crossed = np.floor(grid / history_dtheta + 1e-9)
+        hist = np.r_[grid[0] >= math.ceil(start / history_dtheta - 1e-9) * history_dtheta - 1e-12,
+                     crossed[1:] > crossed[:-1]]
+        hist[-1] = True
         snapset = set(snapshots)
-        next_hist = math.ceil(start / history_dtheta - 1e-9)  # the closed form covered the rows below start
-        for th in grid:
-            Psi_eq = Psi
-            q, N, T, broken, Psi = step_at(ctx, float(th), Psi)
-            hist = th >= next_hist * history_dtheta - 1e-12 or th == grid[-1]
-            if hist:
-                next_hist = math.floor(th / history_dtheta + 1e-9) + 1
-            on_theta(float(th), dict(exact=True, q=q, N=N, T=T, broken=np.nonzero(broken)[0], Psi=Psi,
-                                     Psi_eq=Psi_eq), hist, float(th) in snapset)
-    elif k_start <= K:
+        Psi = direct_loop(((float(th), bool(h), float(th) in snapset) for th, h in zip(grid, hist)), Psi)
+    elif not graded and k_start <= K:
         if stepper_kind == "fast":
             stepper = FastStepper(ctx, np.concatenate([N1, T1]), sync_every=hist_every)
             Psi = stepper.run(k_start, K, Psi, on_step, must_sync=snap_k.keys())
         else:
-            for k in range(k_start, K + 1):
-                Psi_eq = Psi
-                q, N, T, broken, Psi = step_direct(ctx, k, Psi)
-                on_step(k, dict(exact=True, q=q, N=N, T=T, broken=np.nonzero(broken)[0], Psi=Psi, Psi_eq=Psi_eq))
+            Psi = direct_loop(((ctx.theta(k), k % hist_every == 0 or k == K, k in snap_k)
+                               for k in range(k_start, K + 1)), Psi)
     prog.close()
 
     hist = pd.DataFrame(hist_rows).drop_duplicates("theta", keep="last").sort_values("theta").reset_index(drop=True)

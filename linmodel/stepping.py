@@ -3,7 +3,7 @@
 
 Two implementations of the *same* loop:
 
-``step_direct``   one equilibrium solve per step (a factorized direct solver, or the paper's
+``step_at``       one equilibrium solve per step (a factorized direct solver, or the paper's
                   CG). The reference.
 ``FastStepper``   the same sequence of states without a solve per step. The equilibrium is
                   linear in (theta, Psi), so the contact forces after a slip update are
@@ -52,10 +52,6 @@ def step_at(ctx: StepContext, theta: float, Psi: np.ndarray):
     broken, dPsi, T_new = slip_update(N, T, ctx.ops.sgn, ctx.mu, ctx.kt)
     return q, N, T_new, broken, Psi + dPsi
 
-
-def step_direct(ctx: StepContext, k: int, Psi: np.ndarray):
-    """One paper step at ``theta_k = k dtheta``."""
-    return step_at(ctx, ctx.theta(k), Psi)
 
 
 class ResponseCache:

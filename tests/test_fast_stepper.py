@@ -63,12 +63,14 @@ def test_tile_maxima_bound_every_contact_of_their_tile_and_are_attained():
 
 def test_resolving_many_slips_gives_the_direct_loop_states(monkeypatch):
     """With the re-solve shortcut taken at every sync, the fast loop is still the paper loop."""
-    monkeypatch.setattr(FastStepper, "resolve_above", 0)
     scene = Scene(L=24)
     kw = dict(theta_end=5, dtheta=1e-3, snapshots=[3.5, 5])
     a = simulate(scene, method="direct", **kw)
+    plain = simulate(scene, method="fast", **kw)
+    monkeypatch.setattr(FastStepper, "resolve_above", 0)
     b = simulate(scene, method="fast", **kw)
     assert b.summary["stepper"] == "fast"
+    assert b.summary["solves"] > plain.summary["solves"]  # the shortcut was taken
     for th in (3.5, 5):
         sa, sb = a.state(th), b.state(th)
         assert np.array_equal(sa.slipped, sb.slipped)
