@@ -16,6 +16,7 @@ big     L = 300 (45,150 particles), paper loop to theta = 20: wall time and peak
         Fig. 4's scene (L = 100, mu = 0.1), where most of the time over 1,000 contacts slide.
 memory  the finding behind the graded loop: at L = 30, coarse steps (4e-3) up to theta_s and fine
         ones (1.25e-4) after it, or the reverse, and the slip field error at theta = 5.
+adaptive dtheta driven by the Coulomb overshoot (tried, not kept), against uniform steps.
 solvers factorization and solve time of the reduced stiffness for each solver and ordering
         (SuperLU orderings, CHOLMOD simplicial/supernodal when scikit-sparse is installed) at
         L = 30, 100, 300: medians of repeated solves, one and 64 right-hand sides.
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import os
 import platform
 import subprocess
@@ -357,9 +359,8 @@ def loop_on_grid(scene, grid):
     return (Psi - Psi0)[ops.lat.is_eta], len(grid)
 
 
-def part_memory(out: Path, cmd: str, tmp: Path):
+def part_memory(out: Path, cmd: str):
     from linmodel import Scene, simulate
-    from linmodel.coulomb import onset_per_contact
 
     sc = Scene(**dict(PAPER, L=30))
     end, coarse, fine = 5.0, 4e-3, 1.25e-4
@@ -367,23 +368,66 @@ def part_memory(out: Path, cmd: str, tmp: Path):
     ref = (ref_res.state(end).Psi - ref_res.Psi0)[ref_res.ops.lat.is_eta]
     on = ref_res.onset_theta_exact
 
-    def grid(h1, h2, ts):  # steps h1 from the onset to ts, then h2 to the end (both land on ts, end)
-        a = np.arange(on, ts, h1)
-        b = np.arange(ts, end, h2)
-        return np.r_[a, b, end]
+    def steps(h, a, b):  # the paper loop's grid k h, for a < k h < b
+        k = np.arange(math.floor(a / h) + 1, math.ceil(b / h - 1e-9))
+        return k * h
 
+    def grid(h1, h2, ts):  # steps h1 from the onset to ts, then h2 from ts to the end
+        return np.r_[steps(h1, on, ts), ts, steps(h2, ts, end), end]
+
+    f_fine, _ = loop_on_grid(sc, np.r_[steps(fine, on, end), end])
     rows = []
-    for ts in (2.3, 2.5, 3.0, 4.0, 4.5, 4.9, 4.98):
-        for order, (h1, h2) in (("coarse then fine", (coarse, fine)), ("fine then coarse", (fine, coarse))):
-            f, n = loop_on_grid(sc, grid(h1, h2, ts))
-            rows.append(dict(L=30, switch_theta=ts, order=order, coarse=coarse, fine=fine, solves=n,
-                             field_err_theta5=rel(f, ref)))
-            print(rows[-1], flush=True)
-    for h in (coarse, fine):
-        f, n = loop_on_grid(sc, grid(h, h, 3.0))
-        rows.append(dict(L=30, switch_theta=None, order=f"uniform {h:g}", coarse=coarse, fine=fine, solves=n,
-                         field_err_theta5=rel(f, ref)))
+    runs = [(ts, order, h) for ts in (2.3, 2.5, 3.0, 4.0, 4.5, 4.9, 4.98)
+            for order, h in (("coarse then fine", (coarse, fine)), ("fine then coarse", (fine, coarse)))]
+    runs += [(None, f"uniform {h:g}", (h, h)) for h in (coarse, fine)]
+    for ts, order, (h1, h2) in runs:
+        f, n = loop_on_grid(sc, grid(h1, h2, 3.0 if ts is None else ts))
+        rows.append(dict(L=30, switch_theta=ts, order=order, coarse=coarse, fine=fine, solves=n,
+                         field_err_theta5=rel(f, ref), diff_vs_uniform_fine=rel(f, f_fine)))
+        print(rows[-1], flush=True)
     write_csv(out / "bench_memory.csv", rows, cmd + f"   (reference: fast loop at dtheta {fine / 4:g})")
+
+
+def part_adaptive(out: Path, cmd: str):
+    """A method tried and not kept: dtheta driven by the Coulomb overshoot. After each solve the
+    next step is ``min(hmax, 2 h, h tau / overshoot)`` with overshoot = max(k_t |T| + mu N) before
+    eq. 14's update; held against uniform steps of hmax, at L = 30, field at theta = 5."""
+    from linmodel import Scene, simulate
+    from linmodel.coulomb import onset_per_contact, slip_update
+    from linmodel.equilibrium import initial_state, linear_response
+    from linmodel.operators import build_operators
+    from linmodel.solver import LinearSolver
+    from linmodel.stepping import StepContext
+
+    sc = Scene(**dict(PAPER, L=30))
+    end = 5.0
+    ref_res = simulate(sc, theta_end=end, dtheta=3.125e-5, snapshots=[end])
+    ref = (ref_res.state(end).Psi - ref_res.Psi0)[ref_res.ops.lat.is_eta]
+    ops = build_operators(sc)
+    st = initial_state(ops)
+    lin = LinearSolver(ops.K, "splu")
+    q1 = linear_response(ops, lin.solve)
+    on = float(onset_per_contact(st.N0, ops.BN @ q1, ops.BT @ q1, sc.mu, sc.kt).min())
+    ctx = StepContext(ops, lin, 1.0)
+    rows = []
+    for hmax in (0.05, 0.004):
+        for tau in (0.1, 0.03, 0.01, 0.003, None):  # None: uniform steps of hmax from the onset
+            Psi, th, h, n = st.Psi0.copy(), on, (hmax if tau is None else 1e-4), 0
+            while True:
+                _, N, T = ctx.solve_state(th, Psi)
+                n += 1
+                _, dPsi, _ = slip_update(N, T, ops.sgn, sc.mu, sc.kt)
+                Psi = Psi + dPsi
+                if th >= end - 1e-12:
+                    break
+                if tau is not None:
+                    o = float((sc.kt * np.abs(T) - np.maximum(-sc.mu * N, 0)).max(initial=0.0))
+                    h = max(1e-6, min(hmax, 2 * h, h * tau / o) if o > 0 else min(hmax, 2 * h))
+                th = min(th + h, end)
+            rows.append(dict(L=30, hmax=hmax, tau=tau, solves=n,
+                             field_err_theta5=rel((Psi - st.Psi0)[ops.lat.is_eta], ref)))
+            print(rows[-1], flush=True)
+    write_csv(out / "bench_adaptive.csv", rows, cmd + "   (tau empty: uniform steps of hmax)")
 
 
 def solver_worker(cfg: dict) -> dict:
@@ -446,7 +490,7 @@ def main():
     ap.add_argument("--worker")
     ap.add_argument("--solver-worker")
     ap.add_argument("--out", default=str(HERE / "results"))
-    ap.add_argument("--parts", default="solvers,speed,ladder,memory,stress,big")
+    ap.add_argument("--parts", default="solvers,speed,ladder,memory,adaptive,stress,big")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ladder-sizes", default="30,100")
     ap.add_argument("--ensemble", type=int, default=6, help="perturbed reference runs per size")
@@ -479,7 +523,9 @@ def main():
     if "stress" in parts:
         part_stress(out, cmd)
     if "memory" in parts:
-        part_memory(out, cmd, tmp)
+        part_memory(out, cmd)
+    if "adaptive" in parts:
+        part_adaptive(out, cmd)
     if "solvers" in parts:
         part_solvers(out, cmd)
     if "big" in parts and a.big_L:

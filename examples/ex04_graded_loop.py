@@ -5,6 +5,8 @@ just before an output matter. ``method='graded'`` takes coarse steps and refines
 geometrically toward each snapshot. Here it is held against a fine uniform run and a uniform run
 of about its cost.
 """
+import sys
+
 import numpy as np
 
 from linmodel import Scene, simulate
@@ -34,4 +36,4 @@ def main(L=30, theta=5.0):
 
 
 if __name__ == "__main__":
-    main()
+    main(L=int(sys.argv[1]) if len(sys.argv) > 1 else 30)  # e.g. `python examples/ex04_graded_loop.py 20`
