@@ -62,7 +62,7 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
     import dem_reference
 
     out = Path(out)
-    cache = Path(cache).resolve()  # the engine runs in its own working directory
+    cache = Path(cache)
     t0 = time.perf_counter()
     snaps = snapshot_thetas(theta_end)
     if protocol is None:

@@ -65,7 +65,8 @@ def run_key(scene: Scene, protocol: Protocol, options: LiggghtsOptions | None = 
 
 
 def result_dir(scene: Scene, protocol: Protocol, cache_dir=None, options=None, np_: int = 1) -> Path:
-    cache_dir = Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE
+    # absolute: the engine runs in its own working directory, so a relative cache would dangle
+    cache_dir = (Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE).resolve()
     return cache_dir / f"liggghts-L{scene.L}-np{int(np_)}-{run_key(scene, protocol, options, np_)}"
 
 

@@ -47,7 +47,8 @@ def run_key(scene: Scene, protocol: Protocol, text: str | None = None) -> str:
 
 
 def result_dir(scene: Scene, protocol: Protocol, cache_dir=None) -> Path:
-    cache_dir = Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE
+    # absolute: the engine runs in its own working directory, so a relative cache would dangle
+    cache_dir = (Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE).resolve()
     return cache_dir / f"yade-L{scene.L}-{run_key(scene, protocol)}"
 
 
