@@ -1,7 +1,7 @@
 """``python -m comparisons run --engine yade --L 30 ... --out reports/compare``."""
 import sys
 
-from linmodel.cli import _Parser, add_scene_args, scene_from_args
+from linmodel.cliargs import ArgumentParser as _Parser, add_scene_args, scene_from_args
 from linmodel.scene import SceneError
 
 

@@ -11,20 +11,6 @@ import numpy as np
 from linmodel.lattice import contact_midpoints
 
 
-def onset_from_history(theta, max_ratio, level: float = 1.0 - 1e-3):
-    """First theta at which the largest ``|F_t| / (mu F_n)`` reaches the Coulomb limit
-    (linear interpolation between history rows); None if it never does."""
-    theta, r = np.asarray(theta, float), np.asarray(max_ratio, float)
-    hit = np.nonzero(r >= level)[0]
-    if hit.size == 0:
-        return None
-    k = hit[0]
-    if k == 0:
-        return float(theta[0])
-    t0, t1, r0, r1 = theta[k - 1], theta[k], r[k - 1], r[k]
-    return float(t0 + (level - r0) / (r1 - r0) * (t1 - t0)) if r1 > r0 else float(t1)
-
-
 def slip_scale(scene) -> float:
     """Tangential displacement at the Coulomb limit of the least loaded eta contact,
     ``mu g_eta / k_t``: the natural unit for deciding that a contact has slipped."""
@@ -152,15 +138,6 @@ def correlation_anisotropy(lat, increment):
     c_xi = (F[:-1, :] * F[1:, :]).sum() / norm
     c_sf = (F[:-1, 1:] * F[1:, :-1]).sum() / norm
     return dict(eta=float(c_eta), xi=float(c_xi), surface=float(c_sf))
-
-
-def first_tension(theta_list, N_list):
-    """First theta at which any contact has ``N > 0`` (opened, for DEM), and the count then."""
-    for th, N in zip(theta_list, N_list):
-        k = int((np.asarray(N) > 0).sum())
-        if k:
-            return float(th), k
-    return None, 0
 
 
 def relative_l2(a, b) -> float:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from linmodel.coulomb import onset_from_ratio_history
 from linmodel.lattice import make_lattice
 from linmodel.scene import Scene
 
@@ -158,33 +159,9 @@ class DemRun:
         return self._attrs(df, float("nan"))
 
     def onset(self) -> float:
-        """Onset theta: the max ratio reaches 1 (first contact at the Coulomb limit). Before it
-        the ratio grows linearly, so the crossing is extrapolated from the last two rows below."""
-        return onset_from_history(self.history())
-
-
-def onset_from_history(h: pd.DataFrame, tol: float = 1e-6) -> float:
-    r = h["max_ratio"].to_numpy()
-    th = h["theta"].to_numpy()
-    hit = np.nonzero(r >= 1 - tol)[0]
-    if hit.size == 0:
-        return float("inf")
-    k = hit[0]
-    if k < 2:
-        return float(th[k])
-    slope = (r[k - 1] - r[k - 2]) / (th[k - 1] - th[k - 2])
-    est = th[k - 1] + (1 - r[k - 1]) / slope if slope > 0 else th[k]
-    return float(min(max(est, th[k - 1]), th[k]))
-
-
-def displacement_since(bodies: pd.DataFrame, bodies0: pd.DataFrame) -> pd.DataFrame:
-    """``dux, duy, dPhi`` of ``bodies`` relative to an earlier snapshot (e.g. the settled one)."""
-    out = bodies[["i", "j"]].copy()
-    out["dux"] = bodies["ux"].to_numpy() - bodies0["ux"].to_numpy()
-    out["duy"] = bodies["uy"].to_numpy() - bodies0["uy"].to_numpy()
-    out["dPhi"] = bodies["Phi"].to_numpy() - bodies0["Phi"].to_numpy()
-    out.attrs.update(bodies.attrs)
-    return out
+        """Onset theta: the first contact at the Coulomb limit (None: never), from the history."""
+        h = self.history()
+        return onset_from_ratio_history(h["theta"], h["max_ratio"])
 
 
 def load(path) -> DemRun:

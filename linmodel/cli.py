@@ -5,71 +5,46 @@ nothing written.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
-from .scene import Scene, SceneError
+from .cliargs import ArgumentParser, add_scene_args, add_version, float_list, scene_from_args
+from .scene import SceneError
+from .simulate import METHODS, SOLVERS
 from .solver import SolverError
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2, as argparse does, but without the usage dump
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _floats(text: str):
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-
-
-def add_scene_args(p):
-    p.add_argument("--L", type=int, default=100, help="particles along a wall (>= 2)")
-    p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (>= 0)")
-    p.add_argument("--kt", type=float, default=0.1, help="k_t / k_n (> 0)")
-    p.add_argument("--alpha0", type=float, default=60.0, help="opening angle, degrees, in (10, 170)")
-    p.add_argument("--phig", type=float, default=-15.0, help="tilt of the bisector from gravity, degrees")
-    p.add_argument("--walls", default="sliding", help="sliding (paper) or fixed")
-    p.add_argument("--rotating", default="xi", help="which wall turns: xi (paper) or eta")
-    p.add_argument("--kw", type=float, default=None, help="elastic wall stiffness / k_n (default: rigid)")
-
-
-def scene_from_args(a) -> Scene:
-    return Scene(L=a.L, mu=a.mu, kt=a.kt, alpha0=a.alpha0, phig=a.phig, walls=a.walls,
-                 rotating=a.rotating, kw=a.kw)
-
-
 def main(argv=None) -> int:
-    p = _Parser(prog="python -m linmodel", description=__doc__)
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    p = ArgumentParser(prog="python -m linmodel", description=__doc__)
+    add_version(p)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
     r = sub.add_parser("run", help="rotate the wall and write snapshots")
-    add_scene_args(r)
-    r.add_argument("--dtheta", type=float, default=1e-4)
-    r.add_argument("--theta-end", type=float, default=20.0)
-    r.add_argument("--snapshots", type=_floats, default=[])
-    r.add_argument("--method", default="fast",
-                   help="fast (default), direct, cg (the paper's) or graded (coarse steps, refined toward snapshots)")
+    add_scene_args(r, L=100)
+    r.add_argument("--dtheta", type=float, default=1e-4, help="wall-angle step (the paper's: 1e-4)")
+    r.add_argument("--theta-end", type=float, default=20.0, help="last wall angle theta")
+    r.add_argument("--snapshots", type=float_list, default=[], help="comma-separated thetas with full fields")
+    r.add_argument("--method", choices=METHODS, default="fast",
+                   help="fast: certified incremental loop; direct: one solve per step; cg: the paper's CG; "
+                        "graded: coarse steps, refined toward the snapshots")
     r.add_argument("--grading", type=float, default=0.05, help="graded: step / distance to the next output")
     r.add_argument("--dtheta-min", type=float, default=1e-4, help="graded: smallest step")
-    r.add_argument("--solver", default="splu", help="splu or cholmod")
+    r.add_argument("--solver", choices=SOLVERS, default="splu", help="sparse direct solver (cholmod is optional)")
     r.add_argument("--no-stress", action="store_true", help="skip the stress tensor and phi_c")
-    r.add_argument("--out", required=True)
-    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--quiet", action="store_true", help="no progress output")
     f = sub.add_parser("figures", help="Figs. 3(a-c) and 4 of the paper as PNG")
-    f.add_argument("--out", required=True)
-    f.add_argument("--L", type=int, default=100)
-    f.add_argument("--dtheta", type=float, default=1e-4)
-    f.add_argument("--theta", type=float, default=20.0)
+    f.add_argument("--out", required=True, help="output folder for the PNG files")
+    f.add_argument("--L", type=int, default=100, help="particles along a wall")
+    f.add_argument("--dtheta", type=float, default=1e-4, help="wall-angle step")
+    f.add_argument("--theta", type=float, default=20.0, help="wall angle of the snapshots")
     a = p.parse_args(argv)
     try:
         if a.cmd == "run":
-            from .simulate import _check_run, simulate
+            from .simulate import check_run, simulate
 
             scene = scene_from_args(a)
-            _check_run(a.theta_end, a.dtheta, a.snapshots, a.method, a.solver, a.grading, a.dtheta_min)
+            check_run(a.theta_end, a.dtheta, a.snapshots, a.method, a.solver, a.grading, a.dtheta_min)
             out = Path(a.out)
             res = simulate(scene, theta_end=a.theta_end, dtheta=a.dtheta, snapshots=a.snapshots,
                            method=a.method, solver=a.solver, out=out, progress=not a.quiet,

@@ -1,4 +1,5 @@
-"""Coulomb friction (eq. 14): the check, the slip update, and the exact onset of slip."""
+"""Coulomb friction (eq. 14): the limit, the check, the slip update, the ratio to the limit and
+the onset of slip. Every stepper, the history and the DEM side use these functions."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,16 +10,29 @@ def coulomb_limit(N: np.ndarray, mu: float, kt: float) -> np.ndarray:
     return np.maximum(-mu * N, 0.0) / kt
 
 
-def slip_update(N: np.ndarray, T: np.ndarray, sgn: np.ndarray, mu: float, kt: float):
-    """Eq. 14: where ``k_t |T| > -mu N``, change Psi so that ``T = sign(T) max(-mu N, 0)/k_t``.
+def broken_contacts(N: np.ndarray, T: np.ndarray, sgn: np.ndarray, mu: float, kt: float):
+    """Eq. 14 on the contacts where it fails, as indices: ``(loc, T_new, dPsi)`` with ``loc`` the
+    contacts where ``k_t |T| > -mu N``, ``T_new = sign(T) max(-mu N, 0)/k_t`` there and
+    ``dPsi = sgn (T_new - T)`` (T depends on Psi as ``T = ... + sgn Psi``, eqs. 6-7).
 
-    Returns ``(broken, dPsi, T_new)``; ``dPsi`` is zero off the broken contacts. ``T`` depends
-    on Psi as ``T = ... + sgn Psi`` (eqs. 6-7), so the needed change is ``sgn (T_new - T)``.
-    """
+    The sparse form is the rule itself; the fast stepper calls it on its candidate contacts
+    every step, so it touches only the broken ones."""
     lim = coulomb_limit(N, mu, kt)
-    broken = np.abs(T) > lim
-    T_new = np.where(broken, np.sign(T) * lim, T)
-    dPsi = sgn * (T_new - T)
+    loc = np.flatnonzero(np.abs(T) > lim)
+    T_new = np.copysign(lim[loc], T[loc])
+    return loc, T_new, sgn[loc] * (T_new - T[loc])
+
+
+def slip_update(N: np.ndarray, T: np.ndarray, sgn: np.ndarray, mu: float, kt: float):
+    """Eq. 14 on every contact: ``(broken, dPsi, T_new)`` as full arrays (``dPsi`` zero off the
+    broken contacts), from ``broken_contacts``."""
+    loc, Tn, d = broken_contacts(N, T, sgn, mu, kt)
+    broken = np.zeros(T.shape, bool)
+    broken[loc] = True
+    T_new = np.array(T, dtype=float, copy=True)
+    T_new[loc] = Tn
+    dPsi = np.zeros(T.shape)
+    dPsi[loc] = d
     return broken, dPsi, T_new
 
 
@@ -26,6 +40,16 @@ def coulomb_violation(N: np.ndarray, T: np.ndarray, mu: float, kt: float) -> flo
     """Largest ``k_t |T| + mu N`` over contacts with a positive value (0 when Coulomb holds)."""
     v = kt * np.abs(T) - np.maximum(-mu * N, 0.0)
     return float(max(v.max(initial=0.0), 0.0))
+
+
+def coulomb_ratio(N: np.ndarray, T: np.ndarray, mu: float, kt: float) -> np.ndarray:
+    """``k_t |T| / (-mu N)``, the tangential force over its Coulomb limit (1 at the limit), for
+    the model and for DEM (``N = -F_n``, ``k_t T = F_t``). Where the limit is 0 (tension, an
+    opened contact or ``mu = 0``) it is 0 if ``T = 0`` and infinite otherwise."""
+    lim = np.maximum(-mu * np.asarray(N, float), 0.0)
+    t = kt * np.abs(np.asarray(T, float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(lim > 0, t / np.where(lim > 0, lim, 1.0), np.where(t > 0, np.inf, 0.0))
 
 
 def onset_per_contact(N0: np.ndarray, N1: np.ndarray, T1: np.ndarray, mu: float, kt: float) -> np.ndarray:
@@ -40,3 +64,22 @@ def onset_per_contact(N0: np.ndarray, N1: np.ndarray, T1: np.ndarray, mu: float,
         th = np.where(slope > 0, -mu * N0 / slope, np.inf)
     th = np.where(N0 >= 0, 0.0, th)
     return np.maximum(th, 0.0)
+
+
+def onset_from_ratio_history(theta, max_ratio, tol: float = 1e-6) -> float | None:
+    """Onset of slip from a history of the largest Coulomb ratio: the first theta at which it
+    reaches 1 (to ``tol``), None if it never does.
+
+    Before the onset the ratio grows linearly in theta, so the crossing is extrapolated from the
+    last two rows below it (and kept between the rows around it)."""
+    r = np.asarray(max_ratio, float)
+    th = np.asarray(theta, float)
+    hit = np.flatnonzero(r >= 1 - tol)
+    if hit.size == 0:
+        return None
+    k = hit[0]
+    if k < 2:
+        return float(th[k])
+    slope = (r[k - 1] - r[k - 2]) / (th[k - 1] - th[k - 2])
+    est = th[k - 1] + (1 - r[k - 1]) / slope if slope > 0 else th[k]
+    return float(min(max(est, th[k - 1]), th[k]))

@@ -16,29 +16,25 @@ import numpy as np
 import pandas as pd
 
 from . import io
-from .coulomb import coulomb_violation, onset_per_contact
+from .coulomb import onset_per_contact
+from .equilibrium import initial_state, linear_response
 from .graded import check_grading, graded_grid
-from .equilibrium import initial_state, linear_response, site_force_operator, wall_reactions, wall_torque
 from .observables import contact_table, site_table
 from .operators import build_operators
 from .progress import Progress
+from .record import Recorder, Snapshot
 from .scene import Scene, SceneError, _finite
 from .solver import LinearSolver
 from .stepping import FastStepper, StepContext, step_at
 
 METHODS = ("fast", "direct", "cg", "graded")
+SOLVERS = ("splu", "cholmod")
+# the fast stepper pays for itself over many steps per sync. bench_ladder.csv: at 12 steps per
+# sync (dtheta 4e-3) it wins at L = 30 and 100; at 6 (8e-3) it wins at L = 30 (0.40 s against
+# 0.83 s) and loses at L = 100 (7.0 s against 5.1 s); at 5 and fewer the direct loop runs
 FAST_MIN_STEPS_PER_SYNC = 6
 
-
-@dataclass
-class Snapshot:
-    theta: float
-    q: np.ndarray
-    N: np.ndarray
-    T: np.ndarray
-    Psi: np.ndarray  # after this step's slip update
-    slipped: np.ndarray  # broken in this step
-    Psi_eq: np.ndarray  # slips at which q is the equilibrium (before the update)
+__all__ = ["simulate", "Result", "Snapshot", "check_run", "METHODS", "SOLVERS"]
 
 
 @dataclass
@@ -72,7 +68,8 @@ class Result:
         return self._snap(theta)
 
 
-def _check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4):
+def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4):
+    """The run parameters as numbers, or a SceneError naming the one out of its range."""
     theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
@@ -87,8 +84,137 @@ def _check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dthet
             raise SceneError(f"snapshots must lie in [0, theta_end = {theta_end}], got {s}")
     if method not in METHODS:
         raise SceneError(f"method must be one of {METHODS}, got {method!r}")
-    if solver not in ("splu", "cholmod"):
-        raise SceneError(f"solver must be 'splu' or 'cholmod', got {solver!r}")
+    if solver not in SOLVERS:
+        raise SceneError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    return theta_end, dtheta
+
+
+@dataclass
+class _Setup:
+    """Everything built once per run: operators, initial state, solver, linear response, onset."""
+
+    ops: object
+    q0: np.ndarray
+    N0: np.ndarray
+    Psi0: np.ndarray
+    lin: LinearSolver
+    q1: np.ndarray
+    N1: np.ndarray
+    T1: np.ndarray
+    onset_exact: float
+    onset_contact: int
+
+
+def _setup(scene, method, solver, psi0_perturbation, seed) -> _Setup:
+    ops = build_operators(scene)
+    st = initial_state(ops)
+    Psi0 = st.Psi0.copy()
+    if psi0_perturbation:
+        Psi0 *= 1.0 + psi0_perturbation * np.random.default_rng(seed).standard_normal(ops.lat.n_contacts)
+    lin = LinearSolver(ops.K, "splu" if method == "cg" else solver)
+    q1 = linear_response(ops, lin.solve)
+    N1, T1 = ops.BN @ q1, ops.BT @ q1
+    th_c = onset_per_contact(st.N0, N1, T1, scene.mu, scene.kt)
+    c_on = int(np.argmin(th_c))
+    return _Setup(ops, st.q0, st.N0, Psi0, lin, q1, N1, T1, float(th_c[c_on]), c_on)
+
+
+def _closed_form(su: _Setup, rec: Recorder, points):
+    """History rows and snapshots before the onset: linear in theta with ``Psi = Psi^0``."""
+    ops = su.ops
+    for th, hist, snap in points:
+        q = su.q0 + th * su.q1
+        N = su.N0 + th * su.N1
+        T = ops.BT @ q + ops.sgn * su.Psi0
+        rec.observe(th, hist, snap, q, N, T, su.Psi0, np.zeros(0, np.int64), su.Psi0)
+
+
+def _direct_loop(ctx, rec: Recorder, points, Psi):
+    """One solve and eq. 14's update per point ``(theta, history row?, snapshot?)``."""
+    for th, hist, snap in points:
+        Psi_eq = Psi
+        q, N, T, broken, Psi = step_at(ctx, th, Psi)
+        rec.step(th, dict(exact=True, q=q, N=N, T=T, broken=np.nonzero(broken)[0], Psi=Psi, Psi_eq=Psi_eq),
+                 hist, snap)
+    return Psi
+
+
+@dataclass
+class _UniformPlan:
+    """The paper's grid ``theta_k = k dtheta``: which steps are history rows and snapshots."""
+
+    dtheta: float
+    K: int
+    snap_k: dict
+    hist_every: int
+    k_start: int
+
+    def is_hist(self, k):
+        return k % self.hist_every == 0 or k == self.K
+
+    def closed_form_points(self):
+        ks = sorted(set(list(range(0, min(self.k_start, self.K + 1), self.hist_every))
+                        + [kk for kk in self.snap_k if kk < self.k_start]
+                        + ([self.K] if self.k_start > self.K else [])))
+        return [(k * self.dtheta, self.is_hist(k), k in self.snap_k) for k in ks]
+
+
+def _uniform_plan(theta_end, dtheta, snapshots, history_dtheta, onset_exact, skip_to_onset) -> _UniformPlan:
+    K = int(math.floor(theta_end / dtheta + 1e-9))
+    snap_k = {min(int(round(s / dtheta)), K): s for s in snapshots}
+    hist_every = max(1, int(round(history_dtheta / dtheta)))
+    if skip_to_onset:
+        k_start = K + 1 if onset_exact > K * dtheta + dtheta else max(0, int(math.floor(onset_exact / dtheta)) - 2)
+    else:
+        k_start = 0
+    return _UniformPlan(dtheta, K, snap_k, hist_every, k_start)
+
+
+def _run_uniform(su, rec, ctx, plan: _UniformPlan, stepper_kind):
+    """The paper loop on the uniform grid from ``k_start``; the fast stepper if it was chosen."""
+    _closed_form(su, rec, plan.closed_form_points())
+    Psi, stepper = su.Psi0.copy(), None
+    if plan.k_start > plan.K:
+        return Psi, stepper
+    if stepper_kind == "fast":
+        stepper = FastStepper(ctx, np.concatenate([su.N1, su.T1]), sync_every=plan.hist_every)
+        Psi = stepper.run(plan.k_start, plan.K, Psi,
+                          lambda k, info: rec.step(k * plan.dtheta, info, plan.is_hist(k), k in plan.snap_k),
+                          must_sync=plan.snap_k.keys())
+    else:
+        Psi = _direct_loop(ctx, rec, ((ctx.theta(k), plan.is_hist(k), k in plan.snap_k)
+                                      for k in range(plan.k_start, plan.K + 1)), Psi)
+    return Psi, stepper
+
+
+def _run_graded(su, rec, ctx, theta_end, dtheta, snapshots, history_dtheta, grading, dtheta_min, skip_to_onset):
+    """The paper loop on the graded grid (linmodel.graded), from the exact onset; the number of
+    grid points stepped."""
+    start = su.onset_exact if skip_to_onset else 0.0  # nothing before the onset can change
+    end = min(start, theta_end)
+    pre = {i * history_dtheta: True for i in range(int(math.floor(end / history_dtheta + 1e-9)) + 1)
+           if i * history_dtheta < start}
+    pre.update({s: False for s in snapshots if s < start and s not in pre})
+    if start > theta_end:
+        pre.setdefault(theta_end, True)
+    _closed_form(su, rec, [(th, pre[th], th in snapshots) for th in sorted(pre)])
+    if start > theta_end:
+        return 0
+    # one dtheta_min step off the onset, so the stepped onset is within dtheta_min of the exact one
+    first = start + dtheta_min if start > 0 and start + dtheta_min < theta_end else start
+    grid = graded_grid(first, list(snapshots) + [theta_end], dtheta, grading, dtheta_min)
+    if first > start:
+        grid = np.r_[start, grid]
+    # a history row at the first step past each multiple of history_dtheta (the closed form
+    # wrote those below start), and at the end
+    crossed = np.floor(grid / history_dtheta + 1e-9)
+    hist = np.r_[grid[0] >= math.ceil(start / history_dtheta - 1e-9) * history_dtheta - 1e-12,
+                 crossed[1:] > crossed[:-1]]
+    hist[-1] = True
+    snapset = set(snapshots)
+    _direct_loop(ctx, rec, ((float(th), bool(h), float(th) in snapset) for th, h in zip(grid, hist)),
+                 su.Psi0.copy())
+    return grid.size
 
 
 def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapshots=(),
@@ -111,177 +237,74 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     if not isinstance(scene, Scene):
         raise SceneError(f"scene must be a linmodel.Scene, got {type(scene).__name__}")
     snapshots = sorted(float(s) for s in snapshots)
-    _check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min)
+    check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min)
     t_start = time.perf_counter()
     out = Path(out) if out is not None else None
 
-    ops = build_operators(scene)
-    lat, nc = ops.lat, ops.lat.n_contacts
-    st = initial_state(ops)
-    Psi0 = st.Psi0.copy()
-    if psi0_perturbation:
-        Psi0 *= 1.0 + psi0_perturbation * np.random.default_rng(seed).standard_normal(nc)
-    lin = LinearSolver(ops.K, "splu" if method == "cg" else solver)
-    q1 = linear_response(ops, lin.solve)
-    N1, T1 = ops.BN @ q1, ops.BT @ q1
-    th_c = onset_per_contact(st.N0, N1, T1, scene.mu, scene.kt)
-    c_on = int(np.argmin(th_c))
-    onset_exact = float(th_c[c_on])
+    su = _setup(scene, method, solver, psi0_perturbation, seed)
+    ops = su.ops
 
-    K = int(math.floor(theta_end / dtheta + 1e-9))
-    snap_k = {int(round(s / dtheta)): s for s in snapshots}
-    snap_k = {min(k, K): s for k, s in snap_k.items()}
-    hist_every = max(1, int(round(history_dtheta / dtheta)))
-    if skip_to_onset:
-        k_start = K + 1 if onset_exact > K * dtheta + dtheta else max(0, int(math.floor(onset_exact / dtheta)) - 2)
-    else:
-        k_start = 0
+    def write_snapshot(s, rows):
+        _write_snapshot(out, ops, s, su.Psi0, stress)
+        io.write_csv(out / "history.csv", pd.DataFrame(rows))
 
-    A = site_force_operator(ops)
-    hist_rows = []
-    snaps: dict = {}
-    rec = dict(onset_theta=None, onset_broken=None, slipped_ever=np.zeros(nc, bool), last_broken=0,
-               coulomb=0.0, steps=0)
     prog = Progress(theta_end, enabled=progress)
-
-    def observe(theta, hist, snap, q, N, T, Psi, broken_idx, Psi_eq):
-        if hist or snap:
-            Rx, Re = wall_reactions(ops, N, T, q=q, theta=theta, A=A)
-            lim = np.maximum(-scene.mu * N, 0.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(lim > 0, scene.kt * np.abs(T) / lim, np.where(T != 0, np.inf, 0.0))
-            dpsi = np.abs(Psi - Psi0)
-            hist_rows.append(dict(theta=theta, n_slipping=int(len(broken_idx)),
-                                  n_slipped_total=int(rec["slipped_ever"].sum()),
-                                  n_tension=int((N > 0).sum()), total_slip=float(dpsi.sum()),
-                                  eta_slip=float(dpsi[lat.is_eta].sum()),
-                                  max_ratio=float(ratio.max()), wall_torque=wall_torque(ops, Rx, Re)))
-        if snap:
-            slipped = np.zeros(nc, bool)
-            slipped[broken_idx] = True
-            s = Snapshot(theta=theta, q=q.copy(), N=N.copy(), T=T.copy(), Psi=Psi.copy(), slipped=slipped,
-                         Psi_eq=Psi_eq.copy())
-            snaps[theta] = s
-            if out is not None:
-                _write_snapshot(out, ops, s, Psi0, stress)
-                io.write_csv(out / "history.csv", pd.DataFrame(hist_rows))
-
-    def on_theta(theta, info, hist, snap):
-        broken = info["broken"]
-        rec["steps"] += 1
-        if len(broken):
-            rec["slipped_ever"][broken] = True
-            if rec["onset_theta"] is None:
-                rec["onset_theta"] = theta
-                rec["onset_broken"] = np.asarray(broken).copy()
-        rec["last_broken"] = len(broken)
-        if info["exact"]:
-            rec["coulomb"] = max(rec["coulomb"], coulomb_violation(info["N"], info["T"], scene.mu, scene.kt))
-            observe(theta, hist, snap, info["q"], info["N"], info["T"], info["Psi"], broken, info["Psi_eq"])
-        prog.update(theta, rec["steps"], len(broken))
-
-    def on_step(k, info):  # the uniform grid theta_k = k dtheta
-        on_theta(k * dtheta, info, k % hist_every == 0 or k == K, k in snap_k)
-
-    graded = method == "graded"
-    if graded:  # starts at the exact onset: nothing before it can change
-        start = onset_exact if skip_to_onset else 0.0
-
-    # --- before the loop: closed form (linear in theta, Psi = Psi^0)
-    if graded:
-        end = min(start, theta_end)
-        pre = {i * history_dtheta: True for i in range(int(math.floor(end / history_dtheta + 1e-9)) + 1)
-               if i * history_dtheta < start}
-        pre.update({s: False for s in snapshots if s < start and s not in pre})
-        if start > theta_end:
-            pre.setdefault(theta_end, True)
-        pre_thetas = [(th, pre[th], th in snapshots) for th in sorted(pre)]
+    rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if out is not None else None, progress=prog)
+    ctx = StepContext(ops, su.lin if method != "cg" else LinearSolver(ops.K, "cg"), dtheta)
+    stepper = plan = None
+    if method == "graded":
+        stepper_kind = "graded"
+        n_grid = _run_graded(su, rec, ctx, theta_end, dtheta, snapshots, history_dtheta, grading, dtheta_min,
+                             skip_to_onset)
     else:
-        pre_thetas = [(k * dtheta, k % hist_every == 0 or k == K, k in snap_k) for k in sorted(set(
-            list(range(0, min(k_start, K + 1), hist_every)) + [kk for kk in snap_k if kk < k_start]
-            + ([K] if k_start > K else [])))]
-    for th, hist, snap in pre_thetas:
-        q = st.q0 + th * q1
-        N = st.N0 + th * N1
-        T = ops.BT @ q + ops.sgn * Psi0
-        observe(th, hist, snap, q, N, T, Psi0, np.zeros(0, np.int64), Psi0)
-
-    Psi = Psi0.copy()
-    stepper = None
-    ctx = StepContext(ops, lin if method != "cg" else LinearSolver(ops.K, "cg"), dtheta)
-    # the fast stepper pays for itself over many steps per sync. bench_ladder.csv: at 12 steps per
-    # sync (dtheta 4e-3) it wins at L = 30 and 100; at 6 (8e-3) it wins at L = 30 (0.40 s against
-    # 0.83 s) and loses at L = 100 (7.0 s against 5.1 s); at 5 and fewer the direct loop runs
-    stepper_kind = "fast" if method == "fast" and hist_every >= FAST_MIN_STEPS_PER_SYNC else (
-        "direct" if method == "fast" else method)
-    def direct_loop(points, Psi):
-        """One solve and eq. 14's update per point ``(theta, history row?, snapshot?)``."""
-        for th, hist, snap in points:
-            Psi_eq = Psi
-            q, N, T, broken, Psi = step_at(ctx, th, Psi)
-            on_theta(th, dict(exact=True, q=q, N=N, T=T, broken=np.nonzero(broken)[0], Psi=Psi, Psi_eq=Psi_eq),
-                     hist, snap)
-        return Psi
-
-    n_grid = 0
-    if graded and start <= theta_end:
-        # one dtheta_min step off the onset, so the stepped onset is within dtheta_min of the exact one
-        first = start + dtheta_min if start > 0 and start + dtheta_min < theta_end else start
-        grid = graded_grid(first, list(snapshots) + [theta_end], dtheta, grading, dtheta_min)
-        if first > start:
-            grid = np.r_[start, grid]
-        n_grid = grid.size
-        # a history row at the first step past each multiple of history_dtheta (the closed form
-        # wrote those below start), and at the end
-        crossed = np.floor(grid / history_dtheta + 1e-9)
-        hist = np.r_[grid[0] >= math.ceil(start / history_dtheta - 1e-9) * history_dtheta - 1e-12,
-                     crossed[1:] > crossed[:-1]]
-        hist[-1] = True
-        snapset = set(snapshots)
-        Psi = direct_loop(((float(th), bool(h), float(th) in snapset) for th, h in zip(grid, hist)), Psi)
-    elif not graded and k_start <= K:
-        if stepper_kind == "fast":
-            stepper = FastStepper(ctx, np.concatenate([N1, T1]), sync_every=hist_every)
-            Psi = stepper.run(k_start, K, Psi, on_step, must_sync=snap_k.keys())
-        else:
-            Psi = direct_loop(((ctx.theta(k), k % hist_every == 0 or k == K, k in snap_k)
-                               for k in range(k_start, K + 1)), Psi)
+        plan = _uniform_plan(theta_end, dtheta, snapshots, history_dtheta, su.onset_exact, skip_to_onset)
+        stepper_kind = "fast" if method == "fast" and plan.hist_every >= FAST_MIN_STEPS_PER_SYNC else (
+            "direct" if method == "fast" else method)
+        _, stepper = _run_uniform(su, rec, ctx, plan, stepper_kind)
     prog.close()
 
-    hist = pd.DataFrame(hist_rows).drop_duplicates("theta", keep="last").sort_values("theta").reset_index(drop=True)
-    ci, cj = lat.contact_ij()
-    summary = dict(
-        scene=scene.to_dict(), method=method, stepper=stepper_kind, solver=ctx.solver.method, dtheta=dtheta,
-        theta_end=theta_end if graded else K * dtheta,
-        onset_theta=None if rec["onset_theta"] is None else round(rec["onset_theta"], 12),
-        onset_theta_exact=onset_exact if math.isfinite(onset_exact) else None,
-        onset_contact=dict(i=int(ci[c_on]), j=int(cj[c_on]), dir="eta" if lat.is_eta[c_on] else "xi",
-                           depth=int(lat.L - 1 - ci[c_on] - cj[c_on])),
-        n_slipping_last_step=int(rec["last_broken"]),
-        n_slipped_total=int(rec["slipped_ever"].sum()),
-        n_tension_end=int(hist["n_tension"].iloc[-1]) if len(hist) else 0,
-        total_slip_end=float(hist["total_slip"].iloc[-1]) if len(hist) else 0.0,
-        steps=n_grid if graded else K + 1, steps_computed=rec["steps"],
-        solves=lin.n_solves + (ctx.solver.n_solves if ctx.solver is not lin else 0),
-        max_equilibrium_residual=max(lin.max_residual, ctx.solver.max_residual),
-        max_coulomb_violation=rec["coulomb"],
-        wall_seconds=time.perf_counter() - t_start,
-        snapshots=sorted(snaps),
-    )
+    hist = rec.history()
+    summary = _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta,
+                       theta_end if plan is None else plan.K * dtheta,
+                       n_grid if plan is None else plan.K + 1, time.perf_counter() - t_start)
     if stepper is not None:
         summary.update(fast_syncs=stepper.n_syncs, fast_rollbacks=stepper.n_rollbacks,
                        fast_max_drift=stepper.max_drift, fast_response_columns=stepper.cache.n,
                        fast_candidates_max=stepper.candidates_max)
-    if graded:
+    if method == "graded":
         summary.update(grading=grading, dtheta_min=dtheta_min)
     if psi0_perturbation:
         summary.update(psi0_perturbation=psi0_perturbation, seed=seed)
-    res = Result(scene=scene, ops=ops, Psi0=Psi0, onset_theta=summary["onset_theta"],
-                 onset_theta_exact=onset_exact, summary=summary, history=hist, snapshots=snaps)
+    res = Result(scene=scene, ops=ops, Psi0=su.Psi0, onset_theta=summary["onset_theta"],
+                 onset_theta_exact=su.onset_exact, summary=summary, history=hist, snapshots=rec.snapshots)
     if out is not None:
         io.write_csv(out / "history.csv", hist)
         io.write_json(out / "summary.json", summary)
     return res
+
+
+def _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta, theta_end, steps, seconds) -> dict:
+    lat = su.ops.lat
+    ci, cj = lat.contact_ij()
+    c_on = su.onset_contact
+    return dict(
+        scene=scene.to_dict(), method=method, stepper=stepper_kind if method != "graded" else "graded",
+        solver=ctx.solver.method, dtheta=dtheta, theta_end=theta_end,
+        onset_theta=None if rec.onset_theta is None else round(rec.onset_theta, 12),
+        onset_theta_exact=su.onset_exact if math.isfinite(su.onset_exact) else None,
+        onset_contact=dict(i=int(ci[c_on]), j=int(cj[c_on]), dir="eta" if lat.is_eta[c_on] else "xi",
+                           depth=int(lat.L - 1 - ci[c_on] - cj[c_on])),
+        n_slipping_last_step=int(rec.last_broken),
+        n_slipped_total=int(rec.slipped_ever.sum()),
+        n_tension_end=int(hist["n_tension"].iloc[-1]) if len(hist) else 0,
+        total_slip_end=float(hist["total_slip"].iloc[-1]) if len(hist) else 0.0,
+        steps=steps, steps_computed=rec.steps,
+        solves=su.lin.n_solves + (ctx.solver.n_solves if ctx.solver is not su.lin else 0),
+        max_equilibrium_residual=max(su.lin.max_residual, ctx.solver.max_residual),
+        max_coulomb_violation=rec.coulomb,
+        wall_seconds=seconds,
+        snapshots=sorted(rec.snapshots),
+    )
 
 
 def snapshot_dir(out: Path, theta: float) -> Path:

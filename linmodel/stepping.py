@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .coulomb import coulomb_limit, slip_update
+from .coulomb import broken_contacts, coulomb_limit, slip_update
 
 
 class StepContext:
@@ -237,12 +237,8 @@ class FastStepper:
         absslip = np.zeros(nC)  # sum of |dPsi| per candidate over the interval, for the bound
         for kk in range(k + 1, kend):
             NC, TC = FC[:nC], FC[nC:]
-            lim = np.maximum(-mu * NC, 0.0) / kt
-            br = np.abs(TC) > lim
-            loc = np.flatnonzero(br)
+            loc, Tn, d = broken_contacts(NC, TC, sgnC, mu, kt)
             if loc.size:
-                Tn = np.copysign(lim[loc], TC[loc])
-                d = sgnC[loc] * (Tn - TC[loc])
                 if (locH[loc] < 0).any():
                     new = loc[locH[loc] < 0]
                     p = cache.ensure(C[new])

@@ -10,6 +10,7 @@ from comparisons import measures as M
 from comparisons.compare import TOL
 from comparisons.mapping import dem_q
 from linmodel import Scene, simulate
+from linmodel.coulomb import onset_from_ratio_history
 from linmodel.lattice import make_lattice
 
 HAVE_YADE = shutil.which("yade") is not None
@@ -49,14 +50,14 @@ def test_small_clusters_and_weak_increments_are_ignored():
     assert clusters == [] and mean is None
 
 
-def test_jaccard_and_onset_from_history():
+def test_jaccard_and_onset_from_ratio_history():
     a = np.array([1, 1, 0, 0], bool)
     b = np.array([1, 0, 1, 0], bool)
     assert M.jaccard(a, b) == pytest.approx(1 / 3)
     assert M.jaccard(a & False, b & False) == 1.0
     th = np.linspace(0, 4, 41)
-    assert M.onset_from_history(th, th / 2.5, level=1.0) == pytest.approx(2.5, abs=1e-12)
-    assert M.onset_from_history(th, th / 10) is None
+    assert onset_from_ratio_history(th, th / 2.5) == pytest.approx(2.5, abs=1e-12)
+    assert onset_from_ratio_history(th, th / 10) is None
 
 
 def test_mapping_recovers_the_model_slip_from_its_own_kinematics():

@@ -1,0 +1,71 @@
+"""The command-line conventions every CLI of the project shares: the scene's options, defaults
+shown in ``--help``, ``--version``, and bad input as one line with exit status 2."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .scene import ROTATING, WALL_BCS, Scene
+
+EXIT_BAD_INPUT = 2  # argparse's own convention, used for every parameter check
+EXIT_FAILED = 1  # a run that started and failed (engine error, numerical limit)
+
+
+def version() -> str:
+    try:
+        from importlib.metadata import version as _v
+
+        return _v("kitsunezaki-lattice")
+    except Exception:  # not installed as a package (a plain checkout on sys.path)
+        return "unknown"
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with defaults in every help line, and errors as one line without the usage."""
+
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(*args, **kw)
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def add_version(p: argparse.ArgumentParser):
+    p.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+
+
+def bad_input(prog: str, message) -> int:
+    """Report a parameter error the way argparse does; the exit status to return."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def float_list(text: str):
+    """``"1,2.5,5"`` -> ``[1.0, 2.5, 5.0]`` (argparse type)."""
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def add_scene_args(p, L: int = 30):
+    """The options of ``linmodel.Scene``, named as its fields."""
+    d = Scene(L=max(L, 2))
+    p.add_argument("--L", type=int, default=L, help="particles along a wall (>= 2)")
+    p.add_argument("--mu", type=float, default=d.mu, help="friction coefficient (>= 0)")
+    p.add_argument("--kt", type=float, default=d.kt, help="tangential stiffness k_t / k_n (> 0)")
+    p.add_argument("--alpha0", type=float, default=d.alpha0, help="opening angle of the V, degrees, in (10, 170)")
+    p.add_argument("--phig", type=float, default=d.phig,
+                   help="tilt of the bisector from gravity, degrees, |phig| < alpha0/2")
+    p.add_argument("--walls", choices=WALL_BCS, default=d.walls,
+                   help="sliding: frictionless walls (the paper's); fixed: wall particles move with the wall")
+    p.add_argument("--rotating", choices=ROTATING, default=d.rotating,
+                   help="which wall turns: xi (clockwise, the paper's) or eta")
+    p.add_argument("--kw", type=float, default=None,
+                   help="elastic wall stiffness / k_n; not given: the paper's rigid walls")
+
+
+def scene_from_args(a) -> Scene:
+    return Scene(L=a.L, mu=a.mu, kt=a.kt, alpha0=a.alpha0, phig=a.phig, walls=a.walls,
+                 rotating=a.rotating, kw=a.kw)
