@@ -12,7 +12,7 @@ PHIG    ?= -15
 THETA_END ?= 20
 RATE_FACTOR ?= 0.25
 
-.PHONY: setup setup-cholmod test validate compare figures bench engines engine-yade engine-liggghts clean
+.PHONY: setup setup-cholmod test validate compare figures bench engines engines-all clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -27,20 +27,18 @@ setup-cholmod: $(STAMP)
 	@dpkg -s libsuitesparse-dev >/dev/null 2>&1 || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y libsuitesparse-dev; }
 	$(VPY) -m pip install --quiet -e '.[test,cholmod]'
 
-# Debian packages for the DEM engines, installed only when missing (the machine runs as root).
-engine-yade:
-	@command -v yade >/dev/null 2>&1 || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y yade; }
+# The DEM engines' Debian packages (each engine names its own in dem_reference), installed
+# with apt-get only when missing (the machine runs as root). ENGINE=yade, liggghts or all.
+engines: $(STAMP)
+	$(VPY) -m dem_reference install --engine $(ENGINE)
 
-engine-liggghts:
-	@{ command -v liggghts >/dev/null 2>&1 && command -v mpirun >/dev/null 2>&1; } || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y liggghts openmpi-bin; }
+engines-all: $(STAMP)
+	$(VPY) -m dem_reference install --engine all
 
-ENGINE_DEPS := $(if $(filter yade,$(ENGINE)),engine-yade,$(if $(filter liggghts,$(ENGINE)),engine-liggghts,engine-yade engine-liggghts))
-engines: $(ENGINE_DEPS)
-
-test: $(STAMP) engine-yade engine-liggghts
+test: $(STAMP) engines-all
 	$(VPY) -m pytest -q
 
-validate: $(STAMP) engine-yade engine-liggghts
+validate: $(STAMP) engines-all
 	$(VPY) -m pytest -q -m validate -o addopts=''
 
 compare: $(STAMP) engines
@@ -49,10 +47,10 @@ compare: $(STAMP) engines
 figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
 
-bench: $(STAMP) engine-yade engine-liggghts
+bench: $(STAMP) engines-all
 	$(VPY) benchmarks/bench_model.py --out benchmarks/results
-	$(VPY) benchmarks/bench_yade_rate.py --L 30
-	$(VPY) benchmarks/bench_liggghts_rate.py --L 30
+	$(VPY) benchmarks/bench_dem_rate.py --engine yade --L 30
+	$(VPY) benchmarks/bench_dem_rate.py --engine liggghts --L 30
 	$(VPY) benchmarks/bench_liggghts_noise.py --L 10
 
 clean:

@@ -19,7 +19,6 @@ import numpy as np
 
 import dem_reference
 from comparisons.mapping import dem_fields, model_fields
-from dem_reference import liggghts_runner
 from linmodel import Scene, simulate
 
 RESULTS = Path(__file__).with_name("results")
@@ -37,9 +36,7 @@ def main(argv=None):
         for factor in (1.0, 0.5, 0.25):
             prot = base.replace(theta_end=4.0, snapshots=(2.0, 4.0), rate=factor * base.rate, rate_elastic=None)
             for eng in ("liggghts", "yade"):
-                path = (liggghts_runner.run(sc, prot, cache_dir=cache, progress=False) if eng == "liggghts"
-                        else dem_reference.run(sc, prot, cache_dir=cache, progress=False))
-                run = dem_reference.load(path)
+                run = dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=cache, progress=False))
                 row = dict(engine=eng, rate_factor=factor, rate=prot.rate, seconds=run.meta.get("wall_seconds"))
                 for th in (2.0, 4.0):
                     f, m = dem_fields(run, th, res.ops), model_fields(res, th)

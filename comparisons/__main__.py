@@ -1,46 +1,85 @@
-"""``python -m comparisons run --engine yade --L 30 ... --out reports/compare``."""
+"""``python -m comparisons run --engine yade --L 30 ... --out reports/compare``: the model against
+DEM engines on one scene, with a report. Bad input gets one line and exit status 2 before any
+model or engine runs; a missing engine is reported the same way."""
+import math
 import sys
 
-from linmodel.cliargs import ArgumentParser as _Parser, add_scene_args, scene_from_args
+import dem_reference
+from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, bad_input,
+                              scene_from_args)
 from linmodel.scene import SceneError
+
+from .driver import SLIDING_RATE_FACTOR
+
+PROG = "python -m comparisons"
+
+
+def engines_from(name: str):
+    """'all' -> every registered engine; 'a,b' -> those; each name must be registered."""
+    names = list(dem_reference.ENGINES) if name == "all" else [n.strip() for n in name.split(",") if n.strip()]
+    bad = [n for n in names if n not in dem_reference.ENGINES]
+    if bad or not names:
+        raise SceneError(f"--engine must be 'all' or a comma-separated list of {sorted(dem_reference.ENGINES)}, "
+                         f"got {name!r}")
+    return names
 
 
 def main(argv=None) -> int:
-    p = _Parser(prog="python -m comparisons", description=__doc__)
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    p = ArgumentParser(prog=PROG, description=__doc__)
+    add_version(p)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
     r = sub.add_parser("run", help="model against DEM on one scene, with a report")
-    add_scene_args(r)
-    r.set_defaults(L=30)
-    r.add_argument("--engine", default="yade", help="yade, liggghts or all")
-    r.add_argument("--theta-end", type=float, default=20.0)
-    r.add_argument("--dtheta", type=float, default=1e-4, help="the model's step")
-    r.add_argument("--out", default="reports/compare")
-    r.add_argument("--cache", default=".cache/dem")
-    r.add_argument("--quiet", action="store_true")
-    r.add_argument("--np", type=int, default=1, help="MPI processes for LIGGGHTS (mpirun)")
-    r.add_argument("--rate-factor", type=float, default=None,
-                   help="DEM wall rate where contacts slide, as a fraction of dem_reference's default (0.25)")
+    add_scene_args(r, L=30)
+    r.add_argument("--engine", default="yade", help=f"'all' or a comma-separated list of {sorted(dem_reference.ENGINES)}")
+    r.add_argument("--theta-end", type=float, default=20.0, help="last wall angle, in [1, 1e4)")
+    r.add_argument("--dtheta", type=float, default=1e-4, help="the model's wall-angle step")
+    r.add_argument("--out", default="reports/compare", help="folder for report.md, summary.json, figures")
+    r.add_argument("--overwrite", action="store_true",
+                   help="write into a folder that holds other files (only the project's own files are replaced)")
+    r.add_argument("--cache", default=".cache/dem", help="cache of DEM results")
+    r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--np", type=int, default=None, help="MPI processes for LIGGGHTS (default 1)")
+    r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
+                   help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
+                        "(engines that need their own rate keep it)")
     a = p.parse_args(argv)
-    engines = {"yade": ("yade",), "liggghts": ("liggghts",), "all": ("yade", "liggghts")}.get(a.engine)
-    if engines is None:
-        print(f"python -m comparisons: error: --engine must be yade, liggghts or all, got {a.engine!r}", file=sys.stderr)
-        return 2
     try:
+        engines = engines_from(a.engine)
         scene = scene_from_args(a)
-        if not (a.theta_end >= 1 and a.theta_end < 1e4):
+        if not (math.isfinite(a.theta_end) and 1 <= a.theta_end < 1e4):
             raise SceneError(f"theta_end must be in [1, 1e4), got {a.theta_end}")
-        from .driver import run_compare
+        if not (math.isfinite(a.rate_factor) and 0 < a.rate_factor <= 100):
+            raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
+        if a.np is not None and "liggghts" not in engines:
+            raise SceneError("--np (MPI processes) is an option of LIGGGHTS, which is not among the engines")
+        options = {n: dem_reference.get_engine(n).make_options(np=a.np if n == "liggghts" else None)
+                   for n in engines}
+        missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
+        if missing:
+            raise SceneError("; ".join(missing))
+        from linmodel.simulate import check_run
 
-        s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out,
-                        cache=a.cache, progress=not a.quiet, np=a.np,
-                        **({} if a.rate_factor is None else {"rate_factor": a.rate_factor}))
-    except SceneError as e:
-        print(f"python -m comparisons: error: {e}", file=sys.stderr)
-        return 2
+        check_run(a.theta_end, a.dtheta, [], "fast", "splu")
+        from linmodel.outdir import OutputFolder
+
+        OutputFolder(a.out, "comparisons run", overwrite=a.overwrite)  # checks the place, writes nothing
+    except (SceneError, dem_reference.ProtocolError) as e:
+        return bad_input(PROG, e)
+    from .driver import run_compare
+
+    try:
+        s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
+                        progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite)
+    except dem_reference.ProtocolError as e:
+        return bad_input(PROG, e)
+    except dem_reference.DEMError as e:
+        print(f"{PROG}: a DEM run failed: {e}", file=sys.stderr)
+        return EXIT_FAILED
     for c in s["comparisons"]:
         print(f"{c['a']} vs {c['b']}: {c['passed']}/{c['asserted']} pass")
     print(f"report: {a.out}/report.md")
     return 0
 
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())

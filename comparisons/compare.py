@@ -1,4 +1,4 @@
-"""Side against side: every measure, its tolerance, pass or fail (issue 4's targets).
+"""Side against side: every measure, its tolerance, pass or fail.
 
 The tolerances come from trial runs of YADE against an independent implementation of the
 model on the default scene (L = 30, paper parameters); they are targets, not knobs.
@@ -25,15 +25,24 @@ TOL = dict(
 
 @dataclass
 class Row:
+    """One measure of one pair. ``score`` is the number the tolerance is applied to and
+    ``width`` the tolerance's size on that number (how far the score may move before the row
+    could change its verdict): they make rows of different pairs comparable (rate benchmarks,
+    ensembles)."""
+
     measure: str
     a: object
     b: object
     diff: object
     tolerance: str
     ok: bool | None  # None: reported, not asserted
+    theta: float | None = None
+    score: float | None = None
+    width: float | None = None
 
     def as_dict(self):
-        return dict(measure=self.measure, a=self.a, b=self.b, diff=self.diff, tolerance=self.tolerance, ok=self.ok)
+        return dict(measure=self.measure, theta=self.theta, a=self.a, b=self.b, diff=self.diff,
+                    tolerance=self.tolerance, ok=self.ok, score=self.score, width=self.width)
 
 
 def _fmt(x, nd=4):
@@ -44,15 +53,21 @@ def _fmt(x, nd=4):
     return str(x)
 
 
+def _rel_tol(t):
+    return f"abs(rel) <= {t:.0%}"
+
+
+def common_thetas(a, b):
+    return sorted(set(round(t, 9) for t in a.thetas) & set(round(t, 9) for t in b.thetas))
+
+
 def first_slip_depth(side) -> int | None:
     """Depth below the free surface of the most-slipped contact at the first snapshot where
     anything slipped (the same rule on both sides)."""
     for th in side.thetas:
         f = side.at(th)
-        mask = M.slipped_set(f["dPsi"], side.scene)
-        if mask.any():
-            c = int(np.argmax(np.abs(f["dPsi"])))
-            return int(side.ops.lat.depth()[c])
+        if M.slipped_set(f["dPsi"], side.scene).any():
+            return int(side.ops.lat.depth()[int(np.argmax(np.abs(f["dPsi"])))])
     return None
 
 
@@ -70,82 +85,85 @@ def orientation_windows(side, thetas, width):
     return out
 
 
-def _interp(h, th):
-    return np.interp(th, h["theta"].to_numpy(), h["wall_torque"].to_numpy())
-
-
-def compare_sides(a, b, tol=TOL):
-    """Rows of the comparison of side ``a`` (reference, usually the model) with side ``b``."""
-    rows: list[Row] = []
-    lat = a.ops.lat
-    common = sorted(set(round(t, 9) for t in a.thetas) & set(round(t, 9) for t in b.thetas))
-    # onset
+def onset_rows(a, b, tol):
+    """Onset of slip within ``onset_rel``; the first slip at the free surface on both sides."""
     if a.onset is not None and b.onset is not None and np.isfinite(a.onset) and np.isfinite(b.onset):
         rel = b.onset / a.onset - 1
-        rows.append(Row("onset theta", a.onset, b.onset, rel, f"|rel| <= {tol['onset_rel']:.0%}",
-                        abs(rel) <= tol["onset_rel"]))
+        yield Row("onset theta", a.onset, b.onset, rel, _rel_tol(tol["onset_rel"]), abs(rel) <= tol["onset_rel"],
+                  score=rel, width=tol["onset_rel"])
     else:
-        rows.append(Row("onset theta", a.onset, b.onset, None, "both finite", False))
+        yield Row("onset theta", a.onset, b.onset, None, "both finite", False)
     da, db = first_slip_depth(a), first_slip_depth(b)
-    rows.append(Row("depth of first slip (L-1-i-j)", da, db, None, f"<= {tol['onset_depth']} in both",
-                    da is not None and db is not None and da <= tol["onset_depth"] and db <= tol["onset_depth"]))
-    # initial and pre-onset fields
+    yield Row("depth of first slip (L-1-i-j)", da, db, None, f"<= {tol['onset_depth']} in both",
+              da is not None and db is not None and da <= tol["onset_depth"] and db <= tol["onset_depth"],
+              score=None if db is None else float(db), width=float(tol["onset_depth"]))
+
+
+def field_rows(a, b, common, tol):
+    """N at theta = 0, and N and T at the last common snapshot before either onset."""
+    lim = f"<= {tol['field_rel']:.0%}"
     if 0.0 in common:
-        fa, fb = a.at(0.0), b.at(0.0)
-        e = M.relative_l2(fb["N"], fa["N"])
-        rows.append(Row("initial N (rel. L2)", None, None, e, f"<= {tol['field_rel']:.0%}", e <= tol["field_rel"]))
+        e = M.relative_l2(b.at(0.0)["N"], a.at(0.0)["N"])
+        yield Row("initial N (rel. L2)", None, None, e, lim, e <= tol["field_rel"], 0.0, e, tol["field_rel"])
     pre = [t for t in common if 0 < t < min(a.onset or np.inf, b.onset or np.inf)]
     if pre:
         t = pre[-1]
         fa, fb = a.at(t), b.at(t)
-        eN, eT = M.relative_l2(fb["N"], fa["N"]), M.relative_l2(fb["T"], fa["T"])
-        rows.append(Row(f"pre-onset N at theta={t:g} (rel. L2)", None, None, eN, f"<= {tol['field_rel']:.0%}",
-                        eN <= tol["field_rel"]))
-        rows.append(Row(f"pre-onset T at theta={t:g} (rel. L2)", None, None, eT, f"<= {tol['field_rel']:.0%}",
-                        eT <= tol["field_rel"]))
-    # slipped sets, total slip, eta share, depth
-    details = dict(exceptions={}, orientation={})
-    for t in common:
-        fa, fb = a.at(t), b.at(t)
-        sa, sb = M.slipped_set(fa["dPsi"], a.scene), M.slipped_set(fb["dPsi"], b.scene)
-        if not (sa.any() or sb.any()):
-            continue
-        J = M.jaccard(sa, sb)
-        if t <= tol["jaccard_early_until"]:
-            lim, ok = tol["jaccard_early"], J >= tol["jaccard_early"]
-        elif t <= tol["jaccard_mid_until"]:
-            lim, ok = tol["jaccard_mid"], J >= tol["jaccard_mid"]
-        else:
-            lim, ok = None, None
-        ex = M.set_exceptions(lat, sa, sb)
-        details["exceptions"][t] = ex
-        rows.append(Row(f"slipped set Jaccard, theta={t:g}", int(sa.sum()), int(sb.sum()), J,
-                        f">= {lim}" if lim else "reported", ok))
-        ta, tb = M.total_slip(fa["dPsi"]), M.total_slip(fb["dPsi"])
-        rel = tb / ta - 1 if ta > 0 else None
-        chk = t <= tol["slip_torque_until"]
-        rows.append(Row(f"total slip, theta={t:g}", ta, tb, rel,
-                        f"|rel| <= {tol['total_slip_rel']:.0%}" if chk else "reported",
-                        (rel is not None and abs(rel) <= tol["total_slip_rel"]) if chk else None))
-        ea, eb = M.eta_share(lat, fa["dPsi"]), M.eta_share(lat, fb["dPsi"])
-        rows.append(Row(f"eta share of slip, theta={t:g}", ea, eb, None, f">= {tol['eta_share']} in both",
-                        ea >= tol["eta_share"] and eb >= tol["eta_share"]))
-        rows.append(Row(f"zone depth reached, theta={t:g}", M.zone_depth(lat, sa), M.zone_depth(lat, sb),
-                        None, "reported", None))
-    # wall torque against theta
-    hb = b.history
-    th = hb["theta"].to_numpy()
+        for q in ("N", "T"):
+            e = M.relative_l2(fb[q], fa[q])
+            yield Row(f"pre-onset {q} at theta={t:g} (rel. L2)", None, None, e, lim, e <= tol["field_rel"], t, e,
+                      tol["field_rel"])
+
+
+def slip_rows(a, b, t, tol, exceptions):
+    """At one snapshot: slipped-set Jaccard, total slip, eta share, zone depth."""
+    lat = a.ops.lat
+    fa, fb = a.at(t), b.at(t)
+    sa, sb = M.slipped_set(fa["dPsi"], a.scene), M.slipped_set(fb["dPsi"], b.scene)
+    if not (sa.any() or sb.any()):
+        return
+    J = M.jaccard(sa, sb)
+    if t <= tol["jaccard_early_until"]:
+        lim = tol["jaccard_early"]
+    elif t <= tol["jaccard_mid_until"]:
+        lim = tol["jaccard_mid"]
+    else:
+        lim = None
+    exceptions[t] = M.set_exceptions(lat, sa, sb)
+    yield Row(f"slipped set Jaccard, theta={t:g}", int(sa.sum()), int(sb.sum()), J,
+              f">= {lim}" if lim else "reported", (J >= lim) if lim else None, t, J, (1 - lim) if lim else None)
+    ta, tb = M.total_slip(fa["dPsi"]), M.total_slip(fb["dPsi"])
+    rel = tb / ta - 1 if ta > 0 else None
+    chk = t <= tol["slip_torque_until"]
+    yield Row(f"total slip, theta={t:g}", ta, tb, rel, _rel_tol(tol["total_slip_rel"]) if chk else "reported",
+              (rel is not None and abs(rel) <= tol["total_slip_rel"]) if chk else None, t, rel, tol["total_slip_rel"])
+    ea, eb = M.eta_share(lat, fa["dPsi"]), M.eta_share(lat, fb["dPsi"])
+    yield Row(f"eta share of slip, theta={t:g}", ea, eb, None, f">= {tol['eta_share']} in both",
+              ea >= tol["eta_share"] and eb >= tol["eta_share"], t, eb, 1 - tol["eta_share"])
+    yield Row(f"zone depth reached, theta={t:g}", M.zone_depth(lat, sa), M.zone_depth(lat, sb), None,
+              "reported", None, t)
+
+
+def torque_rows(a, b, tol):
+    """The wall torque against theta: the largest relative difference up to slip_torque_until."""
+    th = b.history["theta"].to_numpy()
     th = th[(th > 0) & (th <= min(tol["slip_torque_until"], a.history["theta"].max()))]
-    if th.size:
-        ta, tb = _interp(a.history, th), _interp(hb, th)
-        rel = np.abs(tb / ta - 1)
-        k = int(np.argmax(rel))
-        rows.append(Row(f"wall torque, max rel. diff theta<={tol['slip_torque_until']:g}", float(ta[k]), float(tb[k]),
-                        float(rel[k]), f"<= {tol['torque_rel']:.0%}", float(rel[k]) <= tol["torque_rel"]))
-    # orientation
+    if not th.size:
+        return
+    ta = np.interp(th, a.history["theta"].to_numpy(), a.history["wall_torque"].to_numpy())
+    tb = np.interp(th, b.history["theta"].to_numpy(), b.history["wall_torque"].to_numpy())
+    rel = np.abs(tb / ta - 1)
+    k = int(np.argmax(rel))
+    yield Row(f"wall torque, max rel. diff theta<={tol['slip_torque_until']:g}", float(ta[k]), float(tb[k]),
+              float(rel[k]), f"<= {tol['torque_rel']:.0%}", float(rel[k]) <= tol["torque_rel"], float(th[k]),
+              float(rel[k]), tol["torque_rel"])
+
+
+def orientation_rows(a, b, common, tol, details):
+    """Zone angle to eta per window from orient_from on, and the mean over the windows."""
     ends = [t for t in common if t >= tol["orient_from"]]
-    oa = orientation_windows(a, ends, tol["orient_window"])
-    ob = orientation_windows(b, ends, tol["orient_window"])
+    w = tol["orient_window"]
+    oa, ob = orientation_windows(a, ends, w), orientation_windows(b, ends, w)
     details["orientation"] = dict(a=oa, b=ob)
     ma, mb = [], []
     for t in ends:
@@ -153,26 +171,40 @@ def compare_sides(a, b, tol=TOL):
             continue
         xa, xb = oa[t]["mean"], ob[t]["mean"]
         ok = xa is not None and xb is not None and xa < tol["orient_max"] and xb < tol["orient_max"]
-        rows.append(Row(f"zone angle to eta, window ({t - tol['orient_window']:g}, {t:g}]", xa, xb,
-                        None if (xa is None or xb is None) else xb - xa, f"< {tol['orient_max']:g} deg in both", ok))
-        if xa is not None:
-            ma.append(xa)
-        if xb is not None:
-            mb.append(xb)
+        yield Row(f"zone angle to eta, window ({t - w:g}, {t:g}]", xa, xb,
+                  None if (xa is None or xb is None) else xb - xa, f"< {tol['orient_max']:g} deg in both", ok, t,
+                  xb, tol["orient_max"])
+        ma += [xa] if xa is not None else []
+        mb += [xb] if xb is not None else []
         an_a, an_b = oa[t]["anisotropy"], ob[t]["anisotropy"]
-        rows.append(Row(f"increment correlation eta/xi/surface, window ending {t:g}",
-                        "/".join(f"{an_a[k]:.2f}" for k in ("eta", "xi", "surface")),
-                        "/".join(f"{an_b[k]:.2f}" for k in ("eta", "xi", "surface")), None,
-                        "reported (eta largest = zones along eta)", None))
+        yield Row(f"increment correlation eta/xi/surface, window ending {t:g}",
+                  "/".join(f"{an_a[k]:.2f}" for k in ("eta", "xi", "surface")),
+                  "/".join(f"{an_b[k]:.2f}" for k in ("eta", "xi", "surface")), None,
+                  "reported (eta largest = zones along eta)", None, t)
     if ma and mb:
         d = float(np.mean(mb) - np.mean(ma))
-        rows.append(Row(f"mean zone angle over windows ending {tol['orient_from']:g}-{ends[-1]:g}", float(np.mean(ma)),
-                        float(np.mean(mb)), d, f"|diff| <= {tol['orient_mean_diff']:g} deg",
-                        abs(d) <= tol["orient_mean_diff"]))
-    # tension (reported: past it the linear model has left its validity)
-    ta_ = next((float(t) for t in common if (a.at(t)["N"] > 0).any()), None)
-    tb_ = next((float(t) for t in common if (~b.at(t)["present"]).any() or (b.at(t)["N"] > 0).any()), None)
-    rows.append(Row("first theta with tension (model N>0) / opened contact (DEM)", ta_, tb_, None, "reported", None))
+        yield Row(f"mean zone angle over windows ending {tol['orient_from']:g}-{ends[-1]:g}", float(np.mean(ma)),
+                  float(np.mean(mb)), d, f"abs(diff) <= {tol['orient_mean_diff']:g} deg",
+                  abs(d) <= tol["orient_mean_diff"], score=d, width=tol["orient_mean_diff"])
+
+
+def tension_row(a, b, common):
+    """Reported: past the first tension the linear model has left its validity."""
+    ta = next((float(t) for t in common if (a.at(t)["N"] > 0).any()), None)
+    tb = next((float(t) for t in common if (~b.at(t)["present"]).any() or (b.at(t)["N"] > 0).any()), None)
+    return Row("first theta with tension (model N>0) / opened contact (DEM)", ta, tb, None, "reported", None)
+
+
+def compare_sides(a, b, tol=TOL):
+    """Rows of the comparison of side ``a`` (reference, usually the model) with side ``b``."""
+    common = common_thetas(a, b)
+    details = dict(exceptions={}, orientation={})
+    rows = list(onset_rows(a, b, tol)) + list(field_rows(a, b, common, tol))
+    for t in common:
+        rows += slip_rows(a, b, t, tol, details["exceptions"])
+    rows += torque_rows(a, b, tol)
+    rows += orientation_rows(a, b, common, tol, details)
+    rows.append(tension_row(a, b, common))
     return rows, details
 
 
@@ -185,6 +217,5 @@ def rows_to_markdown(rows, a_name, b_name) -> str:
     out = [f"| measure | {a_name} | {b_name} | difference | tolerance | result |", "|---|---|---|---|---|---|"]
     for r in rows:
         res = "-" if r.ok is None else ("pass" if r.ok else "**FAIL**")
-        diff = _fmt(r.diff)
-        out.append(f"| {r.measure} | {_fmt(r.a)} | {_fmt(r.b)} | {diff} | {r.tolerance} | {res} |")
+        out.append(f"| {r.measure} | {_fmt(r.a)} | {_fmt(r.b)} | {_fmt(r.diff)} | {r.tolerance} | {res} |")
     return "\n".join(out)

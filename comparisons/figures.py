@@ -7,6 +7,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from linmodel import io  # noqa: E402
 from linmodel.figures import lattice_image  # noqa: E402
 
 from . import measures as M  # noqa: E402
@@ -40,7 +41,7 @@ def _map_grid(sides, thetas, path, field, title, cmap, limits, size, suptitle=No
         fig.suptitle(suptitle, fontsize=10)
     if not colorbar:
         fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    io.save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -77,7 +78,7 @@ def histories(sides, path):
         ax.set_xlabel(r"$\theta = 2a k_n (\alpha - \alpha_0) / m g$")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    io.save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -94,5 +95,30 @@ def orientation(per_side, path, names):
     ax.set_ylabel("zone angle to the eta axis (deg)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    io.save_figure(fig, path, dpi=110)
     plt.close(fig)
+
+
+def report_figures(folder, sides, results, snaps) -> dict:
+    """The report's PNG files in the output folder (``linmodel.outdir``): name -> file name."""
+    figs = {}
+    out = folder.path
+    for name in ("slip_maps.png", "N_maps.png", "histories.png", "orientation.png"):
+        folder.record(name)
+    sel = [t for t in (2, 4, 8, 12, 16, 20) if t in snaps] or snaps[-3:]
+    slip_maps(sides, sel, out / "slip_maps.png")
+    figs["slip maps"] = "slip_maps.png"
+    n_maps(sides, [0.0, snaps[-1]], out / "N_maps.png")
+    figs["N maps"] = "N_maps.png"
+    histories(sides, out / "histories.png")
+    figs["histories"] = "histories.png"
+    # every side's zone angle, each from its comparison with the rigid-wall model (or the first pair)
+    per_side, names = [], []
+    for a, b, rows, det in results:
+        for side, key in ((a, "a"), (b, "b")):
+            if side.name not in names:
+                names.append(side.name)
+                per_side.append(det["orientation"][key])
+    orientation(per_side, out / "orientation.png", names)
+    figs["orientation"] = "orientation.png"
+    return figs

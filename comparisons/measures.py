@@ -17,12 +17,18 @@ def slip_scale(scene) -> float:
     return scene.mu * scene.g_eta / scene.kt if scene.mu > 0 else 1.0
 
 
-def slipped_set(dPsi, scene, rel: float = 5e-2):
-    """Contacts that carry plastic slip: ``|Psi - Psi0| > rel * mu g_eta / k_t``.
+# 5% of the slip at the Coulomb limit of the least loaded eta contact: above the DEM
+# reconstruction noise before any slip (YADE 6e-4, LIGGGHTS 0.04 at L = 10, theta = 2, where
+# the scale is 1.5), and the model-YADE Jaccard index is the same from 0.1% to 10%.
+SLIPPED_REL = 0.05
+# zone orientation: eta contacts with at least this share of the window's largest increment,
+# in 8-neighbour clusters of at least ZONE_MIN_SIZE contacts
+ZONE_REL = 0.2
+ZONE_MIN_SIZE = 4
 
-    5% of the slip at the Coulomb limit of the least loaded eta contact: above the DEM
-    reconstruction noise before any slip (YADE 6e-4, LIGGGHTS 0.04 at L = 10, theta = 2, where
-    the scale is 1.5), and the model-YADE Jaccard index is the same from 0.1% to 10%."""
+
+def slipped_set(dPsi, scene, rel: float = SLIPPED_REL):
+    """Contacts that carry plastic slip: ``|Psi - Psi0| > rel * mu g_eta / k_t``."""
     return np.abs(np.asarray(dPsi)) > rel * slip_scale(scene)
 
 
@@ -83,7 +89,7 @@ def _clusters(lat, members):
     return clusters
 
 
-def zone_orientation(lat, alpha0_rad, increment, rel: float = 0.2, min_size: int = 4):
+def zone_orientation(lat, alpha0_rad, increment, rel: float = ZONE_REL, min_size: int = ZONE_MIN_SIZE):
     """Orientation of the active shear zones in one window of slip increments.
 
     Keep eta contacts whose increment ``|dPsi(theta) - dPsi(theta - 2)|`` is at least ``rel`` of

@@ -1,17 +1,47 @@
-"""dem_reference: YADE scenes of the V-container, run headless, read back as lattice tables.
+"""dem_reference: the V-container run in real DEM engines, read back in the model's vocabulary.
 
-One module per job: ``units`` (physical units of the DEM and the model's rescaled ones),
-``protocol`` (how a scene is driven), ``yade_script`` (the standalone YADE script),
-``runner`` (runs it with no network port, caches results), ``reader`` (snapshots as
-pandas tables in the model's vocabulary).
+One engine interface (``engine``) with one folder per engine behind it (``yade``,
+``liggghts``); what every engine shares lives once beside them: ``units`` and ``protocol``
+(how a scene is driven), ``geometry`` (the container in DEM units), ``process`` (running the
+engine), ``frames`` (raw output into the shared result), ``fileformat`` (that result on disk)
+and ``reader`` (it as pandas tables).
+
+    import dem_reference, linmodel
+    path = dem_reference.run("yade", linmodel.Scene(L=10), dem_reference.Protocol(theta_end=3))
+    run = dem_reference.load(path)            # run.contacts(theta), run.bodies(theta), run.history()
 """
-from .protocol import Protocol, default_protocol
-from .runner import DEMError, run, run_stock_yade, yade_available
-from .reader import DemRun, load
-from .units import Units, DEFAULT_UNITS
-from .yade_script import write_script, script_text
+from __future__ import annotations
 
-__all__ = [
-    "Protocol", "default_protocol", "DEMError", "run", "run_stock_yade", "yade_available",
-    "DemRun", "load", "Units", "DEFAULT_UNITS", "write_script", "script_text",
-]
+from .engine import DEFAULT_CACHE, Engine, RequestError, cached_result, finish, result_dir
+from .engine import run as _run
+from .liggghts import ENGINE as _LIGGGHTS
+from .process import DEMError
+from .protocol import Protocol, ProtocolError, default_protocol
+from .reader import DemRun, load
+from .units import DEFAULT_UNITS, Units
+from .yade import ENGINE as _YADE
+
+# name -> engine: what the comparison driver, the CLIs, the Makefile's ENGINE= and the tests
+# iterate over. A new engine is one more line here (see README, "Adding an engine").
+ENGINES: dict[str, Engine] = {e.name: e for e in (_YADE, _LIGGGHTS)}
+
+
+def get_engine(name) -> Engine:
+    """The registered engine called ``name`` (or ``name`` itself if it is an Engine)."""
+    if isinstance(name, Engine):
+        return name
+    try:
+        return ENGINES[name]
+    except KeyError:
+        raise RequestError(f"engine must be one of {sorted(ENGINES)}, got {name!r}") from None
+
+
+def run(engine, scene, protocol: Protocol | None = None, options=None, cache_dir=None, *, progress: bool = True,
+        force: bool = False):
+    """Run (or reuse from the cache) ``engine`` ('yade', 'liggghts') on ``scene``; the result directory."""
+    return _run(get_engine(engine), scene, protocol, options, cache_dir, progress=progress, force=force)
+
+
+__all__ = ["ENGINES", "get_engine", "run", "load", "DemRun", "Protocol", "ProtocolError", "default_protocol",
+           "DEMError", "RequestError", "Engine", "Units", "DEFAULT_UNITS", "DEFAULT_CACHE", "cached_result",
+           "result_dir", "finish"]

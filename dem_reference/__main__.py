@@ -1,83 +1,155 @@
-"""Command line: ``python -m dem_reference run --L 10 --out DIR`` or ``write-script``."""
+"""Command line of dem_reference: run a DEM engine on a scene, or write its input files.
+
+    python -m dem_reference run --engine yade --L 10 --theta-end 3 --out DIR
+    python -m dem_reference write-script --L 10 --out DIR      (YADE scene script)
+    python -m dem_reference write-deck --L 10 --out DIR        (LIGGGHTS deck, data file, meshes)
+    python -m dem_reference engines                            (which engines are installed)
+
+Bad input gets one line naming the parameter, exit status 2, before any engine starts.
+"""
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
 from pathlib import Path
 
-from linmodel.scene import Scene, SceneError
+from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, bad_input, float_list,
+                              scene_from_args)
+from linmodel.outdir import OutputFolder
+from linmodel.scene import SceneError
 
-from .protocol import Protocol, ProtocolError, default_protocol
-from .reader import load
-from .runner import DEFAULT_CACHE, DEMError, run
-from .yade_script import ScriptError, write_script
+from . import ENGINES, DEFAULT_CACHE, DEMError, Protocol, ProtocolError, default_protocol, get_engine, load, run
+from .fileformat import ResultError
+
+PROG = "python -m dem_reference"
+
+
+def _protocol_args(p):
+    d = Protocol()
+    p.add_argument("--theta-end", type=float, default=d.theta_end, help="last wall angle theta")
+    p.add_argument("--snapshots", type=float_list, default=None,
+                   help="comma-separated thetas with full snapshots (default: the protocol's, up to theta-end)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="wall rate where contacts slide, rad per time unit (default: the protocol's for this L)")
+    p.add_argument("--rate-elastic", type=float, default=None,
+                   help="faster wall rate while every contact is far from its Coulomb limit (YADE)")
+    p.add_argument("--history-dtheta", type=float, default=d.history_dtheta, help="theta between history rows")
+    p.add_argument("--include-diagonal", action="store_true", help="keep the (i+1,j)-(i,j+1) contacts")
+    p.add_argument("--wall-time-limit", type=float, default=d.wall_time_limit, help="seconds before the engine is killed")
+    p.add_argument("--np", type=int, default=None, help="MPI processes (LIGGGHTS; default 1)")
 
 
 def _parser():
-    ap = argparse.ArgumentParser(prog="python -m dem_reference", description=__doc__)
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    for name in ("run", "write-script"):
-        p = sub.add_parser(name)
-        p.add_argument("--L", type=int, default=30)
-        p.add_argument("--mu", type=float, default=0.5)
-        p.add_argument("--kt", type=float, default=0.1)
-        p.add_argument("--alpha0", type=float, default=60.0)
-        p.add_argument("--phig", type=float, default=-15.0)
-        p.add_argument("--rotating", choices=("xi", "eta"), default="xi")
-        p.add_argument("--kw", type=float, default=None,
-                       help="scene wall stiffness in kn (default: rigid model walls, DEM walls 100 kn)")
-        p.add_argument("--theta-end", type=float, default=20.0)
-        p.add_argument("--snapshots", type=str, default=None, help="comma-separated thetas")
-        p.add_argument("--rate", type=float, default=None, help="wall rate, rad per time unit")
-        p.add_argument("--rate-elastic", type=float, default=None)
-        p.add_argument("--history-dtheta", type=float, default=None)
-        p.add_argument("--include-diagonal", action="store_true")
-        p.add_argument("--wall-time-limit", type=float, default=None)
-        p.add_argument("--out", type=Path, required=(name == "write-script"),
-                       help="run: copy the result directory here; write-script: the script path")
-        if name == "run":
-            p.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
-            p.add_argument("--force", action="store_true", help="rerun even if cached")
+    ap = ArgumentParser(prog=PROG, description=__doc__)
+    add_version(ap)
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
+    r = sub.add_parser("run", help="run an engine on a scene (cached) and print a summary")
+    r.add_argument("--engine", choices=sorted(ENGINES), default="yade", help="which DEM engine")
+    add_scene_args(r)
+    _protocol_args(r)
+    r.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache of DEM results (env DEM_CACHE)")
+    r.add_argument("--force", action="store_true", help="rerun even if cached")
+    r.add_argument("--out", type=Path, default=None, help="also copy the result here (a new or empty folder)")
+    r.add_argument("--overwrite", action="store_true", help="copy into a folder that holds other files")
+    for eng in ENGINES.values():
+        w = sub.add_parser(eng.write_command, help=f"write the {eng.title} input files into a folder")
+        w.set_defaults(engine=eng.name)
+        add_scene_args(w)
+        _protocol_args(w)
+        w.add_argument("--out", type=Path, required=True, help="folder for the input files")
+        w.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
+    sub.add_parser("engines", help="the registered engines and whether they are installed")
+    i = sub.add_parser("install", help="install missing engines from Debian's packages (apt-get, as root)")
+    i.add_argument("--engine", default="all", help=f"'all' or a comma-separated list of {sorted(ENGINES)}")
     return ap
 
 
-def _scene_protocol(a):
-    scene = Scene(L=a.L, mu=a.mu, kt=a.kt, alpha0=a.alpha0, phig=a.phig, rotating=a.rotating, kw=a.kw)
-    kw = dict(theta_end=a.theta_end, include_diagonal=a.include_diagonal)
-    if a.snapshots is not None:
-        kw["snapshots"] = tuple(float(t) for t in a.snapshots.split(",") if t.strip())
-    else:
-        kw["snapshots"] = tuple(t for t in Protocol().snapshots if t <= a.theta_end)
-    for name in ("rate", "rate_elastic", "history_dtheta", "wall_time_limit"):
+def install(names) -> int:
+    """apt-get install the packages of each engine that is not available (only then)."""
+    import os
+    import subprocess
+
+    missing = [e for e in (get_engine(n) for n in names) if not e.fully_installed()]
+    if not missing:
+        return 0
+    pkgs = sorted({p for e in missing for p in e.packages})
+    print(f"{PROG}: installing {' '.join(pkgs)} for {', '.join(e.title for e in missing)}", file=sys.stderr)
+    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    for cmd in (["apt-get", "update"], ["apt-get", "install", "-y", *pkgs]):
+        if subprocess.run(cmd, env=env).returncode != 0:
+            print(f"{PROG}: {' '.join(cmd)} failed", file=sys.stderr)
+            return EXIT_FAILED
+    still = [e.title for e in missing if not e.available()]
+    if still:
+        print(f"{PROG}: still not available after the install: {', '.join(still)}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def _request(a):
+    scene = scene_from_args(a)
+    kw = dict(theta_end=a.theta_end, include_diagonal=a.include_diagonal, history_dtheta=a.history_dtheta,
+              wall_time_limit=a.wall_time_limit)
+    kw["snapshots"] = (tuple(a.snapshots) if a.snapshots is not None
+                       else tuple(t for t in Protocol().snapshots if t <= a.theta_end))
+    for name in ("rate", "rate_elastic"):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
-    return scene, default_protocol(scene, **kw)
+    engine = get_engine(a.engine)
+    options = engine.make_options(np=a.np)
+    protocol = default_protocol(scene, **kw)
+    engine.check(scene, protocol, options)
+    return engine, scene, protocol, options
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     a = _parser().parse_args(argv)
-    try:
-        scene, prot = _scene_protocol(a)
-        if a.cmd == "write-script":
-            print(write_script(scene, prot, a.out))
-            return 0
-        path = run(scene, prot, a.cache, force=a.force)
-        if a.out is not None:
-            if a.out.exists():
-                shutil.rmtree(a.out)
-            shutil.copytree(path, a.out)
-            path = a.out
-        r = load(path)
-        print(json.dumps({"path": str(path), "onset_theta": r.onset(),
-                          "wall_seconds": r.meta.get("wall_seconds"),
-                          "settle_seconds": r.meta["settle_seconds"],
-                          "rotation_iterations": r.meta["rotation_iterations"]}, indent=1))
+    if a.cmd == "install":
+        names = list(ENGINES) if a.engine == "all" else [n.strip() for n in a.engine.split(",") if n.strip()]
+        bad = [n for n in names if n not in ENGINES]
+        if bad or not names:
+            return bad_input(PROG, f"--engine must be 'all' or names from {sorted(ENGINES)}, got {a.engine!r}")
+        return install(names)
+    if a.cmd == "engines":
+        for e in ENGINES.values():
+            print(f"{e.name:10s} {'installed' if e.available() else 'missing: ' + e.missing()}")
         return 0
-    except (SceneError, ProtocolError, ScriptError, DEMError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+    try:
+        engine, scene, protocol, options = _request(a)
+        folder = None
+        if a.out is not None:
+            folder = OutputFolder(a.out, f"dem_reference {a.cmd}", overwrite=a.overwrite)
+            cache = Path(getattr(a, "cache", a.out)).resolve()
+            out = Path(a.out).resolve()
+            if a.cmd == "run" and (out == cache or out in cache.parents or cache in out.parents):
+                raise ProtocolError(f"--out {a.out} and --cache {a.cache} must not contain each other")
+        if a.cmd != "run":
+            with folder:
+                for name in engine.inputs(scene, protocol, options):
+                    folder.record(name)
+                print(engine.write_inputs(scene, protocol, options, folder.path))
+            return 0
+        if not engine.available():
+            raise ProtocolError(engine.missing())
+    except (SceneError, ProtocolError) as e:
+        return bad_input(PROG, e)
+    try:
+        path = run(engine, scene, protocol, options, a.cache, force=a.force)
+        if folder is not None:
+            with folder:
+                for p in path.iterdir():
+                    dest = folder.record(p.name)
+                    shutil.copytree(p, dest) if p.is_dir() else shutil.copy2(p, dest)
+            path = folder.path
+        r = load(path)
+    except (DEMError, ResultError) as e:
+        print(f"{PROG}: {engine.name} failed: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    print(json.dumps({"engine": engine.name, "path": str(path), "onset_theta": r.onset(),
+                      "wall_seconds": r.meta.get("wall_seconds"), "settle_seconds": r.meta.get("settle_seconds"),
+                      "rotation_iterations": r.meta.get("rotation_iterations")}, indent=1))
+    return 0
 
 
 if __name__ == "__main__":

@@ -9,9 +9,8 @@ together).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
+import numbers
 
 from .units import Units, DEFAULT_UNITS
 
@@ -22,15 +21,16 @@ class ProtocolError(ValueError):
     """A protocol parameter outside its allowed range."""
 
 
+def _real(v) -> bool:
+    """A finite real number (numpy scalars included, bools and strings not)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
 @dataclasses.dataclass(frozen=True)
 class Protocol:
     """Parameters of one DEM run of a scene (everything the Scene does not say).
 
-    settle_tol      stop settling once YADE's ``unbalancedForce()`` is below this
-    settle_damping  Cundall local damping while settling (frictionless, so it cannot bias T)
-    damping         local damping while the wall turns. It lags the elastic response: at
-                    L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field is off the
-                    model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the rate)
+    settle_tol      stop settling once the engine's unbalanced force is below this
     rate            wall angular rate (rad per time unit) where contacts slide
     rate_elastic    faster rate used while every contact is below ``elastic_ratio`` of its
                     Coulomb limit (the state is then linear, so speed costs no accuracy);
@@ -55,8 +55,6 @@ class Protocol:
     """
 
     settle_tol: float = 1e-5
-    settle_damping: float = 0.7
-    damping: float = 0.3
     rate: float = DEFAULT_UNITS.rate_for(RATE_T0)
     rate_elastic: float | None = None
     elastic_ratio: float = 0.9
@@ -74,14 +72,17 @@ class Protocol:
     units: Units = DEFAULT_UNITS
 
     def __post_init__(self):
-        snaps = tuple(sorted({round(float(t), 12) for t in self.snapshots}))
+        try:
+            snaps = tuple(sorted({round(float(t), 12) for t in self.snapshots}))
+        except (TypeError, ValueError):
+            raise ProtocolError(f"snapshots must be numbers, got {self.snapshots!r}") from None
         object.__setattr__(self, "snapshots", snaps)
         if isinstance(self.units, dict):
             object.__setattr__(self, "units", Units.from_dict(self.units))
 
         def positive(name):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (_real(v) and v > 0):
                 raise ProtocolError(f"{name} must be a finite number > 0, got {v!r}")
 
         for name in ("settle_tol", "rate", "kw_rigid", "history_dtheta", "dt_safety",
@@ -89,17 +90,13 @@ class Protocol:
             positive(name)
         if self.rate_elastic is not None:
             positive("rate_elastic")
-        for name in ("settle_damping", "damping"):
-            v = getattr(self, name)
-            if not 0.0 <= v < 1.0:
-                raise ProtocolError(f"{name} (local damping) must be in [0, 1), got {v}")
         if self.settle_start not in ("lattice", "model"):
             raise ProtocolError(f"settle_start must be 'lattice' or 'model', got {self.settle_start!r}")
-        if not 0.0 < self.elastic_ratio < 1.0:
+        if not (_real(self.elastic_ratio) and 0.0 < self.elastic_ratio < 1.0):
             raise ProtocolError(f"elastic_ratio must be in (0, 1), got {self.elastic_ratio}")
-        if not (math.isfinite(self.theta_end) and self.theta_end >= 0):
+        if not (_real(self.theta_end) and self.theta_end >= 0):
             raise ProtocolError(f"theta_end must be >= 0, got {self.theta_end}")
-        bad = [t for t in snaps if t < 0 or t > self.theta_end]
+        bad = [t for t in snaps if not (math.isfinite(t) and 0 <= t <= self.theta_end)]
         if bad:
             raise ProtocolError(f"snapshots {bad} outside [0, theta_end = {self.theta_end}]")
 
@@ -115,19 +112,6 @@ class Protocol:
         d = dataclasses.asdict(self)
         d["snapshots"] = list(self.snapshots)
         return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "Protocol":
-        d = dict(d)
-        if "snapshots" in d:
-            d["snapshots"] = tuple(d["snapshots"])
-        if isinstance(d.get("units"), dict):
-            d["units"] = Units.from_dict(d["units"])
-        return cls(**d)
-
-    def key(self) -> str:
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
     def replace(self, **kw) -> "Protocol":
         return dataclasses.replace(self, **kw)

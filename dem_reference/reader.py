@@ -17,7 +17,7 @@ order: xi contacts then eta contacts, each labelled by its lower site ``(i, j)``
 * ``present`` False where the contact has opened (forces are then 0);
 * diagonal rows (``dir = 'diag'``, only with ``Protocol(include_diagonal=True)``) are labelled
   by ``(i, j)`` for the pair ``(i+1,j)-(i,j+1)``; their "lower site" is ``(i+1, j)``;
-* ``ratio`` ``|F_t| / (mu F_n)``, ``sliding`` ratio at 1 (to 1e-6).
+* ``ratio`` ``|F_t| / (mu F_n)``, ``sliding`` ratio at 1 (to ``linmodel.coulomb.AT_LIMIT``).
 """
 from __future__ import annotations
 
@@ -28,14 +28,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from linmodel.coulomb import onset_from_ratio_history
+from linmodel.coulomb import AT_LIMIT, coulomb_ratio, onset_from_ratio_history
 from linmodel.lattice import make_lattice
 from linmodel.scene import Scene
 
+from .fileformat import KIND, META, WALL_BODY, check_manifest
 from .units import Units
 
-DIRS = {0: "xi", 1: "eta", 2: "diag"}
-WALLS = {3: "xi", 4: "eta"}
+DIRS = {KIND["xi"]: "xi", KIND["eta"]: "eta", KIND["diag"]: "diag"}
+WALLS = {KIND["xi-wall"]: "xi", KIND["eta-wall"]: "eta"}
 CONTACT_COLUMNS = ["i", "j", "dir", "present", "Fn", "Ft", "fx", "fy", "cx", "cy", "nx", "ny",
                    "overlap", "ratio", "sliding"]
 WALL_COLUMNS = ["wall", "i", "j", "Fn", "Ft", "cx", "cy", "nx", "ny", "overlap"]
@@ -100,10 +101,10 @@ class DemRun:
             t = np.array([-n_lu[1], n_lu[0]]) if k == 0 else np.array([n_lu[1], -n_lu[0]])
             Fn = float(fn_vec[r] @ normal[r])
             Ft = float(fs_low @ t)
-            ratio = np.hypot(*fs_vec[r]) / (sc.mu * Fn) if sc.mu > 0 and Fn > 0 else 0.0
+            ratio = float(coulomb_ratio(-abs(Fn), np.hypot(*fs_vec[r]), sc.mu, 1.0))
             rows[key] = [True, Fn / u.force, Ft / u.force, f_low[0] / u.force, f_low[1] / u.force,
                          c[r, 9] / u.diameter, c[r, 10] / u.diameter, n_lu[0], n_lu[1],
-                         c[r, 13] / u.displacement, ratio, ratio >= 1 - 1e-6]
+                         c[r, 13] / u.displacement, ratio, ratio >= 1 - AT_LIMIT]
         out = []
         for k in range(lat.n_contacts):
             key = ("eta" if lat.is_eta[k] else "xi", int(ci[k]), int(cj[k]))
@@ -125,7 +126,7 @@ class DemRun:
         for r in np.nonzero(kind >= 3)[0]:
             if kind[r] not in WALLS:
                 continue
-            wall_is_1 = id1[r] in (0, 1)
+            wall_is_1 = id1[r] in WALL_BODY.values()
             n_wd = normal[r] if wall_is_1 else -normal[r]
             f_disk = (fn_vec[r] + fs_vec[r]) * (1.0 if wall_is_1 else -1.0)
             t = np.array([-n_wd[1], n_wd[0]])
@@ -165,8 +166,10 @@ class DemRun:
 
 
 def load(path) -> DemRun:
+    """A finished result directory; ``fileformat.ResultError`` if it is incomplete or damaged."""
     path = Path(path)
-    meta = json.loads((path / "meta.json").read_text())
+    check_manifest(path)
+    meta = json.loads((path / META).read_text())
     p = meta["params"]
     kw_scene = p["kw"] if p.get("kw_from_scene") else None
     scene = Scene(L=p["L"], mu=p["mu"], kt=p["kt"], alpha0=p["alpha0"], phig=p["phig"],

@@ -68,16 +68,6 @@ class Units:
         """Dimensionless rate: theta per elastic time ``sqrt(m/k_n)``; comparable across k_n."""
         return self.theta_rate(omega) * self.t0
 
-    # --- forces, lengths, displacements -------------------------------------------------------
-    def to_model_force(self, f):
-        return f / self.force
-
-    def to_model_displacement(self, d):
-        return d / self.displacement
-
-    def to_model_length(self, x):
-        return x / self.diameter
-
     def rotation_to_model(self, rot):
         """A rotation angle in rad as the model's ``Phi`` (``2a Phi`` in ``m g / k_n``)."""
         return rot * self.diameter / self.displacement

@@ -9,7 +9,8 @@ import json
 import sys
 from pathlib import Path
 
-from .cliargs import ArgumentParser, add_scene_args, add_version, float_list, scene_from_args
+from .cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, bad_input, float_list,
+                      scene_from_args)
 from .scene import SceneError
 from .simulate import METHODS, SOLVERS
 from .solver import SolverError
@@ -31,10 +32,14 @@ def main(argv=None) -> int:
     r.add_argument("--dtheta-min", type=float, default=1e-4, help="graded: smallest step")
     r.add_argument("--solver", choices=SOLVERS, default="splu", help="sparse direct solver (cholmod is optional)")
     r.add_argument("--no-stress", action="store_true", help="skip the stress tensor and phi_c")
-    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--out", required=True, help="output folder (new, empty, or an earlier run's)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="write into a folder that holds other files (only the project's own files are replaced)")
+    r.add_argument("--force", action="store_true", help="run even if the memory estimate exceeds what is available")
     r.add_argument("--quiet", action="store_true", help="no progress output")
     f = sub.add_parser("figures", help="Figs. 3(a-c) and 4 of the paper as PNG")
     f.add_argument("--out", required=True, help="output folder for the PNG files")
+    f.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
     f.add_argument("--L", type=int, default=100, help="particles along a wall")
     f.add_argument("--dtheta", type=float, default=1e-4, help="wall-angle step")
     f.add_argument("--theta", type=float, default=20.0, help="wall angle of the snapshots")
@@ -45,22 +50,25 @@ def main(argv=None) -> int:
 
             scene = scene_from_args(a)
             check_run(a.theta_end, a.dtheta, a.snapshots, a.method, a.solver, a.grading, a.dtheta_min)
-            out = Path(a.out)
-            res = simulate(scene, theta_end=a.theta_end, dtheta=a.dtheta, snapshots=a.snapshots,
-                           method=a.method, solver=a.solver, out=out, progress=not a.quiet,
-                           stress=not a.no_stress, grading=a.grading, dtheta_min=a.dtheta_min)
+            # the final state is always kept: a run without --snapshots still has its fields
+            snaps = sorted(set(a.snapshots) | {a.theta_end})
+            res = simulate(scene, theta_end=a.theta_end, dtheta=a.dtheta, snapshots=snaps,
+                           method=a.method, solver=a.solver, out=Path(a.out), progress=not a.quiet,
+                           stress=not a.no_stress, grading=a.grading, dtheta_min=a.dtheta_min,
+                           overwrite=a.overwrite, force=a.force)
             s = res.summary
+            for w in s["warnings"]:
+                print(f"python -m linmodel: warning: {w}", file=sys.stderr)
             print(json.dumps({k: s[k] for k in ("onset_theta", "onset_theta_exact", "n_slipped_total",
                                                 "steps", "solves", "wall_seconds")}))
         else:
             from .figures import make_figures
 
-            for path in make_figures(Path(a.out), L=a.L, dtheta=a.dtheta, theta=a.theta):
+            for path in make_figures(Path(a.out), L=a.L, dtheta=a.dtheta, theta=a.theta, overwrite=a.overwrite):
                 print(path)
     except SceneError as e:
-        print(f"python -m linmodel: error: {e}", file=sys.stderr)
-        return 2
+        return bad_input("python -m linmodel", e)
     except SolverError as e:  # a limit hit during the run (or a solver that is not installed)
         print(f"python -m linmodel: stopped: {e}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     return 0

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# A DEM contact counts as at its Coulomb limit once |F_t| >= (1 - AT_LIMIT) mu F_n: LIGGGHTS'
+# normal dashpot enters its cap, so a sliding contact reads 0.999998-1.000000 (YADE: 1 exactly).
+AT_LIMIT = 1e-5
+
 
 def coulomb_limit(N: np.ndarray, mu: float, kt: float) -> np.ndarray:
     """Largest admissible ``|T|``: ``max(-mu N, 0) / k_t`` (a contact in tension carries no T)."""
@@ -60,13 +64,16 @@ def onset_per_contact(N0: np.ndarray, N1: np.ndarray, T1: np.ndarray, mu: float,
     already in tension at theta = 0 get 0; contacts that never break get ``inf``.
     """
     slope = kt * np.abs(T1) + mu * N1
+    # a slope at the round-off of the linear response is no slope: the contact never breaks
+    # (at L = 2 every response vanishes analytically and round-off gave onsets of 1e16)
+    noise = 1e-12 * max(1.0, float(np.abs(N0).max(initial=0.0)))
     with np.errstate(divide="ignore", invalid="ignore"):
-        th = np.where(slope > 0, -mu * N0 / slope, np.inf)
+        th = np.where(slope > noise, -mu * N0 / slope, np.inf)
     th = np.where(N0 >= 0, 0.0, th)
     return np.maximum(th, 0.0)
 
 
-def onset_from_ratio_history(theta, max_ratio, tol: float = 1e-6) -> float | None:
+def onset_from_ratio_history(theta, max_ratio, tol: float = AT_LIMIT) -> float | None:
     """Onset of slip from a history of the largest Coulomb ratio: the first theta at which it
     reaches 1 (to ``tol``), None if it never does.
 

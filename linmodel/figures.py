@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PatchCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
+from . import io  # noqa: E402
 from .observables import friction_angle, particle_stress, project_null_mode  # noqa: E402
 from .scene import paper_scene  # noqa: E402
 
@@ -98,29 +99,36 @@ def fig_slip(ax, res, theta, tag="(c)"):
              label=r"$\Psi_\eta - \Psi_\eta^0$")
 
 
-def make_figures(out: Path, L: int = 100, dtheta: float = 1e-4, theta: float = 20.0, progress=True):
+def make_figures(out: Path, L: int = 100, dtheta: float = 1e-4, theta: float = 20.0, progress=True,
+                 overwrite: bool = False):
     """Run the paper scenes (mu = 0.5 and 0.1) and write fig3a/b/c.png and fig4.png."""
-    from .simulate import simulate
+    from .outdir import OutputFolder
+    from .simulate import check_run, simulate
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    scenes = paper_scene(0.5, L), paper_scene(0.1, L)  # bad input is found before anything is written
+    check_run(theta, dtheta, [theta], "fast", "splu")
+    with OutputFolder(out, "linmodel figures", overwrite=overwrite) as folder:
+        return _make_figures(folder, scenes, dtheta, theta, progress, simulate)
+
+
+def _make_figures(folder, scenes, dtheta, theta, progress, simulate):
     paths = []
-    r5 = simulate(paper_scene(0.5, L), theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
+    r5 = simulate(scenes[0], theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
     for name, fn in (("fig3a_friction_angle", fig_friction_angle), ("fig3b_deformation", fig_deformation),
                      ("fig3c_slip", fig_slip)):
         fig, ax = plt.subplots(figsize=(6.4, 5.6))
         fn(ax, r5, theta)
         fig.tight_layout()
-        p = out / f"{name}.png"
-        fig.savefig(p, dpi=130)
+        p = folder.record(f"{name}.png")
+        io.save_figure(fig, p, dpi=130)
         plt.close(fig)
         paths.append(p)
-    r1 = simulate(paper_scene(0.1, L), theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
+    r1 = simulate(scenes[1], theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
     fig, ax = plt.subplots(figsize=(6.4, 5.6))
     fig_slip(ax, r1, theta, tag="Fig. 4:")
     fig.tight_layout()
-    p = out / "fig4_slip_mu0.1.png"
-    fig.savefig(p, dpi=130)
+    p = folder.record("fig4_slip_mu0.1.png")
+    io.save_figure(fig, p, dpi=130)
     plt.close(fig)
     paths.append(p)
     return paths

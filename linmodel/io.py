@@ -28,6 +28,10 @@ def write_json(path, obj):
     _atomic(path, lambda fh: fh.write((json.dumps(obj, indent=2, sort_keys=True, default=_default) + "\n").encode()))
 
 
+def write_text(path, text: str):
+    _atomic(path, lambda fh: fh.write(text.encode()))
+
+
 def write_csv(path, df):
     _atomic(path, lambda fh: fh.write(df.to_csv(index=False, float_format="%.17g").encode()))
 
@@ -44,3 +48,8 @@ def _default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serializable: {type(o)}")
+
+
+def save_figure(fig, path, **kw):
+    """A matplotlib figure, written whole or not at all (the format from the file name)."""
+    _atomic(path, lambda fh: fig.savefig(fh, format=Path(path).suffix.lstrip(".") or "png", **kw))

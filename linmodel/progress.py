@@ -1,39 +1,35 @@
-"""Progress output for long runs: a live line on a terminal, a line every 30 s otherwise."""
+"""Progress of a long run in wall angle theta: a tqdm bar with an ETA on a terminal, a line every
+30 s otherwise (logs of batch jobs stay short), and always the final angle at the end."""
 from __future__ import annotations
 
 import sys
-import time
+
+from tqdm import tqdm
 
 
 class Progress:
     def __init__(self, total_theta: float, enabled: bool | None = None, stream=None, label="linmodel"):
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.enabled = True if enabled is None else enabled
-        self.total = total_theta
-        self.label = label
-        self.t0 = time.perf_counter()
-        self.last = self.t0
-        self.steps = 0
-        self.every = 0.2 if self.tty else 30.0
+        self.enabled = True if enabled is None else bool(enabled)
+        self.total = float(total_theta)
+        self.theta = 0.0
+        self.bar = None
+        if self.enabled:
+            stream = stream or sys.stderr
+            tty = hasattr(stream, "isatty") and stream.isatty()
+            self.bar = tqdm(total=self.total, desc=label, unit="theta", file=stream, dynamic_ncols=tty,
+                            mininterval=0.2 if tty else 30.0, maxinterval=30.0 if tty else 60.0,
+                            bar_format="{desc}: theta {n:.3f}/{total:g} |{bar}| {elapsed}<{remaining} {postfix}")
 
     def update(self, theta: float, steps_done: int, slipping: int, force: bool = False):
-        if not self.enabled:
+        if self.bar is None or theta <= self.theta and not force:
             return
-        now = time.perf_counter()
-        if not force and now - self.last < self.every:
-            return
-        rate = steps_done / max(now - self.t0, 1e-9)
-        msg = (f"{self.label}: theta {theta:8.4f} / {self.total:g}  {rate:9.0f} steps/s  "
-               f"slipping {slipping:6d}  {now - self.t0:7.1f} s")
-        if self.tty:
-            self.stream.write("\r" + msg)
-        else:
-            self.stream.write(msg + "\n")
-        self.stream.flush()
-        self.last = now
+        self.bar.set_postfix_str(f"steps {steps_done}, slipping {slipping}", refresh=False)
+        self.bar.update(theta - self.theta)
+        self.theta = theta
 
     def close(self):
-        if self.enabled and self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self.bar is not None:
+            if self.theta < self.total:
+                self.bar.update(self.total - self.theta)
+                self.theta = self.total
+            self.bar.close()

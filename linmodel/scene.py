@@ -1,7 +1,7 @@
 """The scene: one immutable description of a V-container experiment, shared by the
 lattice model (`linmodel`) and the DEM side (`dem_reference`), so the two cannot drift apart.
 
-Conventions (see README and ``../shared/notes/model-conventions.md``):
+Conventions (docs/conventions.md):
 
 * ``xi = (1, 0)``, ``eta = (cos alpha0, sin alpha0)``; inward normals ``xi_perp = (0, 1)``,
   ``eta_perp = (sin alpha0, -cos alpha0)``.
@@ -13,12 +13,17 @@ Conventions (see README and ``../shared/notes/model-conventions.md``):
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
+import numbers
+
+import numpy as np
 
 WALL_BCS = ("sliding", "fixed")
 ROTATING = ("xi", "eta")
+# Largest stiffness ratios the factorized solve keeps within its residual bound (relative 1e-9);
+# stiffer walls are the rigid walls (kw=None), k_t above k_n is no granular material
+KT_MAX = 100.0
+KW_MAX = 1e6
 
 
 class SceneError(ValueError):
@@ -26,13 +31,21 @@ class SceneError(ValueError):
 
 
 def _finite(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SceneError(f"{name} must be a number, got {value!r}") from None
+    """``value`` as a finite float: numbers (numpy scalars included), not strings or bools."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise SceneError(f"{name} must be a number, got {value!r}")
+    v = float(value)
     if not math.isfinite(v):
         raise SceneError(f"{name} must be finite, got {value!r}")
     return v
+
+
+def _integer(name, value, low):
+    """``value`` as an int >= low: integers and integral floats (numpy ones included)."""
+    ok = isinstance(value, numbers.Integral) or (isinstance(value, numbers.Real) and float(value).is_integer())
+    if isinstance(value, (bool, np.bool_)) or not ok or int(value) < low:
+        raise SceneError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,19 +74,14 @@ class Scene:
     kw: float | None = None
 
     def __post_init__(self):
-        if isinstance(self.L, bool) or not isinstance(self.L, (int,)) and not (
-            isinstance(self.L, float) and float(self.L).is_integer()
-        ):
-            raise SceneError(f"L must be an integer >= 2, got {self.L!r}")
-        object.__setattr__(self, "L", int(self.L))
-        if self.L < 2:
-            raise SceneError(f"L must be an integer >= 2, got {self.L}")
+        object.__setattr__(self, "L", _integer("L", self.L, 2))
         for name in ("mu", "kt", "alpha0", "phig"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         if self.mu < 0:
             raise SceneError(f"mu must be >= 0, got {self.mu}")
-        if self.kt <= 0:
-            raise SceneError(f"kt must be > 0 (in units of k_n), got {self.kt}")
+        if not 0 < self.kt <= KT_MAX:
+            raise SceneError(f"kt must be in (0, {KT_MAX:g}] (in units of k_n; beyond it the stiffness matrix "
+                             f"is too ill-conditioned to solve), got {self.kt}")
         if not 10.0 < self.alpha0 < 170.0:
             raise SceneError(
                 f"alpha0 must be in (10, 170) degrees (the lattice degenerates outside), got {self.alpha0}"
@@ -89,8 +97,8 @@ class Scene:
             raise SceneError(f"rotating must be one of {ROTATING}, got {self.rotating!r}")
         if self.kw is not None:
             kw = _finite("kw", self.kw)
-            if kw <= 0:
-                raise SceneError(f"kw must be > 0 (in units of k_n) or None for rigid walls, got {kw}")
+            if not 0 < kw <= KW_MAX:
+                raise SceneError(f"kw must be in (0, {KW_MAX:g}] (in units of k_n) or None for rigid walls, got {kw}")
             if self.walls != "sliding":
                 raise SceneError("kw (elastic walls) requires walls='sliding': DEM walls are frictionless")
             object.__setattr__(self, "kw", kw)
@@ -147,19 +155,6 @@ class Scene:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
-
-    def key(self) -> str:
-        """A short stable hash of the parameters (for caches)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "Scene":
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - fields
-        if unknown:
-            raise SceneError(f"unknown scene parameters {sorted(unknown)}; allowed {sorted(fields)}")
-        return cls(**d)
 
 
 def paper_scene(mu: float = 0.5, L: int = 100) -> Scene:

@@ -8,9 +8,9 @@ either). Snapshots and history are written to ``out`` as soon as they are known.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -19,7 +19,9 @@ from . import io
 from .coulomb import onset_per_contact
 from .equilibrium import initial_state, linear_response
 from .graded import check_grading, graded_grid
+from .memory import check_memory
 from .observables import contact_table, site_table
+from .outdir import OutputFolder
 from .operators import build_operators
 from .progress import Progress
 from .record import Recorder, Snapshot
@@ -68,25 +70,42 @@ class Result:
         return self._snap(theta)
 
 
-def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4):
-    """The run parameters as numbers, or a SceneError naming the one out of its range."""
+def _snapshot_list(snapshots):
+    if isinstance(snapshots, (str, bytes)) or not hasattr(snapshots, "__iter__"):
+        raise SceneError(f"snapshots must be a list of numbers, got {snapshots!r}")
+    return sorted(_finite("snapshots", s) for s in snapshots)
+
+
+def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4,
+              history_dtheta=0.05, psi0_perturbation=0.0, seed=0):
+    """The run parameters as numbers ``(theta_end, dtheta, snapshots)``, or a SceneError naming
+    the one out of its range. The CLI and ``simulate`` check the same way, before any work."""
     theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
+    snapshots = _snapshot_list(snapshots)
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
+    if method not in METHODS:
+        raise SceneError(f"method must be one of {METHODS}, got {method!r}")
     if method == "graded":
         check_grading(dtheta, grading, dtheta_min)
     if theta_end < 0:
         raise SceneError(f"theta_end must be >= 0, got {theta_end}")
+    if method != "graded" and theta_end > 0 and dtheta > theta_end:
+        raise SceneError(f"dtheta must be <= theta_end = {theta_end} (the loop would not take a step), got {dtheta}")
     if theta_end / dtheta > 5e7:
         raise SceneError(f"theta_end / dtheta must be <= 5e7 steps, got {theta_end / dtheta:.3g}")
     for s in snapshots:
-        if not (math.isfinite(s) and 0 <= s <= theta_end + 1e-12):
+        if not 0 <= s <= theta_end + 1e-12:
             raise SceneError(f"snapshots must lie in [0, theta_end = {theta_end}], got {s}")
-    if method not in METHODS:
-        raise SceneError(f"method must be one of {METHODS}, got {method!r}")
     if solver not in SOLVERS:
         raise SceneError(f"solver must be one of {SOLVERS}, got {solver!r}")
-    return theta_end, dtheta
+    if _finite("history_dtheta", history_dtheta) <= 0:
+        raise SceneError(f"history_dtheta must be > 0, got {history_dtheta}")
+    if _finite("psi0_perturbation", psi0_perturbation) < 0:
+        raise SceneError(f"psi0_perturbation must be >= 0, got {psi0_perturbation}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise SceneError(f"seed must be an integer >= 0, got {seed!r}")
+    return theta_end, dtheta, snapshots
 
 
 @dataclass
@@ -221,7 +240,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
              method: str = "fast", solver: str = "splu", out=None, progress: bool | None = False,
              history_dtheta: float = 0.05, skip_to_onset: bool = True, stress: bool = True,
              psi0_perturbation: float = 0.0, seed: int = 0, grading: float = 0.05,
-             dtheta_min: float = 1e-4) -> Result:
+             dtheta_min: float = 1e-4, overwrite: bool = False, force: bool = False) -> Result:
     """Rotate the wall from 0 to ``theta_end`` in steps of ``dtheta`` (the paper's loop).
 
     method     'fast' (incremental, certified; default), 'direct' (one factorized solve per
@@ -231,25 +250,39 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
                theta_end. Accurate at the snapshots in the deterministic window with far fewer
                solves; history rows between snapshots carry the coarse steps' error.
     snapshots  theta values (mapped to the nearest step) at which full fields are kept
-    out        folder for summary.json, history.csv and one folder per snapshot
+    out        folder for summary.json, history.csv and one folder per snapshot (linmodel.outdir:
+               a folder with other files is refused unless ``overwrite``; a rerun replaces its files)
     psi0_perturbation  relative random change of Psi^0 (round-off ensembles; 0 = exact)
+    force      run even where the memory estimate exceeds what the machine has (linmodel.memory)
     """
     if not isinstance(scene, Scene):
         raise SceneError(f"scene must be a linmodel.Scene, got {type(scene).__name__}")
-    snapshots = sorted(float(s) for s in snapshots)
-    check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min)
+    theta_end, dtheta, snapshots = check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min,
+                                             history_dtheta, psi0_perturbation, seed)
+    if method == "graded":
+        grading, dtheta_min = _finite("grading", grading), _finite("dtheta_min", dtheta_min)
+    history_dtheta = float(history_dtheta)
+    check_memory(scene, force=force)
     t_start = time.perf_counter()
-    out = Path(out) if out is not None else None
+    if out is None:
+        return _simulate(scene, theta_end, dtheta, snapshots, method, solver, None, progress, history_dtheta,
+                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start)
+    with OutputFolder(out, "linmodel run", overwrite=overwrite) as folder:
+        return _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
+                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start)
 
+
+def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
+              skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start):
     su = _setup(scene, method, solver, psi0_perturbation, seed)
     ops = su.ops
 
     def write_snapshot(s, rows):
-        _write_snapshot(out, ops, s, su.Psi0, stress)
-        io.write_csv(out / "history.csv", pd.DataFrame(rows))
+        _write_snapshot(folder, ops, s, su.Psi0, stress)
+        io.write_csv(folder.record("history.csv"), pd.DataFrame(rows))
 
     prog = Progress(theta_end, enabled=progress)
-    rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if out is not None else None, progress=prog)
+    rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if folder is not None else None, progress=prog)
     ctx = StepContext(ops, su.lin if method != "cg" else LinearSolver(ops.K, "cg"), dtheta)
     stepper = plan = None
     if method == "graded":
@@ -275,11 +308,12 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
         summary.update(grading=grading, dtheta_min=dtheta_min)
     if psi0_perturbation:
         summary.update(psi0_perturbation=psi0_perturbation, seed=seed)
+    summary["warnings"] = validity_warnings(su, hist)
     res = Result(scene=scene, ops=ops, Psi0=su.Psi0, onset_theta=summary["onset_theta"],
                  onset_theta_exact=su.onset_exact, summary=summary, history=hist, snapshots=rec.snapshots)
-    if out is not None:
-        io.write_csv(out / "history.csv", hist)
-        io.write_json(out / "summary.json", summary)
+    if folder is not None:
+        io.write_csv(folder.record("history.csv"), hist)
+        io.write_json(folder.record("summary.json"), summary)  # last: it names the snapshots on disk
     return res
 
 
@@ -307,14 +341,32 @@ def _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta, theta_end,
     )
 
 
-def snapshot_dir(out: Path, theta: float) -> Path:
-    return Path(out) / f"theta_{theta:.4f}"
+def validity_warnings(su: _Setup, hist) -> list:
+    """Where the scene leaves the linear model's validity at once (said in the summary)."""
+    out = []
+    n0 = int((su.N0 > 0).sum())
+    if n0:
+        out.append(f"{n0} contacts are in tension at theta = 0: the scene starts outside the model's validity "
+                   "(the linear model keeps contacts a real packing would lose)")
+    if math.isfinite(su.onset_exact) and su.onset_exact == 0.0:
+        out.append("contacts break at theta = 0: the initial state is already at the Coulomb limit")
+    if not math.isfinite(su.onset_exact):
+        out.append("no contact ever slips under this wall rotation (no onset)")
+    return out
 
 
-def _write_snapshot(out: Path, ops, s: Snapshot, Psi0, stress: bool):
-    d = snapshot_dir(out, s.theta)
+def snapshot_name(theta: float) -> str:
+    """``theta_5.0000``: four decimals, more where needed to keep distinct snapshots apart."""
+    for d in range(4, 13):
+        if abs(round(theta, d) - theta) <= 1e-12 * max(1.0, abs(theta)):
+            return f"theta_{theta:.{d}f}"
+    return f"theta_{theta:.12f}"
+
+
+def _write_snapshot(folder: OutputFolder, ops, s: Snapshot, Psi0, stress: bool):
     contacts = contact_table(ops, s.N, s.T, s.Psi, Psi0, s.slipped)
     sites = site_table(ops, s.q, s.N, s.T, s.theta, stress=stress)
-    io.write_csv(d / "contacts.csv", contacts)
-    io.write_csv(d / "sites.csv", sites)
-    io.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped)
+    with folder.folder(snapshot_name(s.theta)) as d:  # the snapshot appears whole or not at all
+        io.write_csv(d / "contacts.csv", contacts)
+        io.write_csv(d / "sites.csv", sites)
+        io.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped)

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from .coulomb import broken_contacts, coulomb_limit, slip_update
+from .memory import available_bytes
+from .solver import SolverError
 
 
 class StepContext:
@@ -103,6 +105,11 @@ class ResponseCache:
         done = 0
         while done < new.size:
             if self.n % self.BLOCK == 0:
+                need = 2 * nc * self.BLOCK * 8
+                if need > available_bytes():
+                    raise SolverError(f"out of memory: {self.n} response columns of {2 * nc * 8 / 1e6:.3g} MB are "
+                                      f"cached and the next block of {self.BLOCK} needs {need / 1e9:.3g} GB more "
+                                      "than is available; method='direct' needs no cache")
                 self.blocks.append(np.zeros((2 * nc, self.BLOCK), order="F"))
             off = self.n % self.BLOCK
             take = min(self.BLOCK - off, new.size - done)

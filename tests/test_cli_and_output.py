@@ -14,7 +14,7 @@ BAD = [
     (["--L", "2.5"], "--L"),
     (["--mu", "nan"], "mu must be finite"),
     (["--mu", "-0.1"], "mu must be >= 0"),
-    (["--kt", "0"], "kt must be > 0"),
+    (["--kt", "0"], "kt must be in (0, "),
     (["--alpha0", "180"], "alpha0 must be in"),
     (["--alpha0", "inf"], "alpha0 must be finite"),
     (["--phig", "40"], "phig must satisfy"),
@@ -42,7 +42,7 @@ def test_bad_input_gets_one_line_exit_2_and_no_output(tmp_path, args, msg):
 
 
 def test_python_api_rejects_bad_scene():
-    with pytest.raises(SceneError, match="kt must be > 0"):
+    with pytest.raises(SceneError, match=r"kt must be in \(0, "):
         Scene(kt=-1)
     with pytest.raises(SceneError, match="dtheta"):
         simulate(Scene(L=5), theta_end=1, dtheta=-1)

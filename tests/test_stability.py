@@ -31,7 +31,7 @@ def test_large_dtheta_is_stable_and_still_first_order_onset():
 
 
 @pytest.mark.parametrize("params,msg", [(dict(phig=31.0), "phig must satisfy"), (dict(alpha0=5.0), "alpha0 must be in"),
-                                        (dict(kt=0.0), "kt must be > 0")])
+                                        (dict(kt=0.0), r"kt must be in \(0, ")])
 def test_out_of_range_parameters_stop_with_a_named_limit(params, msg):
     with pytest.raises(SceneError, match=msg):
         Scene(**params)

@@ -7,13 +7,19 @@ interfaces; importing the ``yade`` package alone boots the engine without them. 
 in the script exits with code 1 (the stock launcher without -x exits 0).
 This file must not import anything from the project: it runs under a different Python.
 """
+import glob
 import os
 import sys
 import traceback
 
 # OpenMP reads this when libgomp loads, i.e. at "import yade": one thread, always.
 os.environ["OMP_NUM_THREADS"] = "1"
-YADE_PY = os.environ.get("DEM_YADE_PY", "/usr/lib/x86_64-linux-gnu/yade-double/py")
+# Debian installs the package under the architecture's library folder (yade-double on amd64,
+# arm64, ...); DEM_YADE_PY names another place.
+YADE_PY = os.environ.get("DEM_YADE_PY") or next(iter(sorted(glob.glob("/usr/lib/*/yade*/py"))), "")
+if not YADE_PY or not os.path.isdir(YADE_PY):
+    sys.stderr.write("YADE's Python package not found under /usr/lib/*/yade*/py (set DEM_YADE_PY)\n")
+    sys.exit(1)
 sys.path.insert(1, YADE_PY)
 
 

@@ -1,0 +1,80 @@
+"""YADE (Debian's ``yade``) behind the engine interface: a standalone scene script, run headless
+with a launcher of our own that opens no network port, its raw frames read back."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from ..engine import Engine
+from ..frames import FrameError, Frames, RawFrame
+from ..geometry import Geometry
+from ..process import execute
+from .script import SCRIPT, YadeOptions, check, script_text
+
+LAUNCHER = Path(__file__).with_name("launcher.py")
+DEBIAN_PYTHON = os.environ.get("DEM_YADE_PYTHON", "/usr/bin/python3")
+STOCK_YADE = os.environ.get("DEM_YADE", "/usr/bin/yade")
+FRAME_KEYS = ("pos", "vel", "omega", "rot", "pairs", "f_pair", "wall", "wall_disk", "f_wall", "wall_overlap")
+
+
+class YadeEngine(Engine):
+    name = "yade"
+    title = "YADE"
+    packages = ("yade",)
+    write_command = "write-script"
+    Options = YadeOptions
+    progress_prefixes = ("PROGRESS", "SETTLED", "DONE")
+    markers = {"settled": "SETTLED"}
+
+    def available(self) -> bool:
+        return Path(STOCK_YADE).exists() and Path(DEBIAN_PYTHON).exists()
+
+    def comparison_protocol(self, base, rate_factor):
+        # Where contacts slide YADE must turn slower than the default to follow the model's
+        # fingers: at L = 30 the slipped-set Jaccard at theta = 14 went 0.896 -> 0.939 -> 0.982
+        # for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
+        # Until the first contact nears its limit the state is elastic and the default is free.
+        return base.replace(rate=rate_factor * base.rate, rate_elastic=base.rate)
+
+    def check(self, scene, protocol, options):
+        check(scene, protocol)
+
+    def inputs(self, scene, protocol, options):
+        return {SCRIPT: script_text(scene, protocol, options)}
+
+    def command(self, work, options):
+        return [DEBIAN_PYTHON, str(LAUNCHER), str(work / SCRIPT), f"out={work}"]
+
+    def collect(self, work, scene, protocol, options, info):
+        engine_meta = json.loads((work / "engine.json").read_text())
+        frames = Frames(Geometry(scene, protocol), work)
+        files = sorted((work / "frames").glob("frame_*.npz"))
+        if len(files) != engine_meta["frames"]:
+            raise FrameError(f"{len(files)} frames in {work / 'frames'}, the script wrote {engine_meta['frames']}")
+        for f in files:
+            d = np.load(f)
+            frames.add(RawFrame(theta=float(d["theta"]), alpha=float(d["alpha"]), iteration=int(d["iteration"]),
+                                time=float(d["time"]), rate=float(d["rate"]), **{k: d[k] for k in FRAME_KEYS}))
+        meta = dict(engine_meta, **frames.finish())
+        shutil.rmtree(work / "frames")
+        (work / "engine.json").unlink()
+        return meta
+
+
+ENGINE = YadeEngine()
+
+
+def run_stock_yade(script, out_dir, *, wall_time_limit: float = 600.0, progress: bool = False) -> float:
+    """Run a generated script with the stock launcher ``yade -n -x`` (it opens network ports:
+    for checking that the script stands alone, not for production runs); its wall time."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cmd = [STOCK_YADE, "-n", "-x", "-j1", str(Path(script).resolve()), f"out={out_dir.resolve()}"]
+    return execute(cmd, out_dir, label="yade (stock)", wall_time_limit=wall_time_limit, progress=progress)["seconds"]
+
+
+__all__ = ["ENGINE", "YadeEngine", "YadeOptions", "run_stock_yade", "script_text"]

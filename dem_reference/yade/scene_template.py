@@ -1,0 +1,307 @@
+# -*- coding: utf-8 -*-
+__HEADER__
+import json
+import math
+import os
+import sys
+import time
+import uuid
+
+import numpy as np
+from yade import O, utils, Vector3, Quaternion
+from yade.wrapper import (
+    Bo1_Box_Aabb, Bo1_Sphere_Aabb, ForceResetter, FrictMat, Ig2_Box_Sphere_ScGeom,
+    Ig2_Sphere_Sphere_ScGeom, InsertionSortCollider, InteractionLoop,
+    Ip2_FrictMat_FrictMat_FrictPhys, Law2_ScGeom_FrictPhys_CundallStrack, MatchMaker,
+    NewtonIntegrator, RotationEngine,
+)
+
+# Every number of the experiment (DEM units). A yade-batch table or key=value arguments
+# override entries by name (see "Script arguments" below).
+P = __PARAMS__
+
+# Starting displacements (DEM lengths, per site in lattice order, x then y), or None to start
+# from the undeformed lattice. When given, they are the linear model's frictionless
+# equilibrium with elastic walls as stiff as these: only the soft, slowly settling modes of
+# the normal-spring lattice are skipped; the DEM still settles to its own equilibrium.
+START = __START__
+
+# Script arguments as key=value (the stock launcher eats --options): out=DIR, and any key of P
+# (numbers); yade-batch tables are read through readParamsFromTable when present.
+OUT = "dem_out"
+for _arg in sys.argv[1:]:
+    _k, _, _v = _arg.partition("=")
+    if _k == "out":
+        OUT = _v
+    elif _k in P:
+        try:
+            P[_k] = json.loads(_v)   # numbers, true/false, null, [lists]
+        except ValueError:
+            P[_k] = _v
+if os.environ.get("PARAM_TABLE"):  # yade-batch sets it; the table's columns are keys of P
+    from yade import utils as _u
+
+    _u.readParamsFromTable(noTableOk=True, **{k: v for k, v in P.items() if not isinstance(v, (list, dict))})
+    from yade.params import table as _table
+
+    P.update({k: getattr(_table, k) for k in P if hasattr(_table, k)})
+FRAMES = os.path.join(OUT, "frames")
+os.makedirs(FRAMES, exist_ok=True)
+
+
+def log(msg):
+    print(msg, flush=True)
+
+
+# --- units and geometry ------------------------------------------------------------------
+L = P["L"]
+D = P["diameter"]          # 2a
+a = 0.5 * D
+m, g, kn = P["m"], P["g"], P["kn"]
+mu, kt = P["mu"], P["kt"]
+kw = P["kw"]               # wall stiffness in units of kn
+a0 = math.radians(P["alpha0"])
+phig = math.radians(P["phig"])
+c0, s0 = math.cos(a0), math.sin(a0)
+XI, ETA = np.array([1.0, 0.0]), np.array([c0, s0])
+XI_PERP, ETA_PERP = np.array([0.0, 1.0]), np.array([s0, -c0])   # inward wall normals
+GRAV = -g * np.array([math.cos(a0 / 2 + phig), math.sin(a0 / 2 + phig)])
+RAD_PER_THETA = m * g / (D * kn)   # the model's theta = 2a kn (alpha - alpha0) / (m g)
+# Pivot: the foot of particle (0,0) on the turning wall (the model's v'_i = -theta i).
+PIVOT = {"xi": -a * XI_PERP, "eta": -a * ETA_PERP}[P["rotating"]]
+SPIN = -1.0 if P["rotating"] == "xi" else 1.0   # the V opens: xi-wall clockwise, eta-wall ccw
+
+# --- materials: friction off while settling (the model's frictionless T = 0 start) ---------
+disk_mat = O.materials.append(FrictMat(young=1.0, poisson=kt, frictionAngle=0.0,
+                                       density=m / (4.0 / 3.0 * math.pi * a ** 3), label="disk"))
+wall_mat = O.materials.append(FrictMat(young=1.0, poisson=kt, frictionAngle=0.0, density=1.0,
+                                       label="wall"))
+
+# --- walls: ids 0 (xi-wall, tangent to row j = 0) and 1 (eta-wall, tangent to column i = 0) ---
+HALF_LEN = (0.5 * L + 1.5) * D   # along the wall, from -1.5 D past the pivot to beyond the far end
+THICK = 0.5 * D
+MID = (0.5 * L) * D
+
+
+def wall_box(foot, along, inward, angle):
+    center = foot + MID * along - THICK * inward
+    return utils.box(center=(center[0], center[1], 0.0), extents=(HALF_LEN, THICK, D),
+                     orientation=Quaternion((0, 0, 1), angle), fixed=True, material=wall_mat,
+                     mask=0b111)
+
+
+XI_WALL = O.bodies.append(wall_box(-a * XI_PERP, XI, XI_PERP, 0.0))
+ETA_WALL = O.bodies.append(wall_box(-a * ETA_PERP, ETA, ETA_PERP, a0))
+TURNING = XI_WALL if P["rotating"] == "xi" else ETA_WALL
+WALLS = (XI_WALL, ETA_WALL)
+
+# --- disks on the rhombic lattice, numbered as linmodel.lattice (j outer, i inner) ---------
+SITES = [(i, j) for j in range(L) for i in range(L - j)]
+INERTIA = 0.5 * m * a ** 2
+for k, (i, j) in enumerate(SITES):
+    x = D * (i * XI + j * ETA)
+    # Row parity masks + avoidSelfInteractionMask keep only the model's contacts: the
+    # diagonal (i+1,j)-(i,j+1) pairs have equal parity, lattice neighbours opposite.
+    mask = 0b011 if (P["include_diagonal"] or (i + j) % 2 == 0) else 0b101
+    b = utils.sphere((x[0], x[1], 0.0), a, material=disk_mat, mask=mask)
+    b.state.refPos = Vector3(x[0], x[1], 0.0)   # displacements are measured from the lattice site
+    if START is not None:
+        b.state.pos = Vector3(x[0] + START[2 * k], x[1] + START[2 * k + 1], 0.0)
+    b.state.blockedDOFs = "zXY"
+    b.state.mass = m
+    b.state.inertia = Vector3(INERTIA, INERTIA, INERTIA)
+    O.bodies.append(b)
+N_DISKS = len(SITES)
+FIRST_DISK = 2   # body id of lattice index 0
+
+
+# --- engines ------------------------------------------------------------------------------
+def pair_values(disk_disk, disk_wall):
+    return MatchMaker(matches=((disk_mat, disk_mat, disk_disk), (disk_mat, wall_mat, disk_wall),
+                               (wall_mat, disk_mat, disk_wall)), algo="val", val=disk_disk)
+
+
+O.engines = [
+    ForceResetter(),
+    InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()],
+                          avoidSelfInteractionMask=0 if P["include_diagonal"] else 0b110),
+    InteractionLoop(
+        [Ig2_Sphere_Sphere_ScGeom(), Ig2_Box_Sphere_ScGeom()],
+        # kn, ks set exactly (the default rules derive them from young and radii)
+        [Ip2_FrictMat_FrictMat_FrictPhys(kn=pair_values(kn, kw * kn),
+                                         ks=pair_values(kt * kn, kt * kn))],
+        [Law2_ScGeom_FrictPhys_CundallStrack()],
+    ),
+    RotationEngine(ids=[TURNING], rotationAxis=(0, 0, 1), angularVelocity=0.0,
+                   rotateAroundZero=True, zeroPoint=(PIVOT[0], PIVOT[1], 0.0), dead=True,
+                   label="turn"),
+    NewtonIntegrator(gravity=(GRAV[0], GRAV[1], 0.0), damping=P["settle_damping"], label="newton"),
+]
+# Time steps from dem_reference (a Gershgorin bound of the largest eigenfrequency, lowered for
+# Cundall's local damping, which raises the effective stiffness by 1 + damping).
+O.dt = P["dt_settle"]
+T0 = math.sqrt(m / kn)
+WALL_ORI0 = O.bodies[TURNING].state.rot()[2]   # the box's own orientation at the start
+
+
+# --- raw frames: dem_reference.yade turns them into the shared result ----------------------
+def raw_frame(theta, alpha, rate, index):
+    """Bodies and interactions as plain arrays, in lattice order (one file per history angle)."""
+    st = [O.bodies[FIRST_DISK + k].state for k in range(N_DISKS)]
+    pos = np.array([[s.pos[0], s.pos[1]] for s in st])
+    vel = np.array([[s.vel[0], s.vel[1]] for s in st])
+    omega = np.array([s.angVel[2] for s in st])
+    rot = np.array([s.rot()[2] for s in st])
+    pairs, f_pair, wall, wall_disk, f_wall, wall_overlap = [], [], [], [], [], []
+    for I in O.interactions:
+        if not I.isReal:
+            continue
+        f = I.phys.normalForce + I.phys.shearForce   # on id2
+        if I.id1 in WALLS or I.id2 in WALLS:
+            w, d, s = (I.id1, I.id2, 1.0) if I.id1 in WALLS else (I.id2, I.id1, -1.0)
+            wall.append(0 if w == XI_WALL else 1)
+            wall_disk.append(d - FIRST_DISK)
+            f_wall.append((s * f[0], s * f[1]))
+            wall_overlap.append(I.geom.penetrationDepth)
+        else:
+            pairs.append((I.id1 - FIRST_DISK, I.id2 - FIRST_DISK))
+            f_pair.append((f[0], f[1]))
+    path = os.path.join(FRAMES, "frame_%05d.npz" % index)
+    with open(path + ".part", "wb") as fh:
+        np.savez(fh, theta=theta, alpha=alpha, iteration=O.iter, time=O.time, rate=rate, pos=pos, vel=vel,
+                 omega=omega, rot=rot, pairs=np.array(pairs, dtype=np.int64).reshape(-1, 2),
+                 f_pair=np.array(f_pair).reshape(-1, 2), wall=np.array(wall, dtype=np.int64),
+                 wall_disk=np.array(wall_disk, dtype=np.int64), f_wall=np.array(f_wall).reshape(-1, 2),
+                 wall_overlap=np.array(wall_overlap), unbalanced_engine=utils.unbalancedForce(),
+                 kinetic_engine=utils.kineticEnergy())
+    os.replace(path + ".part", path)
+
+
+def max_coulomb_ratio():
+    """Largest |F_t| / (mu F_n) over disk contacts: the rate control's view of the state."""
+    worst = 0.0
+    for I in O.interactions:
+        if I.isReal and I.id1 not in WALLS and I.id2 not in WALLS and mu > 0:
+            fn = I.phys.normalForce.norm()
+            if fn > 0:
+                worst = max(worst, I.phys.shearForce.norm() / (mu * fn))
+    return worst
+
+
+def check_bounds(where, theta=float("nan")):
+    ub, ke = utils.unbalancedForce(), utils.kineticEnergy()
+    if not (math.isfinite(ub) and math.isfinite(ke)):
+        raise RuntimeError("DEM unstable (%s): unbalanced force or kinetic energy is not finite" % where)
+    if ke / N_DISKS > P["max_kinetic"] * m * g * D:
+        raise RuntimeError("DEM unstable (%s): kinetic energy per particle %.3g > bound %.3g m g 2a "
+                           "(time step too large?)" % (where, ke / N_DISKS, P["max_kinetic"]))
+    if where == "rotation" and ub > P["max_unbalanced"]:
+        raise RuntimeError("DEM unstable (rotation): unbalanced force %.3g > bound %.3g at theta %.4f"
+                           % (ub, P["max_unbalanced"], theta))
+    return ub
+
+
+# --- 1. settle frictionless ---------------------------------------------------------------
+t_start = time.time()
+RUN_ID = uuid.uuid4().hex
+log("SCENE L=%d n=%d dt=%.4g / %.4g (settle / turn, %.4g / %.4g sqrt(m/kn)) kw=%g kn"
+    % (L, N_DISKS, P["dt_settle"], P["dt_turn"], P["dt_settle"] / T0, P["dt_turn"] / T0, kw))
+max_settle = int(P["settle_max_t0"] * T0 / P["dt_settle"])
+CHUNK = 200
+last_print = time.time()
+while True:
+    for _ in range(CHUNK):
+        O.step()
+    ub = check_bounds("settling")
+    if time.time() - last_print > 5.0:
+        log("PROGRESS settling it=%d unbalanced=%.3g it/s=%.0f" % (O.iter, ub, O.iter / (time.time() - t_start)))
+        last_print = time.time()
+    if ub < P["settle_tol"]:
+        break
+    if O.iter > max_settle:
+        raise RuntimeError("settling did not reach unbalancedForce < %g in %d iterations (now %.3g): "
+                           "time step too large or damping too small?" % (P["settle_tol"], O.iter, ub))
+settle_iter, settle_seconds = O.iter, time.time() - t_start
+log("SETTLED it=%d unbalanced=%.3g seconds=%.1f" % (settle_iter, ub, settle_seconds))
+
+# fail fast if the masks let the wrong contacts through (dem_reference checks which ones)
+n_real = sum(1 for I in O.interactions if I.isReal)
+if n_real != L * (L - 1) + 2 * L and not P["include_diagonal"]:
+    raise RuntimeError("settled state has %d interactions, expected L(L-1) + 2L = %d" % (n_real, L * (L - 1) + 2 * L))
+
+# --- 2. friction on, every shear force zero (the model's T = 0 at theta = 0) ---------------
+for I in O.interactions:
+    if I.isReal and I.id1 not in WALLS and I.id2 not in WALLS:
+        I.phys.tangensOfFrictionAngle = mu
+        I.phys.shearForce = Vector3(0, 0, 0)
+O.materials[disk_mat].frictionAngle = math.atan(mu)   # contacts made later (walls stay at 0)
+O.engines[-1].damping = P["damping"]
+O.dt = P["dt_turn"]
+
+n_frames = 0
+raw_frame(0.0, 0.0, 0.0, n_frames)
+n_frames += 1
+
+# --- 3. turn the wall, one frame at every history angle --------------------------------------
+theta_end = P["theta_end"]
+dh = P["history_dtheta"]
+events = sorted(set([round(k * dh, 12) for k in range(1, int(math.floor(theta_end / dh + 1e-9)) + 1)]
+                    + [t for t in P["snapshots"] if t > 0] + [theta_end]))
+events = [t for t in events if 0 < t <= theta_end + 1e-12]
+turn = O.engines[3]
+turn.dead = False
+alpha = 0.0
+t_rot = time.time()
+it_rot0 = O.iter
+last_print = time.time()
+
+
+def rate_now(ratio):
+    if P["rate_elastic"] is not None and ratio < P["elastic_ratio"]:
+        return P["rate_elastic"]
+    return P["rate"]
+
+
+ratio = 0.0
+for theta_t in events:
+    alpha_t = theta_t * RAD_PER_THETA
+    w = rate_now(ratio)
+    while alpha < alpha_t * (1 - 1e-13):
+        n = int((alpha_t - alpha) / (w * O.dt))
+        if n >= 1:
+            n = min(n, 2000)
+            turn.angularVelocity = SPIN * w
+            for _ in range(n):
+                O.step()
+            alpha += n * w * O.dt
+        else:
+            # the last partial step lands exactly on the event's theta
+            turn.angularVelocity = SPIN * (alpha_t - alpha) / O.dt
+            O.step()
+            alpha = alpha_t
+        if time.time() - last_print > 5.0:
+            ips = (O.iter - it_rot0) / (time.time() - t_rot)
+            log("PROGRESS theta=%.3f it=%d it/s=%.0f unbalanced=%.3g max_ratio=%.3f"
+                % (alpha / RAD_PER_THETA, O.iter, ips, utils.unbalancedForce(), ratio))
+            last_print = time.time()
+    check_bounds("rotation", theta_t)
+    raw_frame(theta_t, alpha, w, n_frames)
+    n_frames += 1
+    ratio = max_coulomb_ratio()
+turn.dead = True
+O.bodies[TURNING].state.vel = Vector3(0, 0, 0)
+O.bodies[TURNING].state.angVel = Vector3(0, 0, 0)
+
+import yade.config
+meta = dict(
+    status="frames", run_id=RUN_ID, params=P, dt_settle=P["dt_settle"], dt=P["dt_turn"],
+    dt_over_t0=P["dt_turn"] / T0, settle_iterations=settle_iter, settle_seconds=settle_seconds,
+    rotation_iterations=O.iter - it_rot0, rotation_seconds=time.time() - t_rot,
+    total_seconds=time.time() - t_start, frames=n_frames, theta_tracked=alpha / RAD_PER_THETA,
+    theta_from_wall_orientation=SPIN * (O.bodies[TURNING].state.rot()[2] - WALL_ORI0) / RAD_PER_THETA,
+    yade_version=yade.config.version,
+)
+with open(os.path.join(OUT, "engine.json.part"), "w") as fh:
+    json.dump(meta, fh, indent=1, sort_keys=True)
+os.replace(os.path.join(OUT, "engine.json.part"), os.path.join(OUT, "engine.json"))
+log("DONE theta=%.4f (wall orientation %.4f) seconds=%.1f" % (meta["theta_tracked"], meta["theta_from_wall_orientation"], meta["total_seconds"]))

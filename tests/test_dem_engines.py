@@ -1,0 +1,217 @@
+"""Every registered DEM engine (dem_reference.ENGINES) against its real binary, never mocked, on
+small scenes: the same scene, the same shared result, the same checks. Engine-specific
+behaviour is in test_dem_yade.py and test_dem_liggghts.py."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import dem_reference
+from dem_reference import DEMError, Protocol, RequestError, engine as E, load
+from dem_reference.fileformat import ResultError
+from dem_reference.reader import BODY_COLUMNS, CONTACT_COLUMNS, WALL_COLUMNS
+from linmodel import Scene, simulate
+from linmodel.equilibrium import initial_state, wall_reactions, wall_torque
+from linmodel.operators import build_operators
+from netwatch import watch_listeners
+
+pytestmark = pytest.mark.dem
+
+SETTLE_ONLY = dict(theta_end=0.0, snapshots=())
+TURN = dict(theta_end=3.0, snapshots=(1.0, 3.0))
+# Force balance of the weight against the wall reactions, as a fraction of the weight. YADE's
+# stiff wall springs ring while the wall turns (the wall row's inertia takes a few 1e-3 of it).
+BALANCE_TOL = {"yade": (1e-4, 1e-2), "liggghts": (1e-3, 1e-3)}
+
+
+@pytest.fixture(scope="module", params=sorted(dem_reference.ENGINES))
+def engine(request):
+    eng = dem_reference.ENGINES[request.param]
+    if not eng.available():
+        pytest.skip(eng.missing())
+    return eng
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("dem_cache")
+
+
+def run(engine, scene, protocol, cache, **kw):
+    return dem_reference.run(engine, scene, protocol, cache_dir=cache, progress=False, **kw)
+
+
+@pytest.fixture(scope="module")
+def run10(engine, cache):
+    """L = 10, walls 100 kn, turned to theta = 3 (past the onset)."""
+    return run(engine, Scene(L=10), Protocol(**TURN), cache)
+
+
+def model_state(scene):
+    ops = build_operators(scene)
+    return ops, initial_state(ops)
+
+
+def model_N(r, theta=0.0):
+    L = r.scene.L
+    return -r.contacts(theta)["Fn"].to_numpy()[: L * (L - 1)]  # the model's N: negative in compression
+
+
+@pytest.mark.parametrize("L,kw", [(10, None), (8, 1.0)])
+def test_settled_state_matches_frictionless_model(engine, cache, L, kw):
+    """Every contact's N within 1% of the model's exact frictionless equilibrium (model walls as
+    stiff as the DEM's); exactly the model's L(L-1) contacts, each wall L of them; T = 0 start."""
+    r = load(run(engine, Scene(L=L, kw=kw), Protocol(**SETTLE_ONLY), cache))
+    assert r.meta["engine"] == engine.name
+    _, st = model_state(Scene(L=L, kw=r.kw))
+    c = r.contacts(0)
+    assert len(c) == L * (L - 1) and c["present"].all()
+    rel = np.abs(model_N(r) - st.N0) / np.abs(st.N0)
+    assert rel.max() < 0.01, f"worst contact {rel.argmax()}: DEM {model_N(r)[rel.argmax()]} model {st.N0[rel.argmax()]}"
+    assert np.abs(c["Ft"]).max() < 1e-9
+    w = r.wall_contacts(0)
+    assert (w["wall"] == "xi").sum() == L and (w["wall"] == "eta").sum() == L and np.abs(w["Ft"]).max() < 1e-9
+
+
+def test_rigid_model_close_to_stiff_walls(run10):
+    r = load(run10)
+    _, st = model_state(Scene(L=10))
+    assert np.linalg.norm(model_N(r) - st.N0) / np.linalg.norm(st.N0) < 0.01
+
+
+def test_global_force_balance(engine, run10):
+    """Weight of the packing against the wall reactions (frictionless walls: normal only)."""
+    r = load(run10)
+    settled, turning = BALANCE_TOL[engine.name]
+    for theta in r.thetas:
+        w = r.wall_contacts(theta)
+        R = (w["Fn"].to_numpy()[:, None] * w[["nx", "ny"]].to_numpy()).sum(axis=0)
+        weight = r.scene.n_sites * np.array(r.scene.gravity)
+        tol = settled if theta == 0 else turning
+        assert np.linalg.norm(R + weight) < tol * np.linalg.norm(weight), (theta, R, weight)
+        assert np.abs(w["Ft"]).max() < 1e-9
+
+
+def test_tables_and_units(run10):
+    r = load(run10)
+    c, w, b, h = r.contacts(1.0), r.wall_contacts(1.0), r.bodies(1.0), r.history()
+    assert list(c.columns) == CONTACT_COLUMNS and list(w.columns) == WALL_COLUMNS
+    assert list(b.columns) == BODY_COLUMNS
+    assert len(c) == 90 and len(b) == 55 and len(w) == 20
+    assert set(c["dir"]) == {"xi", "eta"} and set(w["wall"]) == {"xi", "eta"}
+    assert c.attrs["scene"] == Scene(L=10) and c.attrs["units"] == r.units
+    assert (c["dir"].iloc[:45] == "xi").all() and tuple(c.iloc[45][["i", "j"]]) == (0, 0)  # linmodel's order
+    assert np.abs(b["x"] - (b["i"] + np.cos(r.scene.a0) * b["j"])).max() < 1e-3  # positions in 2a
+    assert np.isclose(h["theta"].iloc[-1], 3.0) and h["theta"].diff().dropna().max() <= 0.02 + 1e-9
+    # the wall has turned by exactly theta: the engine's own wall orientation or overlaps say so
+    assert abs(r.meta["theta_from_wall_orientation"] - 3.0) < 1e-6
+
+
+def test_onset_and_initial_torque_match_model(run10):
+    """First contact at the Coulomb limit within 1% of the model's exact onset (same walls), and
+    the torque rebuilt from the wall row at the model's value; sliding contacts at the limit."""
+    r = load(run10)
+    exact = simulate(Scene(L=10, kw=r.kw), theta_end=0.0).onset_theta_exact
+    assert abs(r.onset() - exact) / exact < 0.01, (r.onset(), exact)
+    ops, st = model_state(Scene(L=10, kw=r.kw))
+    tau = wall_torque(ops, *wall_reactions(ops, st.N0, st.T0, st.q0, 0.0))
+    assert abs(r.history()["torque_row"].iloc[0] - tau) / abs(tau) < 0.01
+    c = r.contacts(3.0)
+    assert c["sliding"].sum() >= 1 and c["ratio"].max() < 1 + 1e-6
+
+
+def test_cache_reuses_and_invalidates(engine, cache, run10):
+    scene, prot = Scene(L=10), Protocol(**TURN)
+    run_id = load(run10).meta["run_id"]
+    again = run(engine, scene, prot, cache)
+    assert again == run10 and load(again).meta["run_id"] == run_id  # the same files, not a rerun
+    assert E.cached_result(engine, scene, prot, None, cache) == run10
+    for other in (Scene(L=10, mu=0.4), Scene(L=10, kw=100.0)):
+        assert E.cached_result(engine, other, prot, None, cache) is None
+    changed = prot.replace(history_dtheta=0.01)
+    assert E.cached_result(engine, scene, changed, None, cache) is None
+    assert E.result_dir(engine, scene, changed, None, cache) != run10
+
+
+@pytest.mark.parametrize("damage", ["truncate history", "truncate snapshot", "truncate meta", "empty snapshot",
+                                    "delete manifest"])
+def test_damaged_cache_entry_is_rebuilt(engine, tmp_path, damage):
+    """A cached result whose files do not match its manifest is never reused: the next request
+    reruns the engine (and says so), and load() refuses the damaged directory with one line."""
+    scene, prot = Scene(L=6), Protocol(theta_end=1.0, snapshots=(1.0,))
+    path = run(engine, scene, prot, tmp_path)
+    first = load(path).meta["run_id"]
+    snap = path / load(path).meta["snapshots"][-1]["file"]
+    if damage == "truncate history":
+        (path / "history.csv").write_text((path / "history.csv").read_text()[:40])
+    elif damage == "truncate snapshot":
+        snap.write_bytes(snap.read_bytes()[:100])
+    elif damage == "truncate meta":
+        (path / "meta.json").write_text((path / "meta.json").read_text()[:30])
+    elif damage == "empty snapshot":
+        snap.write_bytes(b"")
+    else:
+        (path / "manifest.json").unlink()
+    with pytest.raises(ResultError):
+        load(path)
+    assert E.cached_result(engine, scene, prot, None, tmp_path) is None
+    again = run(engine, scene, prot, tmp_path)
+    assert again == path and load(again).meta["run_id"] != first
+
+
+def test_no_listening_socket_while_running(engine, tmp_path):
+    with watch_listeners(str(tmp_path), by="cwd") as (seen, listeners):
+        run(engine, Scene(L=10), Protocol(theta_end=2.0, snapshots=()), tmp_path)
+    assert seen, f"the {engine.title} process was never observed: the check would be vacuous"
+    assert not listeners, f"{engine.title} opened listening sockets {listeners}"
+
+
+def test_unstable_time_step_fails_with_the_reason(engine, tmp_path):
+    with pytest.raises(DEMError, match=r"(?i)unstable|did not reach|lost atoms") as e:
+        run(engine, Scene(L=8), Protocol(dt_safety=4.0, theta_end=1.0, snapshots=()), tmp_path)
+    assert "time step" in str(e.value) or "Lost atoms" in str(e.value)
+
+
+def test_wall_time_limit_kills_the_engine(engine, tmp_path):
+    with pytest.raises(DEMError, match="wall-time limit"):
+        run(engine, Scene(L=12), Protocol(theta_end=20.0, snapshots=(), wall_time_limit=2.0), tmp_path)
+    assert not any(p.name.startswith(("yade", "liggghts")) and not p.name.count(".running-")
+                   for p in tmp_path.iterdir()), "nothing was published"
+
+
+def test_fixed_walls_refused_before_any_work(engine, tmp_path):
+    with pytest.raises(RequestError, match="sliding"):
+        run(engine, Scene(L=6, walls="fixed"), Protocol(**SETTLE_ONLY), tmp_path)
+    assert not list(tmp_path.iterdir())
+
+
+def test_eta_wall_rotation_mirrors(engine, cache):
+    """Turning the eta-wall of the mirrored scene gives the mirrored onset, and the wall's own
+    orientation says it turned by theta (the eta-wall starts at alpha0, not at 0)."""
+    sc = Scene(L=8).mirrored()
+    r = load(run(engine, sc, Protocol(theta_end=3.0, snapshots=()), cache))
+    exact = simulate(Scene(L=8, kw=r.kw).mirrored(), theta_end=0.0).onset_theta_exact
+    assert abs(r.onset() - exact) / exact < 0.01, (r.onset(), exact)
+    # YADE integrates the eta-wall's orientation quaternion (at alpha0, far from the identity)
+    # in increments of ~450 ulp per step; their rounding leaves it 0.08% off after 3 theta
+    assert abs(r.meta["theta_from_wall_orientation"] - 3.0) < 3e-3
+
+
+def test_request_and_meta_record_what_ran(engine, run10):
+    req = json.loads((run10 / "request.json").read_text())
+    meta = load(run10).meta
+    assert req["engine"] == engine.name and req["scene"] == Scene(L=10).to_dict()
+    assert meta["status"] == "done" and meta["engine_version"].startswith(engine.packages[0])
+
+
+@pytest.mark.validate
+def test_L30_onset_and_initial_N(engine, cache):
+    """Default scene: onset within 1% of the rigid model's, initial N within 1% of the model with
+    the DEM's walls, contact by contact."""
+    r = load(run(engine, Scene(L=30), Protocol(theta_end=4.0, snapshots=(2.0, 4.0)), cache))
+    exact = simulate(Scene(L=30), theta_end=0.0).onset_theta_exact
+    assert abs(r.onset() - exact) / exact < 0.01, (r.onset(), exact)
+    _, st = model_state(Scene(L=30, kw=r.kw))
+    assert (np.abs(model_N(r) - st.N0) / np.abs(st.N0)).max() < 0.01
