@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from linmodel.lattice import cartesian_displacement
 from linmodel.scene import Scene
 
 from .protocol import Protocol
@@ -117,11 +118,7 @@ class Geometry:
         of the normal-spring lattice; the DEM still settles to its own equilibrium)."""
         ops, st, _ = self._model_start
         n = ops.lat.n_sites
-        U, V = st.q0[:n], st.q0[n:2 * n]
-        c, s = math.cos(self.scene.a0), math.sin(self.scene.a0)
-        beta = (V - c * U) / (s * s)  # disp = alpha xi + beta eta, U = xi.disp, V = eta.disp
-        alpha = U - c * beta
-        return np.column_stack([alpha + c * beta, s * beta]) * self.units.displacement
+        return cartesian_displacement(st.q0[:n], st.q0[n:2 * n], self.scene.a0) * self.units.displacement
 
     def mean_contact_force(self) -> float:
         """Mean |force| over the model's settled contacts, walls included (in DEM force units):

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from . import io
+from . import io, paraview
 from .coulomb import onset_per_contact
 from .equilibrium import initial_state, linear_response
 from .graded import check_grading, graded_grid
@@ -240,7 +240,8 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
              method: str = "fast", solver: str = "splu", out=None, progress: bool | None = False,
              history_dtheta: float = 0.05, skip_to_onset: bool = True, stress: bool = True,
              psi0_perturbation: float = 0.0, seed: int = 0, grading: float = 0.05,
-             dtheta_min: float = 1e-4, overwrite: bool = False, force: bool = False) -> Result:
+             dtheta_min: float = 1e-4, overwrite: bool = False, force: bool = False,
+             paraview: bool = True) -> Result:
     """Rotate the wall from 0 to ``theta_end`` in steps of ``dtheta`` (the paper's loop).
 
     method     'fast' (incremental, certified; default), 'direct' (one factorized solve per
@@ -251,7 +252,8 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
                solves; history rows between snapshots carry the coarse steps' error.
     snapshots  theta values (mapped to the nearest step) at which full fields are kept
     out        folder for summary.json, history.csv and one folder per snapshot (linmodel.outdir:
-               a folder with other files is refused unless ``overwrite``; a rerun replaces its files)
+               a folder with other files is refused unless ``overwrite``; a rerun replaces its files);
+               with ``paraview``, each snapshot also as .vtu files and the series as run.pvd
     psi0_perturbation  relative random change of Psi^0 (round-off ensembles; 0 = exact)
     force      run even where the memory estimate exceeds what the machine has (linmodel.memory)
     """
@@ -266,20 +268,25 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     t_start = time.perf_counter()
     if out is None:
         return _simulate(scene, theta_end, dtheta, snapshots, method, solver, None, progress, history_dtheta,
-                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start)
+                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
     with OutputFolder(out, "linmodel run", overwrite=overwrite) as folder:
         return _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
-                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start)
+                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
 
 
 def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
-              skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start):
+              skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, vtk):
     su = _setup(scene, method, solver, psi0_perturbation, seed)
     ops = su.ops
 
+    written = []
+
     def write_snapshot(s, rows):
-        _write_snapshot(folder, ops, s, su.Psi0, stress)
+        _write_snapshot(folder, ops, s, su.Psi0, stress, vtk)
+        written.append((s.theta, snapshot_name(s.theta)))
         io.write_csv(folder.record("history.csv"), pd.DataFrame(rows))
+        if vtk:
+            io.write_text(folder.record("run.pvd"), paraview.pvd_text(paraview.series_entries(written)))
 
     prog = Progress(theta_end, enabled=progress)
     rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if folder is not None else None, progress=prog)
@@ -363,10 +370,12 @@ def snapshot_name(theta: float) -> str:
     return f"theta_{theta:.12f}"
 
 
-def _write_snapshot(folder: OutputFolder, ops, s: Snapshot, Psi0, stress: bool):
+def _write_snapshot(folder: OutputFolder, ops, s: Snapshot, Psi0, stress: bool, vtk: bool = False):
     contacts = contact_table(ops, s.N, s.T, s.Psi, Psi0, s.slipped)
     sites = site_table(ops, s.q, s.N, s.T, s.theta, stress=stress)
     with folder.folder(snapshot_name(s.theta)) as d:  # the snapshot appears whole or not at all
         io.write_csv(d / "contacts.csv", contacts)
         io.write_csv(d / "sites.csv", sites)
         io.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped)
+        if vtk:
+            paraview.write_snapshot(d, paraview.model_meshes(ops, s.q, s.N, s.T, s.Psi, Psi0, s.slipped))

@@ -74,9 +74,9 @@ def test_interrupted_run_keeps_finished_snapshots(tmp_path, monkeypatch):
     real = simmod._write_snapshot
     calls = []
 
-    def write_then_die(out, ops, s, Psi0, stress):
-        real(out, ops, s, Psi0, stress)
-        calls.append(s.theta)
+    def write_then_die(*args):
+        real(*args)
+        calls.append(args[2].theta)
         if len(calls) == 2:
             raise KeyboardInterrupt
 
@@ -90,6 +90,8 @@ def test_interrupted_run_keeps_finished_snapshots(tmp_path, monkeypatch):
     for d in done:
         assert len(pd.read_csv(out / d / "contacts.csv")) == 12 * 11
     assert not (out / "summary.json").exists()
+    listed = {ln.split('file="')[1].split("/")[0] for ln in (out / "run.pvd").read_text().splitlines() if 'file="' in ln}
+    assert listed and listed <= set(done)  # the series never names a snapshot that is not on disk
 
 
 def test_repeated_run_gives_the_same_bits():
