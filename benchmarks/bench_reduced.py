@@ -93,6 +93,128 @@ def part_runs(arrays: Path, plan):
         print(json.dumps(dict(mu=sc["mu"], dtheta=cfg["dtheta"], seed=cfg["seed"], **r)), flush=True)
 
 
+def part_onset(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.01, 0.001, 1e-4), L=30):
+    from linmodel.reduced_checks import onset_by_depth, scene_at
+    from linmodel.reduced_solver import reduced_grid, reduced_onset, reduced_operators
+
+    rows = []
+    for kt in kts:
+        sc = scene_at(mup, kt, L=L)
+        by_depth, first, first_in = onset_by_depth(sc, depths=(1, 2, 4, 8, 16))
+        g = reduced_grid(sc, refine=1)
+        th_red, _ = reduced_onset(reduced_operators(g))
+        inner = (g.ec_i >= 3) & (g.ec_j >= 3) & (g.ec_i <= sc.L - 4)
+        for r in by_depth:
+            m = inner & (np.abs(g.ec_depth - r["depth"]) < 1e-9)
+            rows.append(dict(mu_prime=mup, kt=kt, eps=np.sqrt(kt), L=L, **r,
+                             reduced_ratio_median=float(np.median((th_red / -g.N0p)[m])),
+                             first_depth=first["depth"], first_dir=first["dir"]))
+    write_csv(out / "bench_reduced_onset.csv", rows, cmd)
+
+
+def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.001), L=30, fractions=(1.5, 2.0, 3.0)):
+    from linmodel.reduced_checks import power_law_exponent, scene_at, slip_field_errors
+
+    rows = []
+    for scaled in (False, True):
+        for kt in kts:
+            LL = int(round(L * np.sqrt(0.1 / kt))) if scaled else L
+            if LL > 200:
+                continue
+            t = time.perf_counter()
+            for r in slip_field_errors(scene_at(mup, kt, L=LL), fractions=fractions, steps_per_unit=1000):
+                rows.append(dict(family="L ~ 1/sqrt(k_t)" if scaled else "fixed L", mu_prime=mup, kt=kt,
+                                 eps=np.sqrt(kt), L=LL, seconds=time.perf_counter() - t, **r))
+            print(rows[-1], flush=True)
+    for fam in ("fixed L", "L ~ 1/sqrt(k_t)"):
+        for f in fractions:
+            sel = [r for r in rows if r["family"] == fam and r["f"] == f]
+            if len(sel) >= 2:
+                for key in ("err_interior", "err_all"):
+                    p = power_law_exponent([r["eps"] for r in sel], [r[key] for r in sel])
+                    rows.append(dict(family=fam, f=f, fit=f"exponent of {key} in eps", exponent=p))
+    write_csv(out / "bench_reduced_limit.csv", rows, cmd)
+
+
+def part_zone(out: Path, cmd: str, mups=(0.25, 0.5, 1.0, 2.236, 4.0)):
+    from linmodel import Scene
+    from linmodel.reduced_checks import field_decay, reduced_slip_line_field, screening, slip_line_field
+
+    rows = []
+    for kt, L, i0, jt in ((0.1, 100, 30, 30), (0.1, 200, 60, 60), (0.025, 200, 60, 60)):
+        sc = Scene(L=L, kt=kt, mu=0.5)
+        f = slip_line_field(sc, i0, jt)
+        fr = reduced_slip_line_field(sc, i0, jt, form="eq27")
+        for r_max in (6.0, 10.0):
+            p, amp, bins = field_decay(f, 2.0, r_max)
+            pr, ampr, _ = field_decay(fr, 2.0, r_max)
+            rows.append(dict(what="decay", kt=kt, L=L, i0=i0, j_tip=jt, line_rows=f["n_line"], r_min=2.0, r_max=r_max,
+                             exponent=p, amplitude_over_eq29=amp, exponent_eq27_solver=pr,
+                             amplitude_eq27_solver=ampr))
+            print(rows[-1], flush=True)
+            if r_max == 10.0 and L == 200 and kt == 0.1:
+                for b in bins:
+                    rows.append(dict(what="decay bins", kt=kt, L=L, r=b["r"], E_rms=b["E_rms"], E_eq29=b["E_eq29"]))
+        for mup in mups:
+            sres = screening(f, mup, 2.0, 8.0)
+            rows.append(dict(what="screening", kt=kt, L=L, i0=i0, j_tip=jt, mu_prime=mup, **sres))
+    write_csv(out / "bench_reduced_zone.csv", rows, cmd)
+
+
+def part_stability(out: Path, cmd: str, mups=(0.5, 1.0, 2.236, 4.0)):
+    from linmodel.reduced import beta_c, stability_threshold
+    from linmodel.reduced_checks import critical_state_growth, critical_state_threshold
+
+    rows = []
+    for mup in mups:
+        thr_c = float(stability_threshold(beta_c(mup), mup))
+        lx = max(64.0, 4 * thr_c * 2.0 * np.sqrt(2 * np.pi))  # a band can exceed every threshold shown
+        nx = int(4 * lx)
+        for b in np.linspace(0.05, 0.95, 19) * mup:
+            rows.append(dict(what="threshold", mu_prime=mup, beta=b, beta_c=beta_c(mup),
+                             threshold=critical_state_threshold(b, mup, nx=nx, ny=256, lx=lx),
+                             threshold_eq33=float(stability_threshold(b, mup))))
+        for fac in (0.9, 0.99, 1.01, 1.1):
+            rows.append(dict(what="growth at beta_c", mu_prime=mup, beta=beta_c(mup), ratio_over_threshold=fac,
+                             growth=critical_state_growth(beta_c(mup), mup, fac * thr_c, nx=min(nx, 512), ny=128, lx=lx)))
+        print(rows[-1], flush=True)
+    write_csv(out / "bench_reduced_stability.csv", rows, cmd)
+
+
+def part_migration(out: Path, cmd: str, arrays: Path):
+    import pandas as pd
+
+    from linmodel.reduced import beta_c, mu_prime
+    from linmodel.zones import zone_measures
+
+    h = np.sqrt(0.1 / 2) / np.sin(np.radians(60))
+    rows = []
+    for f in sorted(arrays.glob("*.npz")):
+        side = f.with_suffix(".json")
+        if not side.exists():
+            continue
+        rec = json.loads(side.read_text())
+        cfg, res = rec["cfg"], rec["result"]
+        d = np.load(f)
+        m, _ = zone_measures(d["theta"], d["slip"], d["i"], d["j"], int(d["L"]), h)
+        mu = cfg["scene"]["mu"]
+        rows.append(dict(mu=mu, mu_prime=mu_prime(mu, 0.1), beta_c=beta_c(mu_prime(mu, 0.1)), dtheta=cfg["dtheta"],
+                         seed=cfg["seed"], onset=res["onset"], first_tension=res["first_tension"],
+                         seconds=res["seconds"], **m))
+    write_csv(out / "bench_migration_runs.csv", rows, cmd)
+    df = pd.DataFrame(rows)
+    keys = ["theta_zones", "beta_early", "beta_late", "drift_early", "drift_late", "migration_distance", "ell_growth",
+            "migration_per_length", "n_zones_late"]
+    agg = []
+    for (mu, dth), g in df.groupby(["mu", "dtheta"]):
+        row = dict(mu=mu, mu_prime=g["mu_prime"].iloc[0], beta_c=g["beta_c"].iloc[0], dtheta=dth, n_runs=len(g))
+        for k in keys:
+            row[k] = g[k].mean()
+            row[k + "_std"] = g[k].std(ddof=1) if len(g) > 1 else np.nan
+        agg.append(row)
+    write_csv(out / "bench_migration.csv", agg, cmd)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worker")
@@ -120,6 +242,21 @@ def main():
             plan += list(migration_cfgs([float(x) for x in cm.split(",")], [int(x) for x in cs.split(",")],
                                         [float(dth)]))
         part_runs(arrays, plan)
+    if "migration" in parts:
+        part_migration(out, cmd, arrays)
+    if "onset" in parts:
+        part_onset(out, cmd)
+    if "limit" in parts:
+        part_limit(out, cmd)
+    if "zone" in parts:
+        part_zone(out, cmd)
+    if "stability" in parts:
+        part_stability(out, cmd)
+    if "figures" in parts:
+        from reduced_figures import make_figures
+
+        for p in make_figures(out, HERE.parent / "docs" / "reduced_model", cmd):
+            print(p)
 
 
 if __name__ == "__main__":

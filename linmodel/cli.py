@@ -63,7 +63,12 @@ def main(argv=None) -> int:
     f.add_argument("--L", type=int, default=100)
     f.add_argument("--dtheta", type=float, default=1e-4)
     f.add_argument("--theta", type=float, default=20.0)
+    from .reduced_cli import add_reduced_command
+
+    add_reduced_command(sub)
     a = p.parse_args(argv)
+    if a.cmd == "reduced":
+        return a.func(a)
     try:
         if a.cmd == "run":
             from .simulate import _check_run, simulate

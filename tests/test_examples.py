@@ -39,3 +39,10 @@ def test_ex04_graded_loop_beats_uniform_steps_of_its_cost():
     g, u16, u4 = rows["graded"], rows["uniform dtheta 0.016"], rows["uniform dtheta 0.004"]
     assert g[0] <= 1.2 * u16[0] and g[1] < u16[1] / 5  # same cost, several times more accurate
     assert g[1] < u4[1] and g[0] < u4[0] / 3  # more accurate than 4x finer uniform steps
+
+
+def test_ex05_reduced_solver_approaches_the_full_model():
+    rows = _load("ex05_reduced_solver").main(L=20)
+    (_, e1, of1, or1), (_, e2, of2, or2) = rows
+    assert e2 < e1 / 2 and e2 < 0.15  # the reduced slip field is closer at the smaller k_t
+    assert abs(of2 - or2) < abs(of1 - or1)  # and so is its onset
