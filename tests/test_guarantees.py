@@ -42,7 +42,8 @@ def snapshot_folders(out: Path):
 
 def assert_complete_snapshots(out: Path):
     for d in snapshot_folders(out):
-        assert {f.name for f in (out / d).iterdir()} == {"contacts.csv", "sites.csv", "state.npz"}, d
+        assert {f.name for f in (out / d).iterdir()} == {"contacts.csv", "sites.csv", "state.npz", "particles.vtu",
+                                                       "walls.vtu"}, d
 
 
 # --- output folders ---------------------------------------------------------------------------
