@@ -38,6 +38,8 @@ def _protocol_args(p):
     p.add_argument("--include-diagonal", action="store_true", help="keep the (i+1,j)-(i,j+1) contacts")
     p.add_argument("--wall-time-limit", type=float, default=d.wall_time_limit, help="seconds before the engine is killed")
     p.add_argument("--np", type=int, default=None, help="MPI processes (LIGGGHTS; default 1)")
+    p.add_argument("--native-vtk-every", type=int, default=None,
+                   help="also write the engine's own VTK files every this many history intervals (default: none)")
 
 
 def _parser():
@@ -59,6 +61,10 @@ def _parser():
         _protocol_args(w)
         w.add_argument("--out", type=Path, required=True, help="folder for the input files")
         w.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
+    pv = sub.add_parser("paraview", help="a finished run (a result folder) as a ParaView series (.pvd + .vtu)")
+    pv.add_argument("result", type=Path, help="the result folder (printed by run, or a copy made with --out)")
+    pv.add_argument("--out", type=Path, required=True, help="folder for run.pvd and one folder per snapshot")
+    pv.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
     sub.add_parser("engines", help="the registered engines and whether they are installed")
     i = sub.add_parser("install", help="install missing engines from Debian's packages (apt-get, as root)")
     i.add_argument("--engine", default="all", help=f"'all' or a comma-separated list of {sorted(ENGINES)}")
@@ -97,7 +103,7 @@ def _request(a):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
     engine = get_engine(a.engine)
-    options = engine.make_options(np=a.np)
+    options = engine.make_options(np=a.np, vtk_every=a.native_vtk_every)
     protocol = default_protocol(scene, **kw)
     engine.check(scene, protocol, options)
     return engine, scene, protocol, options
@@ -111,6 +117,14 @@ def main(argv=None) -> int:
         if bad or not names:
             return bad_input(PROG, f"--engine must be 'all' or names from {sorted(ENGINES)}, got {a.engine!r}")
         return install(names)
+    if a.cmd == "paraview":
+        from .paraview import write_series
+
+        try:
+            print(write_series(load(a.result), a.out, overwrite=a.overwrite))
+        except (SceneError, ResultError) as e:
+            return bad_input(PROG, e)
+        return 0
     if a.cmd == "engines":
         for e in ENGINES.values():
             print(f"{e.name:10s} {'installed' if e.available() else 'missing: ' + e.missing()}")

@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 
 from .equilibrium import wall_reactions
+from .lattice import contact_midpoints, site_positions
 
 
 def project_null_mode(ops, q: np.ndarray) -> np.ndarray:
@@ -55,10 +56,13 @@ def friction_angle(S: np.ndarray) -> np.ndarray:
 
 
 def contact_table(ops, N, T, Psi, Psi0, slipped) -> pd.DataFrame:
+    """One row per contact: its lower site, direction, reference contact point ``x, y`` (2a),
+    N, T (eqs. 5-7), Psi, Psi0, slipped in the last step, tension (N > 0)."""
     lat = ops.lat
     ci, cj = lat.contact_ij()
+    xy = contact_midpoints(lat, ops.scene.a0)
     return pd.DataFrame({
-        "i": ci, "j": cj, "dir": np.where(lat.is_eta, "eta", "xi"),
+        "i": ci, "j": cj, "dir": np.where(lat.is_eta, "eta", "xi"), "x": xy[:, 0], "y": xy[:, 1],
         "N": N, "T": T, "Psi": Psi, "Psi0": Psi0,
         "slipped": np.asarray(slipped, bool), "tension": N > 0,
     })
@@ -68,7 +72,9 @@ def site_table(ops, q, N, T, theta, stress: bool = True) -> pd.DataFrame:
     lat = ops.lat
     n = lat.n_sites
     qp = project_null_mode(ops, q)
-    df = pd.DataFrame({"i": lat.i, "j": lat.j, "U": qp[:n], "V": qp[n : 2 * n], "Phi": qp[2 * n :]})
+    xy = site_positions(lat, ops.scene.a0)
+    df = pd.DataFrame({"i": lat.i, "j": lat.j, "x": xy[:, 0], "y": xy[:, 1],
+                       "U": qp[:n], "V": qp[n : 2 * n], "Phi": qp[2 * n :]})
     if stress:
         S = particle_stress(ops, N, T, q=q, theta=theta)
         df["sigma_xx"], df["sigma_xy"] = S[:, 0, 0], S[:, 0, 1]

@@ -215,3 +215,37 @@ def test_L30_onset_and_initial_N(engine, cache):
     assert abs(r.onset() - exact) / exact < 0.01, (r.onset(), exact)
     _, st = model_state(Scene(L=30, kw=r.kw))
     assert (np.abs(model_N(r) - st.N0) / np.abs(st.N0)).max() < 0.01
+
+
+def test_paraview_series_of_a_dem_run_reads_back(engine, run10, tmp_path):
+    """The DEM result as ParaView files, read back with meshio: one particle per lattice site at
+    its reference centre, the contacts' N the engine's normal forces (N = -F_n), the slip the
+    comparison's (dem_reference.mapping), the walls as their own piece."""
+    import meshio
+
+    from dem_reference.mapping import dem_fields
+    from dem_reference.paraview import write_series
+
+    r = load(run10)
+    pvd = write_series(r, tmp_path / "pv")
+    assert pvd.read_text().count("<DataSet") == 2 * len(r.thetas)
+    m = meshio.read(tmp_path / "pv" / "theta_3.0000" / "particles.vtu")
+    k = [c.type for c in m.cells].index("line")
+    np.testing.assert_allclose(m.cell_data["N"][k], -r.contacts(3.0)["Fn"].to_numpy()[:90])
+    ops = build_operators(Scene(L=10))
+    np.testing.assert_allclose(m.cell_data["dPsi"][k], dem_fields(r, 3.0, ops)["dPsi"], atol=1e-12)
+    np.testing.assert_allclose(m.points[:, 1], r.bodies(3.0)["j"] * np.sqrt(3) / 2, atol=1e-12)
+    assert meshio.read(tmp_path / "pv" / "theta_3.0000" / "walls.vtu").cells[0].data.shape == (2, 2)
+
+
+def test_native_vtk_files_when_asked(engine, tmp_path):
+    """The engine's own VTK output (YADE's VTKExporter, LIGGGHTS' dump custom/vtk and mesh/vtk),
+    legacy VTK files ParaView opens, one per requested frame, with every disk in them."""
+    r = load(run(engine, Scene(L=6), Protocol(theta_end=1.0, snapshots=(1.0,)), tmp_path,
+                 options=engine.make_options(vtk_every=25)))
+    files = sorted(p for p in r.path.rglob("*.vtk") if ("disk" in p.name or "spheres" in p.name) and "boundingBox" not in p.name)
+    assert len(files) == 3  # frames 0, 25 and 50 of the 0.02-theta history
+    for f in files:
+        head = f.read_text(errors="replace")[:2000]
+        assert head.startswith("# vtk DataFile") and "POINTS 21 " in head, f
+    assert not list(load(run(engine, Scene(L=6), Protocol(theta_end=1.0, snapshots=(1.0,)), tmp_path)).path.rglob("*.vtk"))

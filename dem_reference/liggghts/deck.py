@@ -76,6 +76,9 @@ class LiggghtsOptions:
     check_every     history intervals between stability checks while turning
     skin            neighbour skin in units of 2a
     np              MPI processes (1: a serial run, an isolated MPI singleton)
+    vtk_every       also write LIGGGHTS' own VTK files (dump custom/vtk of the disks, mesh/vtk of
+                    the walls) every this many history intervals, under dump/vtk/ in the result
+                    (the contacts are in dem_reference's own .vtu files); 0: none
     """
 
     zeta: float = 0.3
@@ -86,6 +89,7 @@ class LiggghtsOptions:
     check_every: int = 10
     skin: float = 0.2
     np: int = 1
+    vtk_every: int = 0
 
     def __post_init__(self):
         for name in ("zeta", "zeta_t"):
@@ -95,6 +99,8 @@ class LiggghtsOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise DeckError(f"{name} must be >= 0, got {v}")
+        if isinstance(self.vtk_every, bool) or int(self.vtk_every) != self.vtk_every or self.vtk_every < 0:
+            raise DeckError(f"vtk_every must be an integer >= 0 (history intervals), got {self.vtk_every!r}")
         if isinstance(self.np, bool) or int(self.np) != self.np or self.np < 1:
             raise DeckError(f"np (MPI processes) must be an integer >= 1, got {self.np!r}")
         for name in ("settle_chunk", "check_every"):
@@ -276,6 +282,17 @@ def deck_variables(dg: DeckGeometry) -> dict:
     )
 
 
+def _native_vtk(options: LiggghtsOptions) -> str:
+    if not options.vtk_every:
+        return ""
+    return f"""# LIGGGHTS' own VTK output (LiggghtsOptions.vtk_every), for ParaView
+variable        n_vtk equal {int(options.vtk_every)}*${{n_h}}
+shell           mkdir {DUMP_DIR}/vtk
+dump            d_vtk all custom/vtk ${{n_vtk}} {DUMP_DIR}/vtk/disks_*.vtk id type x y z vx vy vz fx fy fz omegaz radius
+dump            d_vtk_walls all mesh/vtk ${{n_vtk}} {DUMP_DIR}/vtk/walls_*.vtk id vel xiw etaw
+"""
+
+
 def deck_text(scene: Scene, protocol: Protocol | None = None, options: LiggghtsOptions | None = None) -> str:
     """The input script alone (``input_texts`` gives it with the data file and meshes)."""
     protocol = protocol or Protocol()
@@ -430,7 +447,7 @@ dump            d_pairs all local ${{n_h}} {DUMP_DIR}/pairs.*.txt c_pgl[1] c_pgl
 dump_modify     d_pairs format "%.0f %.0f %.17g %.17g"
 dump            d_walls all local ${{n_h}} {DUMP_DIR}/walls.*.txt c_wgl[1] c_wgl[3] c_wgl[4] c_wgl[5] c_wgl[7]
 dump_modify     d_walls format "%.0f %.0f %.17g %.17g %.17g"
-thermo_style    custom step v_theta c_ke v_unbal
+{_native_vtk(options)}thermo_style    custom step v_theta c_ke v_unbal
 variable        n_check equal {chunk}*${{n_h}}
 thermo          ${{n_check}}
 """)

@@ -177,6 +177,26 @@ def raw_frame(theta, alpha, rate, index):
     os.replace(path + ".part", path)
 
 
+VTK = None
+
+
+def native_vtk(index):
+    """YADE's own VTK output of the current state (yade.export.VTKExporter: the disks with
+    their displacement and velocity, the interactions with their forces), when asked for."""
+    global VTK
+    if VTK is None:
+        from yade import export
+
+        os.makedirs(os.path.join(OUT, "vtk"), exist_ok=True)
+        VTK = export.VTKExporter(os.path.join(OUT, "vtk", "yade"))
+    disks = list(range(FIRST_DISK, FIRST_DISK + N_DISKS))
+    VTK.exportSpheres(ids=disks, what=dict(displacement="b.state.displ()", velocity="b.state.vel",
+                                           rotation="b.state.rot()"), numLabel=index)
+    VTK.exportInteractions(ids=[(I.id1, I.id2) for I in O.interactions if I.isReal],
+                           what=dict(normal_force="i.phys.normalForce", shear_force="i.phys.shearForce"),
+                           numLabel=index)
+
+
 def max_coulomb_ratio():
     """Largest |F_t| / (mu F_n) over disk contacts: the rate control's view of the state."""
     worst = 0.0
@@ -241,6 +261,8 @@ O.dt = P["dt_turn"]
 n_frames = 0
 raw_frame(0.0, 0.0, 0.0, n_frames)
 n_frames += 1
+if P["vtk_every"]:
+    native_vtk(0)
 
 # --- 3. turn the wall, one frame at every history angle --------------------------------------
 theta_end = P["theta_end"]
@@ -287,6 +309,8 @@ for theta_t in events:
     check_bounds("rotation", theta_t)
     raw_frame(theta_t, alpha, w, n_frames)
     n_frames += 1
+    if P["vtk_every"] and (n_frames - 1) % P["vtk_every"] == 0:
+        native_vtk(n_frames - 1)
     ratio = max_coulomb_ratio()
 turn.dead = True
 O.bodies[TURNING].state.vel = Vector3(0, 0, 0)

@@ -31,16 +31,22 @@ class YadeOptions:
     damping         local damping while the wall turns. It lags the elastic response: at
                     L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field is off the
                     model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the rate)
+    vtk_every       also write YADE's own VTK files (yade.export.VTKExporter: the disks and the
+                    interactions) every this many history intervals, under vtk/ in the result;
+                    0: none
     """
 
     settle_damping: float = 0.7
     damping: float = 0.3
+    vtk_every: int = 0
 
     def __post_init__(self):
         for name in ("settle_damping", "damping"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v < 1.0):
                 raise RequestError(f"{name} (local damping) must be in [0, 1), got {v!r}")
+        if isinstance(self.vtk_every, bool) or int(self.vtk_every) != self.vtk_every or self.vtk_every < 0:
+            raise RequestError(f"vtk_every must be an integer >= 0 (history intervals), got {self.vtk_every!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -81,7 +87,7 @@ def script_params(scene: Scene, protocol: Protocol, options: YadeOptions) -> dic
         theta_end=protocol.theta_end, snapshots=list(protocol.snapshots),
         history_dtheta=protocol.history_dtheta, dt_settle=dt_settle, dt_turn=dt_turn,
         max_unbalanced=protocol.max_unbalanced, max_kinetic=protocol.max_kinetic,
-        settle_max_t0=protocol.settle_max_t0, settle_start=protocol.settle_start,
+        settle_max_t0=protocol.settle_max_t0, settle_start=protocol.settle_start, vtk_every=int(options.vtk_every),
     )
 
 
