@@ -52,18 +52,24 @@ def coulomb_ratio(N: np.ndarray, T: np.ndarray, mu: float, kt: float) -> np.ndar
         return np.where(lim > 0, t / np.where(lim > 0, lim, 1.0), np.where(t > 0, np.inf, 0.0))
 
 
-def onset_per_contact(N0: np.ndarray, N1: np.ndarray, T1: np.ndarray, mu: float, kt: float) -> np.ndarray:
+def onset_per_contact(N0: np.ndarray, N1: np.ndarray, T1: np.ndarray, mu: float, kt: float,
+                      loadable: np.ndarray | None = None) -> np.ndarray:
     """Wall angle at which each contact would first break if nothing slipped before it.
 
     Before any slip the response is linear: ``N = N0 + theta N1``, ``T = theta T1`` (``T0 = 0``
     by the initial state). Eq. 14 fails once ``theta (k_t |T1| + mu N1) > -mu N0``. Contacts
-    already in tension at theta = 0 get 0; contacts that never break get ``inf``.
+    already in tension at theta = 0 get 0; contacts that never break get ``inf``, and so do the
+    contacts outside ``loadable`` (``Operators.loadable``: along a fixed wall ``N0 = 0`` is
+    prescribed, not a tension, and eq. 14 is not checked there).
     """
     slope = kt * np.abs(T1) + mu * N1
     with np.errstate(divide="ignore", invalid="ignore"):
         th = np.where(slope > 0, -mu * N0 / slope, np.inf)
     th = np.where(N0 >= 0, 0.0, th)
-    return np.maximum(th, 0.0)
+    th = np.maximum(th, 0.0)
+    if loadable is not None:
+        th = np.where(loadable, th, np.inf)
+    return th
 
 
 def onset_from_ratio_history(theta, max_ratio, tol: float = 1e-6) -> float | None:

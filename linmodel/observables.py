@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 
 from .equilibrium import wall_reactions
+from .operators import loaded_sites
 
 
 def project_null_mode(ops, q: np.ndarray) -> np.ndarray:
@@ -13,10 +14,15 @@ def project_null_mode(ops, q: np.ndarray) -> np.ndarray:
     The solver pins Phi_00; which member of the null family is shown is a convention, and the
     orthogonal one is the mirror-symmetric, pin-independent choice. No force changes.
     """
-    n = ops.lat.n_sites
-    v = (-1.0) ** (ops.lat.i + ops.lat.j)
+    lat = ops.lat
+    n = lat.n_sites
+    # a site with no loadable contact (a corner of two fixed walls) feels no torque: its rotation
+    # is undetermined and shown as 0; the null mode lives on the other sites
+    loaded = loaded_sites(lat, ops.loadable)
+    v = (-1.0) ** (lat.i + lat.j) * loaded
     q = q.copy()
     q[2 * n :] -= (q[2 * n :] @ v) / (v @ v) * v
+    q[2 * n :][~loaded] = 0.0
     return q
 
 
@@ -55,12 +61,15 @@ def friction_angle(S: np.ndarray) -> np.ndarray:
 
 
 def contact_table(ops, N, T, Psi, Psi0, slipped) -> pd.DataFrame:
+    """One row per contact; ``prescribed`` marks the contacts along a fixed wall, which carry no
+    force and no slip (``linmodel.operators.prescribed_contacts``): leave them out of measures."""
     lat = ops.lat
     ci, cj = lat.contact_ij()
     return pd.DataFrame({
         "i": ci, "j": cj, "dir": np.where(lat.is_eta, "eta", "xi"),
         "N": N, "T": T, "Psi": Psi, "Psi0": Psi0,
         "slipped": np.asarray(slipped, bool), "tension": N > 0,
+        "prescribed": ops.prescribed,
     })
 
 

@@ -12,6 +12,11 @@ keeps its free coordinate along the wall (sliding) and its prescribed normal dis
 mode ``Phi_{i+1,j} = Phi_{i,j+1} = -Phi_{ij}`` (it costs no energy, so pinning it changes no
 force). Elastic walls (``scene.kw``) replace the constraint with a normal spring per wall
 particle. Either way the equilibrium is ``K_r q_r = b0 + theta b1 + B_psi Psi``.
+
+Fixed walls (``walls='fixed'``) prescribe the translation of every wall particle, so a contact
+between two particles of the same wall is not a contact of the model (``prescribed_contacts``):
+its rows of ``B_T`` are zero, so it carries ``N = 0`` and ``T = 0`` for ever, adds nothing to
+the stiffness and never meets eq. 14's check.
 """
 from __future__ import annotations
 
@@ -88,6 +93,33 @@ def wall_operator(lat: Lattice, scene: Scene):
     return BW, h1
 
 
+def prescribed_contacts(lat: Lattice, scene: Scene) -> np.ndarray:
+    """Mask of the contacts whose relative motion the walls prescribe: with ``walls='fixed'``
+    the xi contacts ``(i,0)-(i+1,0)`` along the xi-wall and the eta contacts ``(0,j)-(0,j+1)``
+    along the eta-wall; none with sliding or elastic walls.
+
+    Why they are no contacts of the model: a fixed wall prescribes the translation of its
+    particles (``rigid_wall_map``), so the normal spring of such a contact has ``N = dU = 0``
+    (or ``dV = 0``) identically (eq. 5), whatever the wall angle. Its Coulomb limit
+    ``max(-mu N, 0)/k_t`` (eq. 14) is then 0: a tangential spring there could hold no force, and
+    the paper's loop would reset it to ``T = 0`` after every step, its slip following the
+    rotations the wall leaves free. The limit ``dtheta -> 0`` of that loop is a contact without
+    tangential spring: no ``k_t`` term in the stiffness, no Coulomb check, ``T = 0``, no slip.
+    Keeping them (with ``N = 0``) instead would count as slip the relative motion that the wall
+    imposes, and put the onset at theta = 0 on a contact that carries nothing.
+    """
+    if scene.walls != "fixed" or scene.kw is not None:
+        return np.zeros(lat.n_contacts, bool)
+    ci, cj = lat.contact_ij()
+    return np.where(lat.is_eta, ci == 0, cj == 0)
+
+
+def loaded_sites(lat: Lattice, loadable: np.ndarray) -> np.ndarray:
+    """Sites with at least one ``loadable`` contact (the others feel no force from any spring)."""
+    ends = np.r_[lat.c1, lat.c2][np.r_[loadable, loadable]]
+    return np.bincount(ends, minlength=lat.n_sites) > 0
+
+
 def rigid_wall_map(lat: Lattice, scene: Scene):
     """``P`` (3n x m), ``w`` (3n) and ``n_trans`` with ``q = P q_r + theta w`` for rigid walls.
 
@@ -95,7 +127,12 @@ def rigid_wall_map(lat: Lattice, scene: Scene):
     pinned). On a wall, ``t`` is the coordinate along it and ``nrm`` the normal displacement:
     xi-wall ``U = t, V = cos a0 t + sin a0 nrm``; eta-wall ``V = t, U = cos a0 t + sin a0 nrm``,
     with ``nrm = -theta i`` (or ``-theta j``) on the rotating wall and 0 on the other.
-    ``walls='fixed'`` also prescribes ``t = 0`` (no slip at the wall point it touches).
+    ``walls='fixed'`` also prescribes ``t = 0``: the particle's centre moves as the wall point it
+    touches (to linear order, along the wall normal by ``-theta i``), its rotation stays free.
+    Particle (0,0) touches the pivot, which does not move, so this rule never contradicts the
+    other wall. The contacts along a fixed wall then carry no force (``prescribed_contacts``),
+    which leaves the three corner particles (0,0), (L-1,0), (0,L-1) without any spring: their
+    rotations are pinned at 0, and the null mode's pin moves to the first loaded site, (1,0).
     With elastic walls (``scene.kw``) no translation is constrained.
     """
     n = lat.n_sites
@@ -124,7 +161,12 @@ def rigid_wall_map(lat: Lattice, scene: Scene):
         if (on_xi and scene.rotating == "xi") or (not on_xi and scene.rotating == "eta"):
             w[o_idx] = -s * (i if on_xi else j)
     n_trans = m
-    for site in range(1, n):  # Phi_00 pinned
+    loaded = loaded_sites(lat, ~prescribed_contacts(lat, scene))
+    pinned = ~loaded  # no spring turns them: their rotation is undetermined, shown as 0
+    pinned[np.flatnonzero(loaded)[0]] = True  # the null mode's pin: Phi_00 unless (0,0) is unloaded
+    for site in range(n):
+        if pinned[site]:
+            continue
         rows.append(2 * n + site)
         cols.append(m)
         vals.append(1.0)
@@ -160,6 +202,12 @@ class Operators:
     b0: np.ndarray
     b1: np.ndarray
     Bpsi: sp.csc_matrix  # reduced right-hand side per unit Psi
+    prescribed: np.ndarray  # contacts whose relative motion the walls prescribe (no force, no check)
+
+    @property
+    def loadable(self) -> np.ndarray:
+        """Contacts the equilibrium can load: the ones eq. 14 is checked on."""
+        return ~self.prescribed
 
     def expand(self, q_r: np.ndarray, theta: float) -> np.ndarray:
         """Full ``q`` from the reduced unknowns."""
@@ -202,6 +250,10 @@ def build_operators(scene: Scene) -> Operators:
     """Assemble the lattice, contact operators and the reduced system for ``scene``."""
     lat = make_lattice(scene.L)
     BN, BT, sgn = contact_operators(lat, scene.a0)
+    prescribed = prescribed_contacts(lat, scene)
+    if prescribed.any():
+        BT = (sp.diags((~prescribed).astype(float)) @ BT).tocsr()
+        BT.eliminate_zeros()
     G = gravity_vector(lat, scene)
     P, w, n_trans = rigid_wall_map(lat, scene)
     Kfull = (BN.T @ BN + scene.kt * (BT.T @ BT)).tocsc()
@@ -217,4 +269,4 @@ def build_operators(scene: Scene) -> Operators:
     if BW is not None:
         b1 = b1 - scene.kw * (PT @ (BW.T @ h1))
     Bpsi = (-scene.kt * (PT @ BT.T.tocsc() @ sp.diags(sgn))).tocsc()
-    return Operators(scene, lat, BN, BT, sgn, G, P, w, n_trans, BW, h1, K, b0, b1, Bpsi)
+    return Operators(scene, lat, BN, BT, sgn, G, P, w, n_trans, BW, h1, K, b0, b1, Bpsi, prescribed)

@@ -45,8 +45,9 @@ class Scene:
     alpha0   initial opening angle of the V in degrees, ``10 < alpha0 < 170``
     phig     tilt ``phi_g`` of the bisector from gravity in degrees, ``|phi_g| < alpha0/2``
              (so both walls carry load)
-    walls    ``'sliding'`` (frictionless walls, the paper's) or ``'fixed'`` (a wall particle
-             moves with the wall point it touches)
+    walls    ``'sliding'`` (frictionless walls, the paper's) or ``'fixed'`` (a wall particle's
+             centre moves with the wall point it touches, its rotation is free; the contacts
+             along a wall then carry no force, ``linmodel.operators.prescribed_contacts``)
     rotating which wall turns: ``'xi'`` (clockwise, the paper's) or ``'eta'`` (counter-clockwise)
     kw       wall stiffness in units of ``k_n``; ``None`` is the paper's rigid wall
     """
@@ -85,6 +86,8 @@ class Scene:
             )
         if self.walls not in WALL_BCS:
             raise SceneError(f"walls must be one of {WALL_BCS}, got {self.walls!r}")
+        if self.walls == "fixed" and self.L < 3:
+            raise SceneError(f"walls='fixed' needs L >= 3 (at L = {self.L} every particle is a wall particle)")
         if self.rotating not in ROTATING:
             raise SceneError(f"rotating must be one of {ROTATING}, got {self.rotating!r}")
         if self.kw is not None:

@@ -114,7 +114,7 @@ def _setup(scene, method, solver, psi0_perturbation, seed) -> _Setup:
     lin = LinearSolver(ops.K, "splu" if method == "cg" else solver)
     q1 = linear_response(ops, lin.solve)
     N1, T1 = ops.BN @ q1, ops.BT @ q1
-    th_c = onset_per_contact(st.N0, N1, T1, scene.mu, scene.kt)
+    th_c = onset_per_contact(st.N0, N1, T1, scene.mu, scene.kt, loadable=ops.loadable)
     c_on = int(np.argmin(th_c))
     return _Setup(ops, st.q0, st.N0, Psi0, lin, q1, N1, T1, float(th_c[c_on]), c_on)
 
@@ -296,6 +296,7 @@ def _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta, theta_end,
                            depth=int(lat.L - 1 - ci[c_on] - cj[c_on])),
         n_slipping_last_step=int(rec.last_broken),
         n_slipped_total=int(rec.slipped_ever.sum()),
+        n_prescribed=int(su.ops.prescribed.sum()),
         n_tension_end=int(hist["n_tension"].iloc[-1]) if len(hist) else 0,
         total_slip_end=float(hist["total_slip"].iloc[-1]) if len(hist) else 0.0,
         steps=steps, steps_computed=rec.steps,

@@ -57,7 +57,7 @@ def test_cli_run_writes_summary_snapshots_and_history(tmp_path):
     assert summary["onset_theta_exact"] < summary["onset_theta"] <= summary["onset_theta_exact"] + 1e-3 + 1e-12
     contacts = pd.read_csv(out / "theta_5.0000" / "contacts.csv")
     sites = pd.read_csv(out / "theta_5.0000" / "sites.csv")
-    assert list(contacts.columns) == ["i", "j", "dir", "N", "T", "Psi", "Psi0", "slipped", "tension"]
+    assert list(contacts.columns) == ["i", "j", "dir", "N", "T", "Psi", "Psi0", "slipped", "tension", "prescribed"]
     assert {"i", "j", "U", "V", "Phi", "sigma_xx", "sigma_xy", "sigma_yx", "sigma_yy", "phi_c"} <= set(sites.columns)
     assert len(contacts) == 12 * 11 and len(sites) == 12 * 13 // 2
     z = np.load(out / "theta_5.0000" / "state.npz")

@@ -16,10 +16,12 @@ def _mirror_contacts(lat):
     return m
 
 
-def test_mirror_symmetry():
+@pytest.mark.parametrize("walls", ["sliding", "fixed"])
+def test_mirror_symmetry(walls):
     """The scene mirrored about the bisector (other wall turning, phi_g negated) gives the
-    mirrored fields: N and T map onto the mirror contact, Psi_xi -> -Psi_eta, Phi -> -Phi."""
-    a = Scene(L=14, phig=-15)
+    mirrored fields: N and T map onto the mirror contact, Psi_xi -> -Psi_eta, Phi -> -Phi.
+    With fixed walls the wall rows map onto each other and stay unloaded."""
+    a = Scene(L=14, phig=-15, walls=walls)
     b = a.mirrored()
     ra = simulate(a, theta_end=4, dtheta=2e-3, snapshots=[4], method="direct")
     rb = simulate(b, theta_end=4, dtheta=2e-3, snapshots=[4], method="direct")
@@ -37,6 +39,7 @@ def test_mirror_symmetry():
     _, sites_b = rb.snapshot(4, stress=False)
     np.testing.assert_allclose(sites_a["Phi"].to_numpy(), -sites_b["Phi"].to_numpy()[site_m], atol=1e-9 * scale)
     np.testing.assert_allclose(sites_a["U"].to_numpy(), sites_b["V"].to_numpy()[site_m], atol=1e-9 * scale)
+    assert np.array_equal(ra.ops.prescribed, rb.ops.prescribed[m])
 
 
 def test_paper_parameters_slip_only_on_eta_contacts_starting_at_free_surface():
