@@ -48,47 +48,80 @@ def fig_friction_angle(ax, res, theta):
              rf"(a) internal friction angle $\phi_c$, $\theta$ = {s.theta:g}", label=r"$\phi_c$ (degrees)")
 
 
-def fig_deformation(ax, res, theta, scale=None):
-    """Lattice deformation minus the initial state and the uniform shear ``v' = -theta i``;
-    circles shaded by Phi (counter-clockwise darker, clockwise white)."""
-    from .equilibrium import initial_state
+def deformation_field(res, theta, subtract: str = "no-slip", fill: float = 1.5):
+    """The arrays behind Fig. 3(b): the lattice's deformation at ``theta`` with the initial state
+    and the uniform shear taken off, and the rotations, in the orthogonalized display (U along i,
+    V along j).
 
+    ``subtract='no-slip'`` (default) takes off the state the wall would produce if nothing had
+    slipped, ``q^0 + theta q^1`` (linmodel.equilibrium.linear_response): Sec. 4's uniform shear
+    ``v' = -theta i`` is that state in the reduced model, and in the full one it also carries
+    the elastic, non-affine response of the wall rows and the surface (at L = 100, theta = 20,
+    the 99th percentile of the displacement left by an affine fit is 110, four times that of
+    the slips' own part). What is left is the deformation the slips made: it is continuous
+    where contacts stick and breaks across the shear zones, which show as kinks of the lattice
+    lines. ``'affine'`` takes off the best affine field instead. ``Phi`` gets the same
+    subtraction (the no-slip rotation is mostly the shear's rigid part, ``-theta/2``), so the
+    colour shows the rotation the slips made, counter-clockwise positive.
+
+    The displacement is magnified so that its 99th percentile is ``fill`` lattice spacings: a
+    few particles move more than the bulk and would set the scale otherwise. Returns a dict:
+    ``X, Y`` displayed centres, ``u, v`` (the unmagnified displacement), ``phi``, ``scale``,
+    ``phi_lim`` (symmetric colour limit, 98th percentile of ``|phi|``), ``subtract``.
+    """
+    from .equilibrium import initial_state, linear_response
+    from .solver import LinearSolver
+
+    if subtract not in ("no-slip", "affine"):
+        raise ValueError(f"subtract must be 'no-slip' or 'affine', got {subtract!r}")
     s = res.state(theta)
     ops, lat = res.ops, res.ops.lat
     n = lat.n_sites
     q = project_null_mode(ops, s.q)
     q0 = initial_state(ops).q0
-    # the uniform shear (v' = -theta i at the wall, Sec. 4) generalised: the best affine field
-    # a + b i + c j of each component, fitted and removed, leaves the non-affine part, where the
-    # shear zones show as kinks
-    A = np.column_stack([np.ones(n), lat.i, lat.j]).astype(float)
-    du, dv = q[:n] - q0[:n], q[n : 2 * n] - q0[n : 2 * n]
-    u = du - A @ np.linalg.lstsq(A, du, rcond=None)[0]
-    v = dv - A @ np.linalg.lstsq(A, dv, rcond=None)[0]
-    # robust scales: a few corner particles move far more than the bulk, and would hide it
+    if subtract == "no-slip":
+        q1 = linear_response(ops, LinearSolver(ops.K).solve)
+        d = q - project_null_mode(ops, q0 + s.theta * q1)
+        u, v, phi = d[:n], d[n : 2 * n], d[2 * n :]
+    else:
+        A = np.column_stack([np.ones(n), lat.i, lat.j]).astype(float)
+        du, dv = q[:n] - q0[:n], q[n : 2 * n] - q0[n : 2 * n]
+        u = du - A @ np.linalg.lstsq(A, du, rcond=None)[0]
+        v = dv - A @ np.linalg.lstsq(A, dv, rcond=None)[0]
+        phi = q[2 * n :]
     amp = np.percentile(np.hypot(u, v), 99)
-    scale = scale if scale is not None else (1.5 / amp if amp > 0 else 1.0)
-    phi = q[2 * n :]
-    pos = phi[phi > 0]
-    pref = np.percentile(pos, 98) if pos.size else 0.0  # counter-clockwise darker, clockwise white
-    shade = np.clip(phi / pref, 0, 1) if pref > 0 else np.zeros_like(phi)
-    X, Y = lat.i + scale * u, lat.j + scale * v
+    scale = fill / amp if amp > 0 else 1.0
+    lim = np.percentile(np.abs(phi), 98)
+    return dict(X=lat.i + scale * u, Y=lat.j + scale * v, u=u, v=v, phi=phi, scale=scale,
+                phi_lim=lim if lim > 0 else 1.0, subtract=subtract, theta=s.theta)
+
+
+def fig_deformation(ax, res, theta, subtract: str = "no-slip", fill: float = 1.5):
+    """Fig. 3(b): the lattice lines (xi and eta contacts) through the displaced centres of
+    ``deformation_field``, each particle a disk coloured by its rotation, with a colorbar."""
     from matplotlib.collections import LineCollection
 
+    f = deformation_field(res, theta, subtract=subtract, fill=fill)
+    lat = res.ops.lat
+    X, Y = f["X"], f["Y"]
     seg = np.stack([np.column_stack([X[lat.c1], Y[lat.c1]]), np.column_stack([X[lat.c2], Y[lat.c2]])], axis=1)
-    ax.add_collection(LineCollection(seg, colors="0.55", linewidths=0.3))
-    patches = [Circle((x, y), 0.3) for x, y in zip(X, Y)]
-    pc = PatchCollection(patches, cmap="gray_r", edgecolor="0.3", linewidth=0.2)
-    pc.set_array(shade)
-    pc.set_clim(0, 1)
+    ax.add_collection(LineCollection(seg, colors="0.15", linewidths=0.5, zorder=1))
+    pc = PatchCollection([Circle((x, y), 0.3) for x, y in zip(X, Y)], cmap="RdBu_r", edgecolor="none", zorder=2)
+    pc.set_array(f["phi"])
+    pc.set_clim(-f["phi_lim"], f["phi_lim"])
     ax.add_collection(pc)
-    ax.set_xlim(-1, lat.L + 1)
-    ax.set_ylim(-1, lat.L + 1)
+    cb = plt.colorbar(pc, ax=ax, fraction=0.046, pad=0.04, extend="both")
+    what = r"$\Phi - \Phi_{\rm no\,slip}$" if f["subtract"] == "no-slip" else r"$\Phi$"
+    cb.set_label(what + r" (counter-clockwise $> 0$, units $mg/k_n$)")
+    ax.set_xlim(-2, lat.L + 1)
+    ax.set_ylim(-2, lat.L + 1)
     ax.set_aspect("equal")
     ax.set_xlabel(r"$i = \xi / 2a$")
     ax.set_ylabel(r"$j = \eta / 2a$")
-    ax.set_title(rf"(b) deformation $\times${scale:.3g} minus initial state and best uniform (affine) field;"
-                 "\n" rf"shade: counter-clockwise $\Phi$, $\theta$ = {s.theta:g}", fontsize=9)
+    off = "the no-slip state" if f["subtract"] == "no-slip" else "initial state and best affine field"
+    ax.set_title(rf"(b) deformation minus {off}, $\times${f['scale']:.3g}; $\theta$ = {f['theta']:g}",
+                 fontsize=9)
+    return f
 
 
 def fig_slip(ax, res, theta, tag="(c)"):
@@ -108,11 +141,12 @@ def make_figures(out: Path, L: int = 100, dtheta: float = 1e-4, theta: float = 2
     r5 = simulate(paper_scene(0.5, L), theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
     for name, fn in (("fig3a_friction_angle", fig_friction_angle), ("fig3b_deformation", fig_deformation),
                      ("fig3c_slip", fig_slip)):
-        fig, ax = plt.subplots(figsize=(6.4, 5.6))
+        big = fn is fig_deformation  # one lattice line per particle row must stay resolvable
+        fig, ax = plt.subplots(figsize=(9.0, 7.8) if big else (6.4, 5.6))
         fn(ax, r5, theta)
         fig.tight_layout()
         p = out / f"{name}.png"
-        fig.savefig(p, dpi=130)
+        fig.savefig(p, dpi=170 if big else 130)
         plt.close(fig)
         paths.append(p)
     r1 = simulate(paper_scene(0.1, L), theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)

@@ -1,0 +1,57 @@
+"""Fig. 3(b)'s arrays: the deformation the slips made (initial state and no-slip response taken
+off), magnified to a visible size, with the rotations as colour; the shear zones as kinks."""
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.collections import PatchCollection  # noqa: E402
+
+from linmodel import Scene, simulate  # noqa: E402
+from linmodel.figures import deformation_field, fig_deformation  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run30():
+    return simulate(Scene(L=30), theta_end=10, dtheta=1e-3, snapshots=[2, 10])
+
+
+def test_nothing_is_left_before_the_first_slip(run30):
+    assert 2 < run30.onset_theta_exact
+    f = deformation_field(run30, 2)
+    assert max(np.abs(f["u"]).max(), np.abs(f["v"]).max(), np.abs(f["phi"]).max()) < 1e-9 * np.abs(run30.state(2).q).max()
+
+
+def test_the_lattice_kinks_where_eta_contacts_slipped(run30):
+    """Eq. 7 on the displayed field: its tangential jump across each eta contact is minus that
+    contact's slip, up to the change of the (bounded) tangential force."""
+    sc, lat = run30.scene, run30.ops.lat
+    f = deformation_field(run30, 10)
+    u, v, phi = f["u"], f["v"], f["phi"]
+    a, b, e = lat.c1[lat.is_eta], lat.c2[lat.is_eta], lat.is_eta
+    jump = (u[b] - u[a] - np.cos(sc.a0) * (v[b] - v[a])) / np.sin(sc.a0) + (phi[a] + phi[b]) / 2
+    dpsi = (run30.state(10).Psi - run30.Psi0)[e]
+    assert np.abs(dpsi).max() > 1.0
+    assert np.corrcoef(jump, -dpsi)[0, 1] > 0.95
+
+
+def test_magnified_to_a_visible_size_with_no_stray_marks(run30):
+    lat = run30.ops.lat
+    for sc in (None, Scene(L=30, walls="fixed")):
+        res = run30 if sc is None else simulate(sc, theta_end=10, dtheta=1e-3, snapshots=[10])
+        f = deformation_field(res, 10, fill=1.5)
+        shift = np.hypot(f["X"] - lat.i, f["Y"] - lat.j)
+        assert np.percentile(shift, 99) == pytest.approx(1.5, rel=1e-9)
+        assert shift.max() < 4.0  # every disk stays next to its lattice site
+        assert f["phi"].min() < 0 < f["phi"].max() and 0 < f["phi_lim"] <= np.abs(f["phi"]).max()
+        fig, ax = plt.subplots()
+        fig_deformation(ax, res, 10)
+        (disks,) = [c for c in ax.collections if isinstance(c, PatchCollection)]
+        np.testing.assert_array_equal(disks.get_array(), f["phi"])
+        assert disks.get_clim() == (-f["phi_lim"], f["phi_lim"])
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        assert x0 < f["X"].min() - 0.3 and f["X"].max() + 0.3 < x1 and y0 < f["Y"].min() - 0.3 and f["Y"].max() + 0.3 < y1
+        assert len(fig.axes) == 2  # the colorbar
+        plt.close(fig)
