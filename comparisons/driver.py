@@ -32,10 +32,13 @@ def snapshot_thetas(theta_end: float):
 
 
 def model_sides(scene, kw, theta_end, dtheta, snaps, progress):
-    """The paper's rigid-wall model and the model with the DEM's wall stiffness."""
+    """The paper's rigid-wall model and the model with the DEM's wall stiffness (sliding walls;
+    a fixed wall holds its particles itself, so it has no stiffness to match)."""
     sides = []
-    for label, sc in (("model, rigid walls", dataclasses.replace(scene, kw=None)),
-                      (f"model, k_w = {kw:g}", dataclasses.replace(scene, kw=kw))):
+    variants = [("model, rigid walls", dataclasses.replace(scene, kw=None))]
+    if scene.walls == "sliding":
+        variants.append((f"model, k_w = {kw:g}", dataclasses.replace(scene, kw=kw)))
+    for label, sc in variants:
         if progress:
             print(f"[compare] {label}: L = {sc.L}, theta 0..{theta_end}, dtheta = {dtheta}", flush=True)
         res = linmodel.simulate(sc, theta_end=theta_end, dtheta=dtheta, snapshots=[0.0] + snaps, progress=progress)
@@ -86,15 +89,15 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
         raise dem_reference.RequestError(f"every engine must use the same wall stiffness, got {sorted(kws)}")
     kw = kws.pop()
     with OutputFolder(out, "comparisons run", overwrite=overwrite) as folder:  # checked and locked before any run
-        m_rigid, m_elastic = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
-        dem = dem_sides(scene, engines, protocols, options, cache, progress, m_rigid.ops)
-        pairs = [(m, d) for d in dem for m in (m_rigid, m_elastic)] + list(itertools.combinations(dem, 2))
+        models = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
+        dem = dem_sides(scene, engines, protocols, options, cache, progress, models[0].ops)
+        pairs = [(m, d) for d in dem for m in models] + list(itertools.combinations(dem, 2))
         results = [(a, b, *compare_sides(a, b)) for a, b in pairs]
-        figs = F.report_figures(folder, [m_rigid] + dem, results, snaps)
-        summary = _summary(scene, protocols, options, dtheta, theta_end, [m_rigid, m_elastic], dem, results, figs,
+        figs = F.report_figures(folder, [models[0]] + dem, results, snaps)
+        summary = _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs,
                            time.perf_counter() - t0)
-        io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, [m_rigid, m_elastic], dem,
-                                                               results, figs, summary))
+        io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
+                                                               summary))
         io.write_json(folder.record("summary.json"), summary)
     return summary
 

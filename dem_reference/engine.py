@@ -127,10 +127,24 @@ class Engine:
         return d / next(iter(files))
 
 
+def code_digest(engine: Engine) -> str:
+    """Hash of the code that turns the engine's raw output into the result (the engine's module,
+    frames, fileformat): a change there must not reuse results made by the old code."""
+    import inspect
+
+    from . import fileformat, frames
+
+    h = hashlib.sha256()
+    for mod in (inspect.getmodule(type(engine)), frames, fileformat):
+        h.update(Path(inspect.getfile(mod)).read_bytes())
+    return h.hexdigest()[:16]
+
+
 def run_key(engine: Engine, scene: Scene, protocol: Protocol, options, files: dict) -> str:
     """Hash of everything that determines the result: any change gives a new cache entry."""
     blob = json.dumps({"engine": engine.name, "scene": scene.to_dict(), "protocol": protocol.to_dict(),
-                       "options": options.to_dict(), "inputs": files}, sort_keys=True).encode()
+                       "options": options.to_dict(), "inputs": files, "code": code_digest(engine)},
+                      sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:20]
 
 

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from linmodel.coulomb import AT_LIMIT, coulomb_ratio
+from linmodel.lattice import make_lattice
+from linmodel.operators import prescribed_contacts
 
 from . import fileformat as ff
 from .geometry import Geometry
@@ -77,6 +79,14 @@ class Frames:
         L, sel = self.scene.L, self.sites
         wall_row = (sel[:, 1] == 0) if self.scene.rotating == "xi" else (sel[:, 0] == 0)
         self.wall_row = wall_row & (sel.sum(axis=1) > 0)  # the corner disk has lever 0
+        on_wall = (sel[:, 0] == 0) | (sel[:, 1] == 0)
+        self.free = ~on_wall if self.scene.walls == "fixed" else np.ones(len(sel), bool)
+        # the contacts whose relative motion a fixed wall prescribes carry no Coulomb check
+        lat = make_lattice(L)
+        ci, cj = lat.contact_ij()
+        pres = prescribed_contacts(lat, self.scene)
+        self.prescribed = np.zeros((2, L + 1, L + 1), bool)
+        self.prescribed[lat.is_eta[pres].astype(int), ci[pres], cj[pres]] = True
         self.L = L
 
     # --- one frame ----------------------------------------------------------------------------
@@ -114,8 +124,11 @@ class Frames:
         u, g = self.units, self.g
         kind = c[:, 2]
         disk = kind <= ff.KIND["diag"]
-        Fn = np.abs(np.einsum("ij,ij->i", c[disk, 5:7], c[disk, 11:13]))
-        Ft = np.hypot(c[disk, 7], c[disk, 8])
+        lattice = kind <= ff.KIND["eta"]
+        checked = disk.copy()
+        checked[lattice] = ~self.prescribed[kind[lattice].astype(int), c[lattice, 3].astype(int), c[lattice, 4].astype(int)]
+        Fn = np.abs(np.einsum("ij,ij->i", c[checked, 5:7], c[checked, 11:13]))
+        Ft = np.hypot(c[checked, 7], c[checked, 8])
         ratio = coulomb_ratio(-Fn, Ft, self.scene.mu, 1.0)
         t_w, n_w = g.wall_frame(fr.alpha)
         turning = c[:, 2] == ff.KIND[self.scene.rotating + "-wall"]
@@ -137,7 +150,8 @@ class Frames:
         np.add.at(Fall, kw_, c[~disk, 5:7] + c[~disk, 7:9])
         fmag = np.hypot(c[:, 5] + c[:, 7], c[:, 6] + c[:, 8])
         mean_f = float(fmag.mean()) if fmag.size else 0.0
-        unbalanced = float(np.hypot(Fall[:, 0], Fall[:, 1]).mean() / mean_f) if mean_f > 0 else math.inf
+        free = self.free  # a fixed wall's particles are held by the wall: their net force is its reaction
+        unbalanced = float(np.hypot(Fall[free, 0], Fall[free, 1]).mean() / mean_f) if mean_f > 0 else math.inf
         kinetic = float(0.5 * u.m * (fr.vel ** 2).sum() + 0.5 * g.inertia * (fr.omega ** 2).sum())
         unit_torque = u.m * u.g * u.diameter
         return dict(theta=fr.theta, max_ratio=float(ratio.max()) if ratio.size else 0.0,
@@ -151,15 +165,20 @@ class Frames:
         kinds = c[:, 2].astype(int)
         L = self.L
         n_lat = int(((kinds == ff.KIND["xi"]) | (kinds == ff.KIND["eta"])).sum())
-        if n_lat != L * (L - 1):
-            raise FrameError(f"settled state has {n_lat} lattice contacts, expected L(L-1) = {L * (L - 1)}")
+        # fixed walls hold their particles exactly one diameter apart: the 2(L-1) contacts along
+        # them carry no force (the model's prescribed contacts), so the engine may drop them
+        fixed = self.scene.walls == "fixed"
+        low = L * (L - 1) - (2 * (L - 1) if fixed else 0)
+        if not low <= n_lat <= L * (L - 1):
+            raise FrameError(f"settled state has {n_lat} lattice contacts, expected L(L-1) = {L * (L - 1)}"
+                             + (f" (at least {low} with fixed walls)" if fixed else ""))
         n_diag, n_other = int((kinds == ff.KIND["diag"]).sum()), int((kinds == ff.KIND["other"]).sum())
         if n_other or (not self.protocol.include_diagonal and n_diag):
             raise FrameError(f"settled state has contacts outside the model's lattice: {n_diag} diagonal, "
                              f"{n_other} other")
         for name in ("xi-wall", "eta-wall"):
             nw = int((kinds == ff.KIND[name]).sum())
-            if nw != L:
+            if nw != L and not fixed:  # fixed: the wall holds its particles itself
                 raise FrameError(f"{name} carries {nw} particles, expected L = {L}")
 
     def check_stable(self, row: dict, c: np.ndarray, turning: bool):

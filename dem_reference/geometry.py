@@ -107,7 +107,8 @@ class Geometry:
         from linmodel.equilibrium import initial_state, wall_reactions
         from linmodel.operators import build_operators
 
-        model = dataclasses.replace(self.scene, kw=self.kw, walls="sliding")
+        # the model with the DEM's walls: elastic ones as stiff as the DEM's, or the fixed ones
+        model = self.scene if self.scene.walls == "fixed" else dataclasses.replace(self.scene, kw=self.kw)
         ops = build_operators(model)
         st = initial_state(ops)
         return ops, st, wall_reactions(ops, st.N0, st.T0, st.q0, 0.0)

@@ -38,5 +38,6 @@ def dem_fields(run, theta: float, ops, bodies0=None) -> dict:
     b0 = run.bodies(0.0) if bodies0 is None else bodies0
     q = dem_q(run.bodies(theta), b0, ops.scene)
     dPsi = ops.sgn * (T - ops.BT @ q)
-    dPsi = np.where(present, dPsi, 0.0)
+    # an opened contact has lost its history; a fixed wall's prescribed contacts carry no slip
+    dPsi = np.where(present & ops.loadable, dPsi, 0.0)
     return dict(N=N, T=T, dPsi=dPsi, present=present, q=q)

@@ -173,6 +173,6 @@ def load(path) -> DemRun:
     p = meta["params"]
     kw_scene = p["kw"] if p.get("kw_from_scene") else None
     scene = Scene(L=p["L"], mu=p["mu"], kt=p["kt"], alpha0=p["alpha0"], phig=p["phig"],
-                  walls="sliding", rotating=p["rotating"], kw=kw_scene)
+                  walls=p.get("walls", "sliding"), rotating=p["rotating"], kw=kw_scene)
     units = Units(diameter=p["diameter"], m=p["m"], g=p["g"], kn=p["kn"])
     return DemRun(path=path, meta=meta, scene=scene, units=units, kw=float(p["kw"]))

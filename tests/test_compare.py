@@ -135,3 +135,21 @@ def test_three_way_small_scene(tmp_path):
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]
         assert not failed, (comp["a"], comp["b"], failed)
+
+
+@pytest.mark.dem
+@pytest.mark.skipif(not HAVE_YADE, reason="YADE is not installed (apt-get install -y yade)")
+def test_model_against_yade_with_fixed_walls(tmp_path):
+    """Fixed walls on both sides (the DEM moves each wall particle with its wall point, the
+    model prescribes their translation and leaves the wall-row contacts out): L = 10, theta
+    0..6, every asserted measure within its tolerance, the onset at the free surface."""
+    from comparisons.driver import run_compare
+
+    s = run_compare(Scene(L=10, walls="fixed"), engines=("yade",), theta_end=6.0, out=tmp_path / "cmp",
+                    cache=tmp_path / "dem", progress=False)
+    (comp,) = s["comparisons"]  # no elastic-wall variant: a fixed wall has no stiffness to match
+    failed = [r for r in comp["rows"] if r["ok"] is False]
+    assert not failed and comp["asserted"] >= 15, failed
+    rows = {r["measure"]: r for r in comp["rows"]}
+    assert abs(rows["onset theta"]["diff"]) <= TOL["onset_rel"]
+    assert rows["depth of first slip (L-1-i-j)"]["a"] <= 1

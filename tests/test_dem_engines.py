@@ -181,10 +181,24 @@ def test_wall_time_limit_kills_the_engine(engine, tmp_path):
                    for p in tmp_path.iterdir()), "nothing was published"
 
 
-def test_fixed_walls_refused_before_any_work(engine, tmp_path):
-    with pytest.raises(RequestError, match="sliding"):
-        run(engine, Scene(L=6, walls="fixed"), Protocol(**SETTLE_ONLY), tmp_path)
-    assert not list(tmp_path.iterdir())
+def test_fixed_walls_run_or_are_refused_before_any_work(engine, tmp_path):
+    """YADE moves fixed-wall particles with the wall; LIGGGHTS' deck refuses them up front."""
+    if engine.name == "liggghts":
+        with pytest.raises(RequestError, match="sliding"):
+            run(engine, Scene(L=6, walls="fixed"), Protocol(**SETTLE_ONLY), tmp_path)
+        assert not list(tmp_path.iterdir())
+        return
+    r = load(run(engine, Scene(L=8, walls="fixed"), Protocol(theta_end=1.0, snapshots=(1.0,)), tmp_path))
+    b0, b1 = r.bodies(0.0), r.bodies(1.0)
+    ops = build_operators(Scene(L=8, walls="fixed"))
+    n = ops.lat.n_sites
+    row = (b1["j"] == 0).to_numpy()  # the turning xi-wall's particles: pushed out by theta i, nothing along it
+    du = (b1[["ux", "uy"]].to_numpy() - b0[["ux", "uy"]].to_numpy())[row]
+    np.testing.assert_allclose(du[:, 1], -1.0 * b1["i"].to_numpy()[row], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(du[:, 0], 0.0, atol=1e-6)
+    col = ((b1["i"] == 0) & (b1["j"] > 0)).to_numpy()  # the other wall's particles stay
+    assert np.abs(b1[["ux", "uy"]].to_numpy()[col] - b0[["ux", "uy"]].to_numpy()[col]).max() < 1e-9
+    assert n == len(b1)
 
 
 def test_eta_wall_rotation_mirrors(engine, cache):

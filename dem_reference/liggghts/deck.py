@@ -194,8 +194,8 @@ class DeckGeometry:
 def check(scene: Scene, protocol: Protocol, options: LiggghtsOptions):
     """DeckError for what the deck cannot represent (before anything is written)."""
     if scene.walls != "sliding":
-        raise DeckError("DEM walls are frictionless: only walls='sliding' scenes can be run "
-                        f"(got walls={scene.walls!r})")
+        raise DeckError("the LIGGGHTS deck has frictionless mesh walls: only walls='sliding' scenes can be run "
+                        f"(got walls={scene.walls!r}; YADE runs fixed walls)")
     if protocol.rate_elastic is not None:
         raise DeckError("rate_elastic is not supported by the LIGGGHTS deck (it needs the state's "
                         "Coulomb ratios inside the engine); use rate_elastic=None")

@@ -107,12 +107,17 @@ for k, (i, j) in enumerate(SITES):
     b.state.refPos = Vector3(x[0], x[1], 0.0)   # displacements are measured from the lattice site
     if START is not None:
         b.state.pos = Vector3(x[0] + START[2 * k], x[1] + START[2 * k + 1], 0.0)
-    b.state.blockedDOFs = "zXY"
+    # fixed walls: a wall particle's centre moves with the wall point it touches (its
+    # velocity is prescribed below), its rotation stays free
+    b.state.blockedDOFs = "xyzXY" if (P["walls"] == "fixed" and (i == 0 or j == 0)) else "zXY"
     b.state.mass = m
     b.state.inertia = Vector3(INERTIA, INERTIA, INERTIA)
     O.bodies.append(b)
 N_DISKS = len(SITES)
 FIRST_DISK = 2   # body id of lattice index 0
+# fixed walls: the particles on the turning wall, and how far along the wall each one sits
+TURNING_ROW = [(FIRST_DISK + k, (i if P["rotating"] == "xi" else j) * D) for k, (i, j) in enumerate(SITES)
+               if P["walls"] == "fixed" and (j == 0 if P["rotating"] == "xi" else i == 0)]
 
 
 # --- engines ------------------------------------------------------------------------------
@@ -172,7 +177,7 @@ def raw_frame(theta, alpha, rate, index):
                  omega=omega, rot=rot, pairs=np.array(pairs, dtype=np.int64).reshape(-1, 2),
                  f_pair=np.array(f_pair).reshape(-1, 2), wall=np.array(wall, dtype=np.int64),
                  wall_disk=np.array(wall_disk, dtype=np.int64), f_wall=np.array(f_wall).reshape(-1, 2),
-                 wall_overlap=np.array(wall_overlap), unbalanced_engine=utils.unbalancedForce(),
+                 wall_overlap=np.array(wall_overlap), unbalanced_engine=unbalanced(),
                  kinetic_engine=utils.kineticEnergy())
     os.replace(path + ".part", path)
 
@@ -208,8 +213,32 @@ def max_coulomb_ratio():
     return worst
 
 
+FREE = [FIRST_DISK + k for k, (i, j) in enumerate(SITES) if not (P["walls"] == "fixed" and (i == 0 or j == 0))]
+
+
+def unbalanced():
+    """YADE's unbalanced force; with fixed walls over the free disks only (the wall holds its own
+    particles: their net force is the wall's reaction, not an imbalance)."""
+    if P["walls"] != "fixed":
+        return utils.unbalancedForce()
+    net = {b: Vector3(GRAV[0] * m, GRAV[1] * m, 0.0) for b in FREE}
+    total, count = 0.0, 0
+    for I in O.interactions:
+        if not I.isReal:
+            continue
+        f = I.phys.normalForce + I.phys.shearForce   # on id2
+        total += f.norm()
+        count += 1
+        if I.id2 in net:
+            net[I.id2] += f
+        if I.id1 in net:
+            net[I.id1] -= f
+    mean_f = total / count if count else 0.0
+    return sum(v.norm() for v in net.values()) / len(net) / mean_f if mean_f > 0 else float("inf")
+
+
 def check_bounds(where, theta=float("nan")):
-    ub, ke = utils.unbalancedForce(), utils.kineticEnergy()
+    ub, ke = unbalanced(), utils.kineticEnergy()
     if not (math.isfinite(ub) and math.isfinite(ke)):
         raise RuntimeError("DEM unstable (%s): unbalanced force or kinetic energy is not finite" % where)
     if ke / N_DISKS > P["max_kinetic"] * m * g * D:
@@ -246,7 +275,7 @@ log("SETTLED it=%d unbalanced=%.3g seconds=%.1f" % (settle_iter, ub, settle_seco
 
 # fail fast if the masks let the wrong contacts through (dem_reference checks which ones)
 n_real = sum(1 for I in O.interactions if I.isReal)
-if n_real != L * (L - 1) + 2 * L and not P["include_diagonal"]:
+if n_real != L * (L - 1) + 2 * L and not P["include_diagonal"] and P["walls"] == "sliding":
     raise RuntimeError("settled state has %d interactions, expected L(L-1) + 2L = %d" % (n_real, L * (L - 1) + 2 * L))
 
 # --- 2. friction on, every shear force zero (the model's T = 0 at theta = 0) ---------------
@@ -285,6 +314,15 @@ def rate_now(ratio):
 
 
 ratio = 0.0
+def move_wall_particles(omega):
+    """Fixed walls: each particle on the turning wall moves with its foot point on the wall,
+    at omega x (foot - pivot), normal to the wall (the model's v'_i = -theta i)."""
+    tw = {"xi": XI, "eta": ETA}[P["rotating"]]
+    r = np.array([[math.cos(SPIN * alpha), -math.sin(SPIN * alpha)], [math.sin(SPIN * alpha), math.cos(SPIN * alpha)]]) @ tw
+    for bid, s in TURNING_ROW:
+        O.bodies[bid].state.vel = Vector3(-omega * s * r[1], omega * s * r[0], 0.0)
+
+
 for theta_t in events:
     alpha_t = theta_t * RAD_PER_THETA
     w = rate_now(ratio)
@@ -293,18 +331,20 @@ for theta_t in events:
         if n >= 1:
             n = min(n, 2000)
             turn.angularVelocity = SPIN * w
+            move_wall_particles(SPIN * w)
             for _ in range(n):
                 O.step()
             alpha += n * w * O.dt
         else:
             # the last partial step lands exactly on the event's theta
             turn.angularVelocity = SPIN * (alpha_t - alpha) / O.dt
+            move_wall_particles(SPIN * (alpha_t - alpha) / O.dt)
             O.step()
             alpha = alpha_t
         if time.time() - last_print > 5.0:
             ips = (O.iter - it_rot0) / (time.time() - t_rot)
             log("PROGRESS theta=%.3f it=%d it/s=%.0f unbalanced=%.3g max_ratio=%.3f"
-                % (alpha / RAD_PER_THETA, O.iter, ips, utils.unbalancedForce(), ratio))
+                % (alpha / RAD_PER_THETA, O.iter, ips, unbalanced(), ratio))
             last_print = time.time()
     check_bounds("rotation", theta_t)
     raw_frame(theta_t, alpha, w, n_frames)
@@ -313,6 +353,7 @@ for theta_t in events:
         native_vtk(n_frames - 1)
     ratio = max_coulomb_ratio()
 turn.dead = True
+move_wall_particles(0.0)
 O.bodies[TURNING].state.vel = Vector3(0, 0, 0)
 O.bodies[TURNING].state.angVel = Vector3(0, 0, 0)
 

@@ -66,9 +66,8 @@ def time_steps(g: Geometry, options: YadeOptions):
 
 
 def check(scene: Scene, protocol: Protocol):
-    if scene.walls != "sliding":
-        raise RequestError("DEM walls are frictionless: only walls='sliding' scenes can be run "
-                           f"(got walls={scene.walls!r})")
+    """Both wall conditions can be run: frictionless boxes (sliding) or wall particles moved
+    with the wall (fixed)."""
 
 
 def script_params(scene: Scene, protocol: Protocol, options: YadeOptions) -> dict:
@@ -79,7 +78,7 @@ def script_params(scene: Scene, protocol: Protocol, options: YadeOptions) -> dic
     dt_settle, dt_turn = time_steps(g, options)
     return dict(
         L=scene.L, mu=scene.mu, kt=scene.kt, alpha0=scene.alpha0, phig=scene.phig,
-        rotating=scene.rotating, kw=g.kw, kw_from_scene=scene.kw is not None,
+        rotating=scene.rotating, walls=scene.walls, kw=g.kw, kw_from_scene=scene.kw is not None,
         diameter=u.diameter, m=u.m, g=u.g, kn=u.kn,
         settle_tol=protocol.settle_tol, settle_damping=options.settle_damping,
         damping=options.damping, rate=protocol.rate, rate_elastic=protocol.rate_elastic,
