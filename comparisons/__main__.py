@@ -24,6 +24,26 @@ def engines_from(name: str):
     return names
 
 
+def verdicts(folders, out) -> int:
+    """The verdict figure of several comparisons (figures.verdict_figure)."""
+    import json
+    from pathlib import Path
+
+    from .figures import verdict_figure
+
+    summaries = {}
+    for f in folders:
+        label, _, path = f.rpartition("=") if "=" in f else (None, None, f)
+        try:
+            s = json.loads((Path(path) / "summary.json").read_text())
+        except (OSError, ValueError) as e:
+            return bad_input(PROG, f"{path}: no readable summary.json ({e})")
+        summaries[label or f"L = {s['scene']['L']}, mu = {s['scene']['mu']:g}"] = s
+    verdict_figure(summaries, Path(out))
+    print(out)
+    return 0
+
+
 def main(argv=None) -> int:
     p = ArgumentParser(prog=PROG, description=__doc__)
     add_version(p)
@@ -42,7 +62,12 @@ def main(argv=None) -> int:
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
                         "(engines that need their own rate keep it)")
+    v = sub.add_parser("verdicts", help="one figure of the verdicts of several comparison folders")
+    v.add_argument("folders", nargs="+", help="comparison output folders (with summary.json), or LABEL=FOLDER")
+    v.add_argument("--out", required=True, help="the PNG file to write")
     a = p.parse_args(argv)
+    if a.cmd == "verdicts":
+        return verdicts(a.folders, a.out)
     try:
         engines = engines_from(a.engine)
         scene = scene_from_args(a)

@@ -154,7 +154,8 @@ def torque_rows(a, b, tol):
     tb = np.interp(th, b.history["theta"].to_numpy(), b.history["wall_torque"].to_numpy())
     rel = np.abs(tb / ta - 1)
     k = int(np.argmax(rel))
-    yield Row(f"wall torque, max rel. diff theta<={tol['slip_torque_until']:g}", float(ta[k]), float(tb[k]),
+    yield Row(f"wall torque, max rel. diff theta<={min(tol['slip_torque_until'], float(th.max())):g}",
+              float(ta[k]), float(tb[k]),
               float(rel[k]), f"<= {tol['torque_rel']:.0%}", float(rel[k]) <= tol["torque_rel"], float(th[k]),
               float(rel[k]), tol["torque_rel"])
 

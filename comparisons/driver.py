@@ -21,7 +21,7 @@ from linmodel.outdir import OutputFolder
 
 from . import figures as F
 from .compare import compare_sides, verdict
-from .report import report_text
+from .report import report_text, rows_csv
 from .sides import dem_side, model_side
 
 SLIDING_RATE_FACTOR = 0.25  # of dem_reference's default rate, for engines that slow down where contacts slide
@@ -96,6 +96,7 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
         figs = F.report_figures(folder, [models[0]] + dem, results, snaps)
         summary = _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs,
                            time.perf_counter() - t0)
+        io.write_text(folder.record("rows.csv"), rows_csv(results))
         io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
                                                                summary))
         io.write_json(folder.record("summary.json"), summary)

@@ -8,59 +8,96 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from linmodel import io  # noqa: E402
-from linmodel.figures import lattice_image  # noqa: E402
+from linmodel.lattice import contact_midpoints  # noqa: E402
 
 from . import measures as M  # noqa: E402
+from .compare import TOL  # noqa: E402
 
 
-def _eta_image(lat, values):
-    e = lat.is_eta
-    ci, cj = lat.contact_ij()
-    return lattice_image(lat, values[e], (ci[e], cj[e]))
+def contact_map(ax, lat, alpha0_rad, values, mask, norm, cmap):
+    """Values per contact drawn at the contact points in the real (oblique) geometry, as the V
+    container has them; ``mask`` picks the contacts drawn."""
+    xy = contact_midpoints(lat, alpha0_rad)[mask]
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.8, lat.L + 0.3)
+    ax.set_ylim(-0.8, (lat.L - 0.5) * np.sin(alpha0_rad) + 0.3)
+    ax.figure.canvas.draw_idle()
+    bbox = ax.get_window_extent().transformed(ax.figure.dpi_scale_trans.inverted())
+    size = (0.92 * bbox.width * 72.0 / (lat.L + 1.1)) ** 2  # neighbouring markers just touch
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=np.asarray(values)[mask], s=size, marker="h", cmap=cmap, norm=norm,
+                    linewidths=0)
+    ax.plot([-0.5, lat.L], [-0.5, -0.5], color="0.3", lw=1.0)  # the walls, as in the paper's Fig. 1
+    ax.plot([-0.5, -0.5 + (lat.L + 0.5) * np.cos(alpha0_rad)], [-0.5, -0.5 + (lat.L + 0.5) * np.sin(alpha0_rad)],
+            color="0.3", lw=1.0)
+    # the free surface i + j = L - 1, between the walls' ends
+    ax.plot([lat.L, -0.5 + (lat.L + 0.5) * np.cos(alpha0_rad)], [-0.5, -0.5 + (lat.L + 0.5) * np.sin(alpha0_rad)],
+            color="0.75", lw=0.6, ls=":")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+    return sc
 
 
-def _map_grid(sides, thetas, path, field, title, cmap, limits, size, suptitle=None, colorbar=False):
-    """One lattice image per side (rows) and theta (columns), one colour range per column."""
-    lat = sides[0].ops.lat
-    fig, axes = plt.subplots(len(sides), len(thetas), figsize=(size[0] * len(thetas), size[1] * len(sides)),
-                             squeeze=False)
+def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, difference=True):
+    """Rows: the sides, then each DEM side minus the first (model) side; columns: theta. One
+    colour scale per theta for the sides, one (diverging) per theta for the differences."""
+    from matplotlib.colors import Normalize, TwoSlopeNorm
+
+    lat, a0 = sides[0].ops.lat, sides[0].scene.a0
+    diffs = [s for s in sides[1:]] if difference else []
+    nrow = len(sides) + len(diffs)
+    fig, axes = plt.subplots(nrow, len(thetas), figsize=(3.3 * len(thetas) + 0.6, 2.6 * nrow), squeeze=False,
+                             layout="constrained")
     for c, th in enumerate(thetas):
-        vmin, vmax = limits([field(s, th) for s in sides])
-        for r, s in enumerate(sides):
-            ax = axes[r, c]
-            im = ax.imshow(_eta_image(lat, field(s, th)), origin="lower", cmap=cmap, vmin=vmin, vmax=vmax)
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if r == 0:
-                ax.set_title(title(th, vmin, vmax), fontsize=9)
+        vals = [field(s, th) for s in sides]
+        lo = min(float(v[mask].min()) for v in vals)
+        hi = max(float(v[mask].max()) for v in vals)
+        if symmetric:
+            norm = TwoSlopeNorm(0.0, min(lo, -1e-12), max(hi, 1e-12))
+        else:  # a slip of 0 shows as light grey, so the whole packing stays visible
+            norm = Normalize(lo - 0.04 * (hi - lo), hi if hi > lo else lo + 1)
+        for r, (s, v) in enumerate(zip(sides, vals)):
+            sc = contact_map(axes[r, c], lat, a0, v, mask, norm, cmap)
             if c == 0:
-                ax.set_ylabel(s.name, fontsize=8)
-        if colorbar:
-            fig.colorbar(im, ax=axes[:, c].tolist(), fraction=0.05)
-    if suptitle:
-        fig.suptitle(suptitle, fontsize=10)
-    if not colorbar:
-        fig.tight_layout()
-    io.save_figure(fig, path, dpi=110)
+                axes[r, c].set_ylabel(s.name, fontsize=8)
+        fig.colorbar(sc, ax=axes[: len(sides), c].tolist(), fraction=0.04, pad=0.02).set_label(label, fontsize=7)
+        axes[0, c].set_title(rf"$\theta$ = {th:g}", fontsize=9)
+        if diffs:
+            dv = [field(s, th) - vals[0] for s in diffs]
+            m = max(float(np.abs(d[mask]).max()) for d in dv) or 1.0
+            dnorm = Normalize(-m, m)
+            for k, (s, d) in enumerate(zip(diffs, dv)):
+                sc = contact_map(axes[len(sides) + k, c], lat, a0, d, mask, dnorm, "RdBu_r")
+                if c == 0:
+                    axes[len(sides) + k, c].set_ylabel(f"{s.name}\nminus {sides[0].name}", fontsize=8)
+            fig.colorbar(sc, ax=axes[len(sides):, c].tolist(), fraction=0.04, pad=0.02).set_label(
+                "difference, " + label, fontsize=7)
+    fig.suptitle(suptitle, fontsize=10)
+    io.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
 def slip_maps(sides, thetas, path):
-    """``|Psi_eta - Psi_eta^0|`` for every side (rows) at several theta (columns)."""
+    """``|Psi_eta - Psi_eta^0|`` on the eta contacts for every side at several theta, and each DEM
+    side minus the model."""
     have = lambda s: {round(x, 9) for x in s.thetas}  # noqa: E731
     thetas = [t for t in thetas if all(round(t, 9) in have(s) for s in sides)]
-    _map_grid(sides, thetas, path, lambda s, th: np.abs(s.at(th)["dPsi"]),
-              lambda th, lo, hi: rf"$\theta$ = {th:g} (max {hi:.3g})", "gray_r",
-              lambda fs: (0, max(f.max() for f in fs) or 1.0), (2.6, 2.5),
-              suptitle=r"slip $|\Psi_\eta - \Psi_\eta^0|$ (i right, j up, as the paper draws it)")
+    lat = sides[0].ops.lat
+    _grid(sides, thetas, path, lambda s, th: np.abs(s.at(th)["dPsi"]), lat.is_eta,
+          r"$|\Psi_\eta - \Psi_\eta^0|$ ($m g / k_n$)", "gray_r", False,
+          "total slip on the eta contacts since theta = 0, in the V container's own geometry")
 
 
 def n_maps(sides, thetas, path):
-    """``N_eta`` for every side and theta, one shared colour range per theta."""
+    """``N_eta`` for every side and theta without the wall column (i = 0, whose load from the
+    frictionless wall is several times the interior's and would flatten the scale), and the
+    differences."""
     lat = sides[0].ops.lat
-    _map_grid(sides, thetas, path, lambda s, th: s.at(th)["N"],
-              lambda th, lo, hi: rf"$N_\eta$, $\theta$ = {th:g}", "viridis",
-              lambda fs: (min(f[lat.is_eta].min() for f in fs), 0), (3.0, 2.7), colorbar=True)
+    ci, _ = lat.contact_ij()
+    _grid(sides, thetas, path, lambda s, th: s.at(th)["N"], lat.is_eta & (ci > 0),
+          r"$N_\eta$ ($m g$; compression < 0)", "viridis", False,
+          "normal force on the eta contacts (the column along the eta-wall left out)")
 
 
 def histories(sides, path):
@@ -90,8 +127,8 @@ def orientation(per_side, path, names):
         for t in th:
             for c in o[t]["clusters"]:
                 ax.scatter([t], [c["angle"]], s=4 + c["size"], alpha=0.3, color="gray")
-    ax.axhline(25, color="r", lw=0.8, ls="--", label="tolerance 25 deg")
-    ax.set_xlabel(r"window end $\theta$ (window $(\theta - 2, \theta]$)")
+    ax.axhline(TOL["orient_max"], color="r", lw=0.8, ls="--", label=f"tolerance {TOL['orient_max']:g} deg")
+    ax.set_xlabel(rf"window end $\theta$ (window $(\theta - {TOL['orient_window']:g}, \theta]$)")
     ax.set_ylabel("zone angle to the eta axis (deg)")
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -122,3 +159,34 @@ def report_figures(folder, sides, results, snaps) -> dict:
     orientation(per_side, out / "orientation.png", names)
     figs["orientation"] = "orientation.png"
     return figs
+
+
+def verdict_figure(summaries: dict, path):
+    """Passed / asserted measures per pair and scene, from ``{scene label: summary.json dict}``:
+    the one-glance answer to whether the model agrees with each engine."""
+    labels = list(summaries)
+    pairs = list(dict.fromkeys(f"{c['a']} vs {c['b']}" for s in summaries.values() for c in s["comparisons"]))
+    fig, ax = plt.subplots(figsize=(1.6 + 1.9 * len(labels), 4.6),
+                           layout="constrained")
+    width = 0.8 / len(pairs)
+    for k, pair in enumerate(pairs):
+        xs, fr, txt = [], [], []
+        for x, lab in enumerate(labels):
+            c = next((c for c in summaries[lab]["comparisons"] if f"{c['a']} vs {c['b']}" == pair), None)
+            if c is None:
+                continue
+            xs.append(x + (k - (len(pairs) - 1) / 2) * width)
+            fr.append(c["passed"] / c["asserted"] if c["asserted"] else 0.0)
+            txt.append(f"{c['passed']}/{c['asserted']}")
+        bars = ax.bar(xs, fr, width * 0.92, label=pair)
+        for b, t in zip(bars, txt):
+            ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 0.01, t, ha="center", va="bottom", fontsize=6,
+                    rotation=90)
+    ax.set_xticks(range(len(labels)), labels, fontsize=8)
+    ax.set_ylim(0, 1.25)
+    ax.set_ylabel("share of asserted measures within tolerance")
+    ax.axhline(1.0, color="0.4", lw=0.6, ls=":")
+    ax.legend(fontsize=6, loc="upper center", ncol=2, frameon=False)
+    ax.set_title("model against DEM: every asserted measure, by scene and pair", fontsize=9)
+    io.save_figure(fig, path, dpi=150)
+    plt.close(fig)

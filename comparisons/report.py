@@ -1,28 +1,108 @@
-"""The comparison's report in markdown: every number and threshold in its text comes from the
-constants the measures use (``compare.TOL``, ``measures.SLIPPED_REL``, ...)."""
+"""The comparison's report: the verdict and a dozen headline measures on top, the failing rows
+with their reasons where known, what was compared, figures, times. Every row of every pair is
+in ``rows.csv`` beside it. Every number and threshold in the text comes from the constants the
+measures use (``compare.TOL``, ``measures.SLIPPED_REL``, ...); no cell holds a ``|``, so the
+tables render in any CommonMark renderer with tables (GFM)."""
 from __future__ import annotations
 
+import csv
+import io as _io
+import re
+
 from . import measures as M
-from .compare import TOL, _fmt, rows_to_markdown
+from .compare import TOL, _fmt
+
+ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "score",
+              "tolerance", "pass"]
+
+# Measured reasons for rows that fail, by engine and a pattern of the measure's name: each names
+# the benchmark or report that measured it. Only rows matching are annotated.
+KNOWN_REASONS: list[tuple[str, str, str]] = []
 
 
-def three_way(results) -> str:
-    """One row per measure, one column per pair: the difference and pass/fail."""
-    names = [f"{a.name} vs {b.name}" for a, b, _, _ in results]
-    order, cells, tols = [], {}, {}
-    for k, (_, _, rows, _) in enumerate(results):
+def reason_for(engine: str, measure: str) -> str | None:
+    for eng, pattern, why in KNOWN_REASONS:
+        if eng == engine and re.search(pattern, measure):
+            return why
+    return None
+
+
+def _cell(x) -> str:
+    return _fmt(x).replace("|", "/")
+
+
+def rows_csv(results) -> str:
+    """Every row of every pair, one line each (the tidy table the report summarizes)."""
+    buf = _io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=ROW_FIELDS)
+    w.writeheader()
+    for a, b, rows, _ in results:
         for r in rows:
-            if r.measure not in cells:
-                order.append(r.measure)
-                cells[r.measure] = [""] * len(results)
-                tols[r.measure] = r.tolerance
-            res = "" if r.ok is None else (" pass" if r.ok else " **FAIL**")
-            val = _fmt(r.diff) if r.diff is not None else f"{_fmt(r.a)} / {_fmt(r.b)}"
-            cells[r.measure][k] = val + res
-    out = ["| measure | tolerance | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
-    for m in order:
-        out.append(f"| {m} | {tols[m]} | " + " | ".join(cells[m]) + " |")
+            w.writerow(dict(pair=f"{a.name} vs {b.name}", measure=r.measure, theta=r.theta, side_a=a.name,
+                            side_b=b.name, value_a=r.a, value_b=r.b, difference=r.diff, score=r.score,
+                            tolerance=r.tolerance, **{"pass": "" if r.ok is None else r.ok}))
+    return buf.getvalue()
+
+
+def _headline_names(rows) -> list:
+    """About a dozen rows that say the most: onset and where, the fields before it, the slipped
+    sets at the end of each window, slip and torque at the last asserted theta, orientation."""
+    names = [r.measure for r in rows]
+    pick = ["onset theta", "depth of first slip (L-1-i-j)", "initial N (rel. L2)"]
+    pick += [n for n in names if n.startswith("pre-onset T")]
+    for until in (TOL["jaccard_early_until"], TOL["jaccard_mid_until"]):
+        j = [r for r in rows if r.measure.startswith("slipped set Jaccard") and r.theta is not None and r.theta <= until]
+        pick += [j[-1].measure] if j else []
+    for prefix in ("total slip", "eta share of slip"):
+        c = [r for r in rows if r.measure.startswith(prefix) and r.ok is not None]
+        pick += [c[-1].measure] if c else []
+    pick += [n for n in names if n.startswith("wall torque") or n.startswith("mean zone angle")
+             or n.startswith("first theta with tension")]
+    return list(dict.fromkeys(n for n in pick if n in names))
+
+
+def headline_table(results) -> str:
+    names = _headline_names(results[0][2])
+    head = "| measure | tolerance | " + " | ".join(f"{a.name} vs {b.name}" for a, b, _, _ in results) + " |"
+    out = [head, "|---|---|" + "---|" * len(results)]
+    for n in names:
+        cells, tol = [], ""
+        for _, _, rows, _ in results:
+            r = next((x for x in rows if x.measure == n), None)
+            if r is None:
+                cells.append("")
+                continue
+            tol = r.tolerance
+            val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
+            cells.append(val + ("" if r.ok is None else (" pass" if r.ok else " **FAIL**")))
+        out.append(f"| {n} | {tol} | " + " | ".join(cells) + " |")
     return "\n".join(out)
+
+
+def verdict_section(summary) -> list:
+    lines = ["## Verdict", ""]
+    for c in summary["comparisons"]:
+        lines.append(f"- **{c['a']}** against **{c['b']}**: {c['passed']} of {c['asserted']} asserted measures pass.")
+    model_pairs = [c for c in summary["comparisons"] if c["a"].startswith("model")]
+    ok = all(c["passed"] == c["asserted"] for c in model_pairs)
+    lines += ["", ("The paper's claim that the linearized model is consistent with DEM holds on this scene: "
+                   "every asserted measure of every model-DEM pair is within its tolerance." if ok else
+                   "The paper's claim of consistency is **not** fully confirmed on this scene: the failing rows "
+                   "are listed below, with the reason where it was measured."), ""]
+    return lines
+
+
+def failures_section(results) -> list:
+    bad = [(a, b, r) for a, b, rows, _ in results for r in rows if r.ok is False]
+    if not bad:
+        return []
+    lines = ["## Failing rows", "", "| pair | measure | value | tolerance | reason |", "|---|---|---|---|---|"]
+    for a, b, r in bad:
+        engine = b.info.get("engine", "")
+        why = reason_for(engine, r.measure) or "not established"
+        val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
+        lines.append(f"| {a.name} vs {b.name} | {r.measure} | {val} | {r.tolerance} | {why} |")
+    return lines + [""]
 
 
 def _rates(protocols, dem) -> str:
@@ -36,8 +116,13 @@ def _rates(protocols, dem) -> str:
     return "; ".join(parts)
 
 
-def what_was_compared(scene, protocols, dtheta, summary, dem) -> list:
+def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
     kw = next(iter(protocols.values())).kw_for(scene)
+    model_txt = ("with the paper's **rigid walls**, and with **elastic walls** of the DEM's stiffness "
+                 f"(k_w = {kw:g} k_n), so each DEM run is compared with the paper's model and with the model of the "
+                 "same walls" if len(models) > 1 else
+                 "with **fixed walls** (each wall particle moves with the wall point it touches; the contacts along a "
+                 "wall carry no force and are left out of every measure)")
     return [
         "## What was compared",
         "",
@@ -45,77 +130,48 @@ def what_was_compared(scene, protocols, dtheta, summary, dem) -> list:
         f"alpha0 = {scene.alpha0:g} deg, phi_g = {scene.phig:g} deg, walls {scene.walls}, "
         f"{scene.rotating}-wall rotating, theta 0 to {summary['theta_end']:g}.",
         "",
-        f"- Model (`linmodel`, paper loop, dtheta = {dtheta:g}) with the paper's **rigid walls**, and with "
-        f"**elastic walls** of the DEM's stiffness (k_w = {kw:g} k_n), so each DEM run is "
-        "compared with the paper's model and with the model of the same walls.",
+        f"- Model (`linmodel`, the paper's loop, dtheta = {dtheta:g}) {model_txt}.",
         "- DEM: " + "; ".join(f"{s.name} ({s.info.get('version')}), walls {s.walls}" for s in dem) + ". "
-        f"Settled frictionless under gravity, friction switched on with every shear force zero, the "
+        "Settled frictionless under gravity, friction switched on with every shear force zero, the "
         f"{scene.rotating}-wall turned about the model's pivot. Wall rates: {_rates(protocols, dem)}.",
         "- Mapping: N = -F_n / (m g); T = F_t / (k_t m g) along xi_perp / eta_perp; U, V, Phi from the body "
         "displacements and rotations since the settled state; Psi - Psi0 = sgn (T - B_T dq) (eqs. 6-7).",
         f"- Slipped set: abs(Psi - Psi0) > {M.SLIPPED_REL:.0%} of mu g_eta / k_t (the slip at the Coulomb limit "
-        "of the least loaded eta contact), the same rule on both sides. Zone orientation: slip increments over "
-        f"(theta - {TOL['orient_window']:g}, theta], eta contacts with at least {M.ZONE_REL:g} of the window's "
-        f"largest increment, 8-neighbour clusters of at least {M.ZONE_MIN_SIZE}, increment-weighted principal "
-        "axis of the contact midpoints in the real geometry.",
+        "of the least loaded eta contact), the same rule on both sides; Jaccard index of the two sets, "
+        f">= {TOL['jaccard_early']} to theta = {TOL['jaccard_early_until']:g} and >= {TOL['jaccard_mid']} to "
+        f"{TOL['jaccard_mid_until']:g}. Total slip within {TOL['total_slip_rel']:.0%} and wall torque within "
+        f"{TOL['torque_rel']:.0%} to theta = {TOL['slip_torque_until']:g}; at least {TOL['eta_share']:.0%} of the "
+        f"slip on eta contacts; onset within {TOL['onset_rel']:.0%}.",
+        f"- Zone orientation: slip increments over (theta - {TOL['orient_window']:g}, theta], eta contacts with at "
+        f"least {M.ZONE_REL:g} of the window's largest increment, 8-neighbour clusters of at least "
+        f"{M.ZONE_MIN_SIZE}, increment-weighted principal axis of the contact midpoints in the real geometry; "
+        f"below {TOL['orient_max']:g} deg to eta on both sides from theta = {TOL['orient_from']:g}, means within "
+        f"{TOL['orient_mean_diff']:g} deg.",
+        "- Before the zones compete the model is deterministic and fields are compared contact by contact; "
+        "later round-off alone moves individual fingers, so the late comparison uses robust measures. Past the "
+        "first tension (model) or opened contact (DEM) the linear model has left its validity.",
         "",
     ]
 
 
-def verdict_section(summary) -> list:
-    lines = ["## Verdict", ""]
-    for c in summary["comparisons"]:
-        lines.append(f"- **{c['a']}** ({c['walls_a']}) against **{c['b']}** ({c['walls_b']}): "
-                     f"{c['passed']} of {c['asserted']} asserted measures pass.")
-    model_pairs = [c for c in summary["comparisons"] if c["a"].startswith("model")]
-    ok = all(c["passed"] == c["asserted"] for c in model_pairs)
-    lines += ["", ("The paper's claim that the linearized model is consistent with DEM holds on this scene: "
-                   "every asserted measure is within its tolerance." if ok else
-                   "The paper's claim of consistency is **not** fully confirmed on this scene: the failing rows "
-                   "below say where model and DEM part."), ""]
-    return lines
-
-
-def pair_section(a, b, rows, det) -> list:
-    lines = [f"## {a.name} against {b.name}", "", f"Walls: {a.name}: {a.walls}; {b.name}: {b.walls}.", "",
-             rows_to_markdown(rows, a.name, b.name), ""]
-    ex = {t: e for t, e in det["exceptions"].items() if e and t <= TOL["jaccard_mid_until"]}
-    if ex:
-        lines += ["Contacts in only one slipped set (i, j, dir, side a or b):", ""]
-        for t, e in ex.items():
-            shown = ", ".join(f"({i},{j},{d},{s})" for i, j, d, s in e[:12])
-            lines.append(f"- theta = {t:g}: {len(e)}: {shown}{' ...' if len(e) > 12 else ''}")
-        lines.append("")
-    return lines
-
-
-def closing_sections(summary, figs, scene) -> list:
-    lines = ["## Run times", "", "| run | seconds |", "|---|---|"]
-    for k, v in summary["run_seconds"].items():
-        lines.append(f"| {k} | {v:.1f} |")
-    lines += ["", "DEM runs are cached by a key of the scene, protocol, options and input files; a cached "
-              "run shows the time it took when it ran.", "", "## Engine versions", ""]
+def closing_sections(summary, figs) -> list:
+    lines = ["## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
+    lines += ["", "## Run times and versions", "", "| run | seconds |", "|---|---|"]
+    lines += [f"| {k} | {v:.1f} |" for k, v in summary["run_seconds"].items()]
+    lines += ["", "DEM runs are cached by a key of the scene, protocol, options, input files and post-processing "
+              "code; a cached run shows the time it took when it ran.", ""]
     lines += [f"- {k}: {v}" for k, v in summary["engines"].items()]
-    lines += ["", "## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
-    lines += ["", "## How to read this", "",
-              "Each table compares a reference (left column) with another run. 'pass'/'FAIL' rows are asserted "
-              "with the tolerance shown; '-' rows are reported only. Fields are compared contact by contact "
-              f"while the model is deterministic (slipped sets to theta = {TOL['jaccard_early_until']:g} at "
-              f"Jaccard >= {TOL['jaccard_early']}, to {TOL['jaccard_mid_until']:g} at >= {TOL['jaccard_mid']}); "
-              "later, when the shear zones compete, round-off alone moves individual fingers, so the late "
-              "comparison uses robust measures (total slip, eta share, torque, orientation). Past the first "
-              "tension/opened contact the linear model has left its validity (the DEM contact opens, the model "
-              "keeps it).", ""]
+    lines += ["", "Every row of every pair (measure, theta, both values, difference, tolerance, pass) is in "
+              "[rows.csv](rows.csv).", ""]
     return lines
 
 
 def report_text(scene, protocols, dtheta, models, dem, results, figs, summary) -> str:
-    lines = ["# Model against DEM: " + ", ".join(s.name for s in dem), ""]
-    lines += what_was_compared(scene, protocols, dtheta, summary, dem)
+    lines = [f"# Model against DEM: {', '.join(s.name for s in dem)} (L = {scene.L}, mu = {scene.mu:g})", ""]
     lines += verdict_section(summary)
-    if len(results) > 2:
-        lines += ["## All comparisons side by side", "", three_way(results), ""]
-    for a, b, rows, det in results:
-        lines += pair_section(a, b, rows, det)
-    lines += closing_sections(summary, figs, scene)
+    lines += ["## Headline measures", "", "Difference (or the two values) and the verdict per pair; "
+              "`-` where a row is reported only.", "", headline_table(results), ""]
+    lines += failures_section(results)
+    lines += what_was_compared(scene, protocols, dtheta, summary, models, dem)
+    lines += closing_sections(summary, figs)
     return "\n".join(lines)

@@ -33,7 +33,10 @@ class Side:
 
 def model_side(res, name: str) -> Side:
     sc = res.scene
-    walls = "rigid (paper)" if sc.kw is None else f"elastic, k_w = {sc.kw:g} k_n"
+    if sc.kw is not None:
+        walls = f"elastic, k_w = {sc.kw:g} k_n"
+    else:
+        walls = "fixed (the paper's alternative)" if sc.walls == "fixed" else "rigid (paper)"
     h = res.history[["theta", "max_ratio", "wall_torque", "n_tension"]].copy()
     return Side(name=name, walls=walls, scene=sc, ops=res.ops, thetas=sorted(res.snapshots),
                 fields=lambda th: model_fields(res, th), history=h,
@@ -46,7 +49,9 @@ def dem_side(run, ops, name: str, engine: str) -> Side:
     b0 = run.bodies(0.0)
     h = run.history()
     hist = pd.DataFrame({"theta": h["theta"], "max_ratio": h["max_ratio"], "wall_torque": h["torque_row"]})
-    return Side(name=name, walls=f"elastic, k_w = {run.kw:g} k_n (DEM)", scene=run.scene, ops=ops,
+    walls = ("fixed (wall particles moved with their wall point)" if run.scene.walls == "fixed"
+             else f"elastic, k_w = {run.kw:g} k_n (DEM)")
+    return Side(name=name, walls=walls, scene=run.scene, ops=ops,
                 thetas=[t for t in run.thetas], fields=lambda th: dem_fields(run, th, ops, bodies0=b0),
                 history=hist, onset=run.onset(), seconds=float(run.meta.get("wall_seconds", np.nan)),
                 info=dict(engine=engine, path=str(run.path), version=run.meta.get("engine_version", ""),

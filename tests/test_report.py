@@ -1,0 +1,100 @@
+"""The comparison report renders as markdown tables in a CommonMark renderer with tables, says
+what the code does (its thresholds come from the constants the measures use), and rows.csv
+holds every row of every pair."""
+import csv
+import io
+
+import pytest
+from markdown_it import MarkdownIt
+
+import linmodel
+from comparisons import measures as M
+from comparisons import report as R
+from comparisons.compare import TOL, compare_sides
+from comparisons.sides import model_side
+from dem_reference import Protocol
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """Two model runs standing in for model and DEM (no engine needed for the report's form)."""
+    a = model_side(linmodel.simulate(linmodel.Scene(L=12), theta_end=6, dtheta=1e-3, snapshots=[0, 1, 2, 3, 4, 5, 6]),
+                   "model, rigid walls")
+    b = model_side(linmodel.simulate(linmodel.Scene(L=12, kw=100.0), theta_end=6, dtheta=1e-3,
+                                     snapshots=[0, 1, 2, 3, 4, 5, 6]), "stand-in engine")
+    b.info.update(engine="standin", version="stand-in 1.0")
+    rows, det = compare_sides(a, b)
+    summary = dict(theta_end=6.0, comparisons=[dict(a=a.name, b=b.name, walls_a=a.walls, walls_b=b.walls,
+                                                    passed=sum(bool(r.ok) for r in rows if r.ok is not None),
+                                                    asserted=sum(r.ok is not None for r in rows))],
+                   run_seconds={"a": 1.0}, engines={"standin": "stand-in 1.0"})
+    return a, b, rows, det, summary
+
+
+def _text(pair, **kw):
+    a, b, rows, det, summary = pair
+    return R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)],
+                         {"slip maps": "slip_maps.png"}, summary)
+
+
+def _tables(md):
+    """Each rendered table as (header cells, [row cells]) from markdown-it's token stream."""
+    tokens = MarkdownIt("commonmark").enable("table").parse(md)
+    tables, cur, row = [], None, None
+    for t in tokens:
+        if t.type == "table_open":
+            cur = []
+        elif t.type == "tr_open":
+            row = []
+        elif t.type == "inline" and row is not None:
+            row.append(t.content)
+        elif t.type == "tr_close":
+            cur.append(row)
+            row = None
+        elif t.type == "table_close":
+            tables.append(cur)
+    return tables
+
+
+def test_every_table_row_renders_with_all_its_cells(pair):
+    md = _text(pair)
+    tables = _tables(md)
+    assert len(tables) >= 2  # headline measures, run times
+    expected_rows = md.count("\n|") - 2 * len(tables)  # minus header and delimiter rows
+    assert sum(len(t) - 1 for t in tables) == expected_rows  # no row lost by the parser
+    for t in tables:
+        width = len(t[0])
+        assert all(len(r) == width for r in t), t
+    headline = tables[0]
+    assert headline[0][:2] == ["measure", "tolerance"]
+    tols = {r[0]: r[1] for r in headline[1:]}
+    assert tols["onset theta"] == f"abs(rel) <= {TOL['onset_rel']:.0%}"  # the pipe-free form survives
+
+
+def test_the_text_takes_its_thresholds_from_the_code(pair, monkeypatch):
+    assert f"{M.SLIPPED_REL:.0%} of mu g_eta / k_t" in _text(pair)
+    monkeypatch.setattr(M, "SLIPPED_REL", 0.07)
+    monkeypatch.setitem(TOL, "jaccard_early_until", 7.0)
+    md = _text(pair)
+    assert "7% of mu g_eta / k_t" in md and "to theta = 7 and" in md and "5% of mu g_eta" not in md
+
+
+def test_rows_csv_holds_every_row(pair):
+    a, b, rows, det, _ = pair
+    table = list(csv.DictReader(io.StringIO(R.rows_csv([(a, b, rows, det)]))))
+    assert len(table) == len(rows) and set(R.ROW_FIELDS) == set(table[0])
+    assert [t["measure"] for t in table] == [r.measure for r in rows]
+    asserted = [t for t in table if t["pass"] != ""]
+    assert len(asserted) == sum(r.ok is not None for r in rows)
+
+
+def test_failing_rows_are_listed_with_a_reason_when_one_is_known(pair, monkeypatch):
+    a, b, rows, det, summary = pair
+    bad = next(r for r in rows if r.ok is not None)
+    rows = [type(bad)(**{**bad.__dict__, "ok": False}) if r is bad else r for r in rows]
+    monkeypatch.setattr(R, "KNOWN_REASONS", [("standin", "^onset theta$", "measured: a stand-in reason")])
+    md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
+                       summary)
+    fail = [t for t in _tables(md) if t[0][-1] == "reason"]
+    assert fail and fail[0][1][1] == bad.measure
+    assert fail[0][1][-1] == ("measured: a stand-in reason" if bad.measure == "onset theta" else "not established")
