@@ -97,3 +97,23 @@ def test_two_rates(cache):
     assert (prev[fast] < 0.8).all() and (prev[slow] >= 0.8).all()
     exact = model_onset(Scene(L=8, kw=r.kw))
     assert abs(r.onset() - exact) / exact < 0.01
+
+
+def test_yade_batch_table_drives_the_script(tmp_path):
+    """A yade-batch parameter table (YADE_BATCH=TABLE:LINE, columns named as the script's
+    parameters) overrides the script's own numbers, as yade-batch users expect."""
+    import json
+    import os
+    import subprocess
+
+    script = YADE.write_inputs(Scene(L=6), Protocol(theta_end=1.0, snapshots=(1.0,)), YADE.Options(), tmp_path / "s")
+    (tmp_path / "table.txt").write_text("mu theta_end\n0.3 0.5\n0.7 0.25\n")
+    for line, (mu, theta_end) in ((2, (0.3, 0.5)), (3, (0.7, 0.25))):
+        out = tmp_path / f"o{line}"
+        p = subprocess.run(YADE.command(tmp_path / "s", YADE.Options())[:2] + [str(script), f"out={out}"],
+                           env=dict(os.environ, YADE_BATCH=f"{tmp_path / 'table.txt'}:{line}", OMP_NUM_THREADS="1"),
+                           capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stdout + p.stderr
+        meta = json.loads((out / "engine.json").read_text())
+        assert meta["params"]["mu"] == mu and meta["params"]["theta_end"] == theta_end
+        assert abs(meta["theta_tracked"] - theta_end) < 1e-9

@@ -38,7 +38,7 @@ for _arg in sys.argv[1:]:
             P[_k] = json.loads(_v)   # numbers, true/false, null, [lists]
         except ValueError:
             P[_k] = _v
-if os.environ.get("PARAM_TABLE"):  # yade-batch sets it; the table's columns are keys of P
+if os.environ.get("YADE_BATCH"):  # yade-batch sets it to TABLE:LINE; the columns are keys of P
     from yade import utils as _u
 
     _u.readParamsFromTable(noTableOk=True, **{k: v for k, v in P.items() if not isinstance(v, (list, dict))})
