@@ -83,3 +83,21 @@ def test_two_processes_agree_with_serial(cache, run10):
         assert np.abs(c1["Ft"] - c2["Ft"]).max() < 1e-4
         assert (c1["sliding"] == c2["sliding"]).all()
     assert abs(r1.onset() - r2.onset()) < 1e-4
+
+
+def test_var_overrides_the_decks_variable_block(tmp_path):
+    """The deck's parameters are index variables: ``liggghts -var NAME VALUE`` overrides them."""
+    import subprocess
+
+    from dem_reference.liggghts import SERIAL_ENV
+
+    opts = LiggghtsOptions()
+    LIGGGHTS.write_inputs(Scene(L=6), Protocol(**SETTLE_ONLY), opts, tmp_path)
+    text = (tmp_path / "in.deck").read_text()
+    assert "variable        dt " in text and " index " in text.split("variable        dt ")[1].splitlines()[0]
+    for extra, expect in (([], None), (["-var", "dt", "2.5e-06"], "dt=2.5e-06")):
+        p = subprocess.run(LIGGGHTS.command(tmp_path, opts) + extra, cwd=tmp_path, capture_output=True, text=True,
+                           timeout=300, env={**__import__("os").environ, **SERIAL_ENV})
+        assert p.returncode == 0, p.stdout[-2000:]
+        scene_line = next(ln for ln in p.stdout.splitlines() if ln.startswith("DEM_SCENE"))
+        assert (expect in scene_line) if expect else ("dt=2.5e-06" not in scene_line), scene_line
