@@ -11,8 +11,11 @@ ALPHA0  ?= 60
 PHIG    ?= -15
 THETA_END ?= 20
 RATE_FACTOR ?= 0.25
+OUT     ?= reports/compare
+# DEM results are cached (by scene, protocol, inputs and code) here; make clean removes them
+export DEM_CACHE ?= $(CURDIR)/.cache/dem
 
-.PHONY: setup setup-cholmod test validate compare figures bench engines engines-all clean
+.PHONY: setup setup-cholmod test validate compare figures verdicts sweep bench engines engines-all clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -42,10 +45,21 @@ validate: $(STAMP) engines-all
 	$(VPY) -m pytest -q -m validate -o addopts=''
 
 compare: $(STAMP) engines
-	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) --rate-factor $(RATE_FACTOR) --out reports/compare
+	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) --rate-factor $(RATE_FACTOR) --out $(OUT)
 
 figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
+
+# the README's verdict table and docs/verdicts.png, from the committed reports
+VERDICT_DIRS ?= $(sort $(wildcard docs/results/compare_*))
+verdicts: $(STAMP)
+	$(VPY) -m comparisons verdicts $(VERDICT_DIRS) --out docs/verdicts.png --readme README.md
+
+# a table of scenes on a local Dask cluster: make sweep TABLE=examples/sweep_mu.csv
+TABLE ?= examples/sweep_mu.csv
+SWEEP_OUT ?= reports/sweep
+sweep: $(STAMP) engines-all
+	$(VPY) -m comparisons sweep $(TABLE) --out $(SWEEP_OUT)
 
 bench: $(STAMP) engines-all
 	$(VPY) benchmarks/bench_model.py --out benchmarks/results

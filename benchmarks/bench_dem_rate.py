@@ -51,7 +51,7 @@ def main(argv=None):
     ap.add_argument("--theta-end", type=float, default=20.0)
     ap.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR)
     ap.add_argument("--dtheta", type=float, default=1e-4, help="the model's step")
-    ap.add_argument("--cache", type=Path, default=Path(".cache/dem"))
+    ap.add_argument("--cache", type=Path, default=dem_reference.DEFAULT_CACHE)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
     scene = Scene(L=a.L, mu=a.mu)

@@ -24,12 +24,36 @@ def engines_from(name: str):
     return names
 
 
-def verdicts(folders, out) -> int:
+def run_sweep(a) -> int:
+    from linmodel.outdir import OutputFolder
+
+    from .sweep import read_table, sweep
+
+    try:
+        rows = read_table(a.table)
+        if a.workers is not None and a.workers < 1:
+            raise SceneError(f"workers must be >= 1, got {a.workers}")
+        OutputFolder(a.out, "comparisons sweep", overwrite=a.overwrite, keep=("cache",))  # checks, writes nothing
+    except (OSError, SceneError) as e:
+        return bad_input(PROG, e)
+    client = None
+    if a.scheduler:
+        from distributed import Client
+
+        client = Client(a.scheduler)
+    df = sweep(rows, a.out, client=client, progress=not a.quiet, workers=a.workers, overwrite=a.overwrite)
+    failed = df[df["error"].notna()]["row"].nunique() if "error" in df else 0
+    print(f"{df['row'].nunique()} scenes, {failed} failed: {a.out}/results.csv, {a.out}/summary.md")
+    return 0
+
+
+def verdicts(folders, out, readme=None) -> int:
     """The verdict figure of several comparisons (figures.verdict_figure)."""
     import json
     from pathlib import Path
 
     from .figures import verdict_figure
+    from .report import summary_label
 
     summaries = {}
     for f in folders:
@@ -38,9 +62,16 @@ def verdicts(folders, out) -> int:
             s = json.loads((Path(path) / "summary.json").read_text())
         except (OSError, ValueError) as e:
             return bad_input(PROG, f"{path}: no readable summary.json ({e})")
-        summaries[label or f"L = {s['scene']['L']}, mu = {s['scene']['mu']:g}"] = s
+        summaries[label or summary_label(s)] = s
     verdict_figure(summaries, Path(out))
     print(out)
+    if readme:
+        from linmodel import io
+
+        from .report import replace_readme_block, verdict_markdown
+
+        io.write_text(readme, replace_readme_block(Path(readme).read_text(), verdict_markdown(summaries)))
+        print(readme)
     return 0
 
 
@@ -56,18 +87,29 @@ def main(argv=None) -> int:
     r.add_argument("--out", default="reports/compare", help="folder for report.md, summary.json, figures")
     r.add_argument("--overwrite", action="store_true",
                    help="write into a folder that holds other files (only the project's own files are replaced)")
-    r.add_argument("--cache", default=".cache/dem", help="cache of DEM results")
+    r.add_argument("--cache", default=str(dem_reference.DEFAULT_CACHE),
+                   help="cache of DEM results (environment variable DEM_CACHE)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
     r.add_argument("--np", type=int, default=None, help="MPI processes for LIGGGHTS (default 1)")
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
                         "(engines that need their own rate keep it)")
+    w = sub.add_parser("sweep", help="a table of scenes (CSV or yade-batch table) as Dask tasks, one results table")
+    w.add_argument("table", help="one row per scene; columns named as the options: L, mu, kt, alpha0, phig, walls, rotating, kw, theta_end, dtheta, method, engines (none, yade, liggghts, yade+liggghts)")
+    w.add_argument("--out", required=True, help="folder for results.csv, summary.md, the figures and scenes/")
+    w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
+    w.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    w.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     v = sub.add_parser("verdicts", help="one figure of the verdicts of several comparison folders")
     v.add_argument("folders", nargs="+", help="comparison output folders (with summary.json), or LABEL=FOLDER")
     v.add_argument("--out", required=True, help="the PNG file to write")
+    v.add_argument("--readme", default=None, help="also rewrite the verdict table in this README")
     a = p.parse_args(argv)
     if a.cmd == "verdicts":
-        return verdicts(a.folders, a.out)
+        return verdicts(a.folders, a.out, a.readme)
+    if a.cmd == "sweep":
+        return run_sweep(a)
     try:
         engines = engines_from(a.engine)
         scene = scene_from_args(a)

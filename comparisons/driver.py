@@ -31,14 +31,18 @@ def snapshot_thetas(theta_end: float):
     return [float(t) for t in range(1, int(np.floor(theta_end)) + 1)]
 
 
-def model_sides(scene, kw, theta_end, dtheta, snaps, progress):
+def model_variants(scene, kw):
     """The paper's rigid-wall model and the model with the DEM's wall stiffness (sliding walls;
-    a fixed wall holds its particles itself, so it has no stiffness to match)."""
-    sides = []
+    a fixed wall holds its particles itself, so it has no stiffness to match): [(label, scene)]."""
     variants = [("model, rigid walls", dataclasses.replace(scene, kw=None))]
     if scene.walls == "sliding":
         variants.append((f"model, k_w = {kw:g}", dataclasses.replace(scene, kw=kw)))
-    for label, sc in variants:
+    return variants
+
+
+def model_sides(scene, kw, theta_end, dtheta, snaps, progress):
+    sides = []
+    for label, sc in model_variants(scene, kw):
         if progress:
             print(f"[compare] {label}: L = {sc.L}, theta 0..{theta_end}, dtheta = {dtheta}", flush=True)
         res = linmodel.simulate(sc, theta_end=theta_end, dtheta=dtheta, snapshots=[0.0] + snaps, progress=progress)
@@ -67,14 +71,9 @@ def dem_sides(scene, engines, protocols, options, cache, progress, ops):
     return sides
 
 
-def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
-                cache=".cache/dem", progress=True, protocol=None, options=None, rate_factor=SLIDING_RATE_FACTOR,
-                overwrite=False):
-    """Run everything, write ``out/report.md``, ``out/summary.json`` and the PNG figures.
-
-    ``engines``: names in ``dem_reference.ENGINES``; ``options``: engine name -> its options."""
-    t0 = time.perf_counter()
-    cache = Path(cache)
+def plan(scene, engines, theta_end, rate_factor=SLIDING_RATE_FACTOR, protocol=None, options=None):
+    """Everything decided before a run, checked: (engines, options, protocols, kw, snapshot thetas).
+    DEMError for a missing engine, RequestError for what an engine cannot run."""
     engines = [dem_reference.get_engine(e) for e in engines]
     for e in engines:  # before any model run: a missing engine is found at once
         if not e.available():
@@ -84,22 +83,39 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
     protocols = engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol)
     for e in engines:
         e.check(scene, protocols[e.name], options[e.name])
-    kws = {p.kw_for(scene) for p in protocols.values()}
+    kws = {p.kw_for(scene) for p in protocols.values()} or {dem_reference.Protocol().kw_rigid}
     if len(kws) != 1:
         raise dem_reference.RequestError(f"every engine must use the same wall stiffness, got {sorted(kws)}")
-    kw = kws.pop()
+    return engines, options, protocols, kws.pop(), snaps
+
+
+def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0):
+    """Every pair compared, the figures, rows.csv, the report and summary.json in ``folder``."""
+    pairs = [(m, d) for d in dem for m in models] + list(itertools.combinations(dem, 2))
+    results = [(a, b, *compare_sides(a, b)) for a, b in pairs]
+    figs = F.report_figures(folder, [models[0]] + dem, results, snaps) if dem else {}
+    summary = _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs,
+                       time.perf_counter() - t0)
+    io.write_text(folder.record("rows.csv"), rows_csv(results))
+    if dem:
+        io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
+                                                               summary))
+    io.write_json(folder.record("summary.json"), summary)
+    return summary, results
+
+
+def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
+                cache=None, progress=True, protocol=None, options=None, rate_factor=SLIDING_RATE_FACTOR,
+                overwrite=False):
+    """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv`` and the
+    figures. ``engines``: names in ``dem_reference.ENGINES``; ``options``: engine name -> its options."""
+    t0 = time.perf_counter()
+    cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
+    engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)
     with OutputFolder(out, "comparisons run", overwrite=overwrite) as folder:  # checked and locked before any run
         models = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
         dem = dem_sides(scene, engines, protocols, options, cache, progress, models[0].ops)
-        pairs = [(m, d) for d in dem for m in models] + list(itertools.combinations(dem, 2))
-        results = [(a, b, *compare_sides(a, b)) for a, b in pairs]
-        figs = F.report_figures(folder, [models[0]] + dem, results, snaps)
-        summary = _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs,
-                           time.perf_counter() - t0)
-        io.write_text(folder.record("rows.csv"), rows_csv(results))
-        io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
-                                                               summary))
-        io.write_json(folder.record("summary.json"), summary)
+        summary, _ = compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0)
     return summary
 
 

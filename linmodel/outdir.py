@@ -59,10 +59,11 @@ def _is_leftover(name: str) -> bool:
 class OutputFolder:
     """``with OutputFolder(out, tool) as o:`` ... ``o.path``, ``o.record(name)``, ``o.folder(name)``."""
 
-    def __init__(self, out, tool: str, overwrite: bool = False):
+    def __init__(self, out, tool: str, overwrite: bool = False, keep=()):
         self.path = check_place(out)
         self.tool = tool
         self.overwrite = overwrite
+        self.keep = set(keep)  # the project's own entries that outlive a rerun (a cache)
         self._lock = None
         self.files: list[str] = []
         if self.path.is_dir():
@@ -72,7 +73,8 @@ class OutputFolder:
         tool, own = _own_files(self.path)
         own_top = {Path(f).parts[0] for f in own}
         others = [p.name for p in self.path.iterdir()
-                  if p.name not in (MARKER, LOCK) and not _is_leftover(p.name) and p.name not in own_top]
+                  if p.name not in (MARKER, LOCK) and not _is_leftover(p.name) and p.name not in own_top
+                  and not (tool == self.tool and p.name in self.keep)]
         if others and not self.overwrite:
             shown = ", ".join(sorted(others)[:5]) + (" ..." if len(others) > 5 else "")
             raise OutputError(f"out {self.path} holds files this project did not write ({shown}); choose an "
@@ -99,6 +101,8 @@ class OutputFolder:
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
         _, own = _own_files(self.path)
         for name in own:
+            if name in self.keep:
+                continue
             p = self.path / name
             if p.is_dir():
                 shutil.rmtree(p, ignore_errors=True)

@@ -11,6 +11,7 @@ import math
 import numbers
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -36,7 +37,7 @@ SOLVERS = ("splu", "cholmod")
 # 0.83 s) and loses at L = 100 (7.0 s against 5.1 s); at 5 and fewer the direct loop runs
 FAST_MIN_STEPS_PER_SYNC = 6
 
-__all__ = ["simulate", "Result", "Snapshot", "check_run", "METHODS", "SOLVERS"]
+__all__ = ["simulate", "load_run", "Result", "Snapshot", "check_run", "METHODS", "SOLVERS"]
 
 
 @dataclass
@@ -377,6 +378,35 @@ def _write_snapshot(folder: OutputFolder, ops, s: Snapshot, Psi0, stress: bool, 
     with folder.folder(snapshot_name(s.theta)) as d:  # the snapshot appears whole or not at all
         io.write_csv(d / "contacts.csv", contacts)
         io.write_csv(d / "sites.csv", sites)
-        io.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped)
+        io.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped,
+                     Psi_eq=s.Psi_eq)
         if vtk:
             paraview.write_snapshot(d, paraview.model_meshes(ops, s.q, s.N, s.T, s.Psi, Psi0, s.slipped))
+
+
+def load_run(path) -> Result:
+    """A finished run's folder (``simulate(out=...)`` or ``linmodel run``) as a ``Result``, its
+    snapshots read from their ``state.npz``; SceneError if the folder holds no finished run."""
+    import json
+
+    path = Path(path)
+    try:
+        summary = json.loads((path / "summary.json").read_text())
+        hist = pd.read_csv(path / "history.csv")
+    except (OSError, ValueError) as e:
+        raise SceneError(f"{path} holds no finished run ({e})") from None
+    scene = Scene(**summary["scene"])
+    ops = build_operators(scene)
+    snaps, Psi0 = {}, None
+    for theta in summary["snapshots"]:
+        with np.load(path / snapshot_name(theta) / "state.npz") as z:
+            Psi0 = z["Psi0"]
+            snaps[float(theta)] = Snapshot(theta=float(z["theta"]), q=z["q"], N=z["N"], T=z["T"], Psi=z["Psi"],
+                                           slipped=z["slipped"], Psi_eq=z["Psi_eq"] if "Psi_eq" in z else z["Psi"])
+    if Psi0 is None:
+        from .equilibrium import initial_state
+
+        Psi0 = initial_state(ops).Psi0
+    onset_exact = summary["onset_theta_exact"] if summary["onset_theta_exact"] is not None else math.inf
+    return Result(scene=scene, ops=ops, Psi0=Psi0, onset_theta=summary["onset_theta"], onset_theta_exact=onset_exact,
+                  summary=summary, history=hist, snapshots=snaps)

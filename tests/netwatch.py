@@ -74,3 +74,50 @@ def watch_listeners(pattern: str, by: str = "cmdline", every: float = 0.02):
     finally:
         stop.set()
         t.join()
+
+
+def _addr(hexaddr: str) -> str:
+    """``/proc/net/tcp`` notation (little-endian hex) as an IP address."""
+    import ipaddress
+
+    raw = bytes.fromhex(hexaddr)
+    if len(raw) == 4:
+        return str(ipaddress.IPv4Address(raw[::-1]))
+    words = [raw[i:i + 4][::-1] for i in range(0, 16, 4)]
+    return str(ipaddress.IPv6Address(b"".join(words)))
+
+
+def listening_addresses() -> dict:
+    """Socket inode -> (address, port) of every TCP socket in LISTEN state (v4 and v6)."""
+    out = {}
+    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(f).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            parts = line.split()
+            if len(parts) > 9 and parts[3] == "0A":
+                host, port = parts[1].split(":")
+                out[parts[9]] = (_addr(host), int(port, 16))
+    return out
+
+
+def is_loopback(address: str) -> bool:
+    import ipaddress
+
+    ip = ipaddress.ip_address(address)
+    return ip.is_loopback or (getattr(ip, "ipv4_mapped", None) is not None and ip.ipv4_mapped.is_loopback)
+
+
+def socket_inodes_of_pid(pid: int) -> set:
+    """Socket inodes held by the process ``pid``."""
+    out = set()
+    try:
+        for fd in Path(f"/proc/{pid}/fd").iterdir():
+            m = re.match(r"socket:\[(\d+)\]", os.readlink(fd))
+            if m:
+                out.add(m.group(1))
+    except OSError:
+        pass
+    return out

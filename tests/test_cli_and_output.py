@@ -99,3 +99,17 @@ def test_repeated_run_gives_the_same_bits():
     a = simulate(Scene(L=20), theta_end=6, dtheta=1e-3, snapshots=[6])
     b = simulate(Scene(L=20), theta_end=6, dtheta=1e-3, snapshots=[6])
     assert np.array_equal(a.state(6).Psi, b.state(6).Psi)
+
+
+def test_a_run_loaded_from_its_folder_is_the_run(tmp_path):
+    from linmodel import load_run
+
+    r = simulate(Scene(L=10), theta_end=4, dtheta=1e-3, snapshots=[2, 4], out=tmp_path / "run")
+    back = load_run(tmp_path / "run")
+    assert back.scene == r.scene and back.onset_theta == r.onset_theta and sorted(back.snapshots) == [2.0, 4.0]
+    for th in (2.0, 4.0):
+        a, b = r.state(th), back.state(th)
+        for name in ("q", "N", "T", "Psi", "slipped", "Psi_eq"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert np.array_equal(back.Psi0, r.Psi0)
+    pd.testing.assert_frame_equal(back.history, r.history, check_dtype=False)

@@ -1,0 +1,353 @@
+"""Parameter sweeps: a table of scenes, each row's model runs, DEM runs and comparison as Dask
+tasks, one tidy results table and the trends as figures.
+
+A table is a CSV (or a yade-batch style whitespace table) with one row per scene and columns
+named as the CLI options (``L, mu, kt, alpha0, phig, walls, rotating, kw, theta_end, dtheta,
+method, engines``; ``engines`` is ``none``, ``yade``, ``liggghts`` or ``yade+liggghts``); missing
+columns take the defaults. Every task is cached on disk (model runs by scene and run parameters,
+DEM runs in dem_reference's cache), so a rerun recomputes only what is missing; a row that fails
+is recorded with its error and the others go on; Dask retries the tasks of a worker that died.
+
+By default the tasks run on a ``LocalCluster`` with one single-threaded worker process per core,
+its scheduler (and dashboard, if bokeh is installed) bound to the loopback interface; pass a
+``distributed.Client`` (or ``--scheduler ADDRESS``) to use any other cluster, e.g. dask-jobqueue's
+``SLURMCluster``.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pandas as pd
+
+import dem_reference
+import linmodel
+from linmodel import io
+from linmodel.cliargs import version
+from linmodel.outdir import OutputFolder
+from linmodel.scene import Scene, SceneError
+from linmodel.simulate import check_run
+
+from . import driver
+
+SCENE_COLUMNS = ("L", "mu", "kt", "alpha0", "phig", "walls", "rotating", "kw")
+RUN_DEFAULTS = dict(theta_end=20.0, dtheta=1e-4, method="fast", engines="none")
+COLUMNS = SCENE_COLUMNS + tuple(RUN_DEFAULTS)
+# the BLAS of every worker runs one thread: one task is one core
+SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+# --- the table ----------------------------------------------------------------------------------
+def _value(name, text):
+    text = str(text).strip()
+    if name in ("walls", "rotating", "method", "engines"):
+        return text
+    if name == "kw":
+        return None if text.lower() in ("", "none", "rigid") else float(text)
+    if name == "L":
+        return int(float(text))
+    return float(text)
+
+
+def read_table(path) -> list[dict]:
+    """Rows of a sweep table as dicts of every column (defaults filled in); a row's value that is
+    not a number where one belongs becomes that row's ``error``."""
+    lines = [ln for ln in Path(path).read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise SceneError(f"sweep table {path} has no header")
+    sep = "," if "," in lines[0] else None  # a yade-batch table is whitespace separated
+    rows = list(csv.reader(lines, delimiter=sep)) if sep else [ln.split() for ln in lines]
+    header = [h.strip() for h in rows[0]]
+    unknown = [h for h in header if h not in COLUMNS and h != "description" and not h.startswith("!")]
+    if unknown:
+        raise SceneError(f"sweep table {path}: unknown columns {unknown}; allowed {list(COLUMNS)}")
+    defaults = {**{k: getattr(Scene(), k) for k in SCENE_COLUMNS}, **RUN_DEFAULTS}
+    out = []
+    for n, cells in enumerate(rows[1:], start=1):
+        row = dict(defaults, index=n, error=None)
+        for h, c in zip(header, cells):
+            if h in COLUMNS:
+                try:
+                    row[h] = _value(h, c)
+                except ValueError:
+                    row["error"] = f"column {h}: {c!r} is not a valid value"
+        out.append(row)
+    return out
+
+
+def row_scene(row) -> Scene:
+    return Scene(**{k: row[k] for k in SCENE_COLUMNS})
+
+
+def row_engines(row) -> list:
+    e = str(row["engines"]).strip().lower()
+    names = [] if e in ("", "none") else e.split("+")
+    bad = [n for n in names if n not in dem_reference.ENGINES]
+    if bad:
+        raise SceneError(f"engines must be none or names from {sorted(dem_reference.ENGINES)} joined by '+', "
+                         f"got {row['engines']!r}")
+    return names
+
+
+def row_label(row) -> str:
+    return f"row{row['index']:03d}-L{row['L']}-mu{row['mu']:g}-{row['engines'].replace('+', '-')}"
+
+
+def _key(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+# --- the tasks (plain functions: they run on the workers) -----------------------------------------
+def model_task(scene_dict: dict, theta_end, dtheta, method, cache_dir: str) -> dict:
+    """One model run into the model cache (a finished folder is reused); its folder."""
+    scene = Scene(**scene_dict)
+    snaps = [0.0] + [float(t) for t in range(1, int(math.floor(theta_end)) + 1)]
+    key = _key(dict(scene=scene.to_dict(), theta_end=theta_end, dtheta=dtheta, method=method,
+                    version=version()))
+    path = Path(cache_dir) / f"model-L{scene.L}-{key}"
+    if (path / "summary.json").exists():
+        return dict(path=str(path), cached=True)
+    work = path.with_name(path.name + f".tmp-{os.getpid()}")
+    shutil.rmtree(work, ignore_errors=True)
+    linmodel.simulate(scene, theta_end=theta_end, dtheta=dtheta, snapshots=snaps, method=method, out=work,
+                      paraview=False)
+    if path.exists():  # a retried task finished first
+        shutil.rmtree(work)
+    else:
+        os.replace(work, path)
+    return dict(path=str(path), cached=False)
+
+
+def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str) -> dict:
+    """One DEM run (dem_reference's cache); its result folder."""
+    scene = Scene(**scene_dict)
+    d = dict(protocol_dict)
+    d["units"] = dem_reference.Units(**d["units"])
+    prot = dem_reference.Protocol(**d)
+    eng = dem_reference.get_engine(engine)
+    cached = dem_reference.cached_result(eng, scene, prot, None, cache_dir) is not None
+    path = dem_reference.run(eng, scene, prot, cache_dir=cache_dir, progress=False)
+    return dict(path=str(path), cached=cached)
+
+
+def compare_task(row: dict, models: list, dems: list, out_dir: str) -> dict:
+    """A row's comparison from its (cached) runs: the tidy measure rows and the scene's own
+    report in ``out_dir``. Never raises: an upstream failure is this row's error."""
+    from .sides import dem_side, model_side
+
+    errors = [m["error"] for m in models + dems if "error" in m]
+    if errors:
+        return dict(row=row, error="; ".join(errors), measures=[])
+    try:
+        t0 = time.perf_counter()
+        scene = row_scene(row)
+        engines, options, protocols, kw, snaps = driver.plan(scene, row_engines(row), row["theta_end"])
+        labels = [label for label, _ in driver.model_variants(scene, kw)][: len(models)]
+        msides = [model_side(linmodel.load_run(m["path"]), label) for m, label in zip(models, labels)]
+        dsides = []
+        for eng, d in zip(engines, dems):
+            side = dem_side(dem_reference.load(d["path"]), msides[0].ops, eng.title, eng.name)
+            side.info.update(version=eng.version(), rate=protocols[eng.name].rate)
+            dsides.append(side)
+        with OutputFolder(out_dir, "comparisons sweep row", overwrite=True) as folder:
+            summary, results = driver.compare_and_write(folder, scene, protocols, options, row["dtheta"],
+                                                        row["theta_end"], msides, dsides, snaps, t0)
+        return dict(row=row, error=None, measures=measures_of(row, msides, results),
+                    cached=all(x.get("cached") for x in models + dems))
+    except Exception as e:  # a failing row is a result, not the sweep's end
+        return dict(row=row, error=f"{type(e).__name__}: {e}", measures=[])
+
+
+def guarded(fn, *args):
+    """``fn(*args)``, or ``{'error': ...}``: a failing task must not stop the rows that do not need it."""
+    try:
+        return fn(*args)
+    except Exception as e:
+        return dict(error=f"{fn.__name__}: {type(e).__name__}: {e}")
+
+
+def measures_of(row, msides, results) -> list:
+    """The tidy rows of one scene: the model's own measures, then every compared measure."""
+    from . import measures as M
+
+    m = msides[0]
+    end = max(m.thetas)
+    f = m.at(end)
+    lat = m.ops.lat
+    own = dict(onset_theta=m.onset, total_slip=M.total_slip(f["dPsi"]), eta_share=M.eta_share(lat, f["dPsi"]),
+               n_slipped=int(M.slipped_set(f["dPsi"], m.scene).sum()),
+               zone_depth=M.zone_depth(lat, M.slipped_set(f["dPsi"], m.scene)),
+               wall_torque=float(m.history["wall_torque"].iloc[-1]))
+    out = [dict(pair=m.name, measure=k, theta=end if k != "onset_theta" else None, value_a=v, value_b=None,
+                difference=None, tolerance="model", **{"pass": None}) for k, v in own.items()]
+    for a, b, rows, _ in results:
+        out += [dict(pair=f"{a.name} vs {b.name}", measure=r.measure, theta=r.theta, value_a=r.a, value_b=r.b,
+                     difference=r.diff, tolerance=r.tolerance, **{"pass": r.ok}) for r in rows]
+    return out
+
+
+# --- the sweep -----------------------------------------------------------------------------------
+def local_client(workers: int | None = None):
+    """A LocalCluster of single-threaded worker processes, everything on the loopback interface."""
+    from distributed import Client, LocalCluster
+
+    os.environ.update(SINGLE_THREAD)  # inherited by the worker processes
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=40)
+    return Client(cluster)
+
+
+def submit_row(client, row, cache: Path, out: Path):
+    """The row's tasks: model runs and DEM runs (independent), then the comparison."""
+    scene = row_scene(row)
+    engines, _, protocols, kw, _ = driver.plan(scene, row_engines(row), row["theta_end"])
+    label = row_label(row)
+    variants = driver.model_variants(scene, kw)
+    if not engines:
+        variants = variants[:1]
+    models = [client.submit(guarded, model_task, sc.to_dict(), row["theta_end"], row["dtheta"], row["method"],
+                            str(cache / "model"), key=f"model-{label}-{k}", pure=False)
+              for k, (_, sc) in enumerate(variants)]
+    dems = [client.submit(guarded, dem_task, e.name, scene.to_dict(), protocols[e.name].to_dict(),
+                          str(cache / "dem"), key=f"dem-{label}-{e.name}", pure=False) for e in engines]
+    cmp = client.submit(compare_task, row, models, dems, str(out / "scenes" / label), key=f"compare-{label}",
+                        pure=False)
+    return models + dems, cmp
+
+
+def sweep(table, out, client=None, progress: bool = True, workers: int | None = None, overwrite: bool = False):
+    """Run every row of ``table`` (a path or a list of row dicts as ``read_table`` gives), write
+    ``out/results.csv``, ``out/summary.md`` and the trend figures; the results as a DataFrame."""
+    from distributed import as_completed
+
+    rows = read_table(table) if not isinstance(table, list) else table
+    own_client = client is None
+    with OutputFolder(out, "comparisons sweep", overwrite=overwrite, keep=("cache",)) as folder:
+        cache = folder.record("cache")
+        folder.record("scenes")
+        (folder.path / "scenes").mkdir(exist_ok=True)
+        client = local_client(workers) if own_client else client
+        try:
+            done, futures = [], {}
+            for row in rows:
+                try:
+                    if row["error"]:
+                        raise SceneError(row["error"])
+                    row_scene(row), row_engines(row)
+                    check_run(row["theta_end"], row["dtheta"], [], row["method"], "splu")
+                    deps, cmp = submit_row(client, row, cache, folder.path)
+                    futures[cmp] = row
+                except Exception as e:
+                    done.append(dict(row=row, error=f"{type(e).__name__}: {e}", measures=[]))
+            bar = _bar(len(futures), progress)
+            for k, fut in enumerate(as_completed(list(futures)), start=1):
+                done.append(fut.result())
+                bar.update(1, failed=sum(1 for d in done if d["error"]), running=len(futures) - k)
+            bar.close()
+        finally:
+            if own_client:
+                cluster = client.cluster
+                client.close()
+                cluster.close()
+        done.sort(key=lambda d: d["row"]["index"])
+        table_df = results_frame(done)
+        io.write_csv(folder.record("results.csv"), table_df)
+        figs = trend_figures(folder, table_df, [d["row"] for d in done if not d["error"]])
+        io.write_text(folder.record("summary.md"), summary_text(done, figs, table_df))
+    return table_df
+
+
+class _bar:
+    """One bar over the sweep's rows: done, running, failed, ETA."""
+
+    def __init__(self, total, enabled):
+        from tqdm import tqdm
+
+        self.t = tqdm(total=total, desc="sweep", unit="scene", disable=not enabled)
+
+    def update(self, n, failed, running):
+        self.t.set_postfix(running=running, failed=failed, refresh=False)
+        self.t.update(n)
+
+    def close(self):
+        self.t.close()
+
+
+def results_frame(done) -> pd.DataFrame:
+    """The tidy table: a line per scene and measure, the scene's parameters in front; a failed
+    scene has one line with its error."""
+    lines = []
+    for d in done:
+        params = {k: d["row"][k] for k in COLUMNS}
+        params.update(row=d["row"]["index"], cached=d.get("cached"))
+        if d["error"]:
+            lines.append(dict(params, error=d["error"]))
+            continue
+        lines += [dict(params, **m, error=None) for m in d["measures"]]
+    return pd.DataFrame(lines)
+
+
+def varying(rows) -> list:
+    """The columns that change between rows (the axes of the trend figures)."""
+    return [c for c in COLUMNS if len({str(r[c]) for r in rows}) > 1 and c not in ("engines", "method")]
+
+
+def trend_figures(folder, df, rows) -> dict:
+    """Per swept parameter: the model's onset, total slip and slipped contacts at the end, the DEM
+    onsets, and the share of asserted measures that pass, against the parameter."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figs = {}
+    ok = df[df["error"].isna()] if "error" in df else df
+    if ok.empty:
+        return figs
+    for p in varying(rows):
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
+        model = ok[ok["tolerance"] == "model"]
+        for measure, ax in (("onset_theta", axes[0]), ("total_slip", axes[1])):
+            sel = model[model["measure"] == measure].sort_values(p)
+            ax.plot(sel[p], sel["value_a"].astype(float), "o-", label="model (rigid walls)")
+            ax.set_xlabel(p)
+            ax.set_ylabel({"onset_theta": "onset of slip, theta", "total_slip": "total slip at theta_end"}[measure])
+        dem_on = ok[(ok["measure"] == "onset theta") & ok["pair"].str.startswith("model, rigid")]
+        for pair, g in dem_on.groupby("pair"):
+            g = g.sort_values(p)
+            axes[0].plot(g[p], g["value_b"].astype(float), "s--", label=pair.split(" vs ")[1])
+        axes[0].legend(fontsize=7)
+        asserted = ok[ok["pass"].notna() & (ok["tolerance"] != "model")]
+        if not asserted.empty:
+            share = asserted.assign(passed=asserted["pass"].astype(bool)).groupby(["pair", p])["passed"].mean()
+            for pair, s in share.groupby(level=0):
+                axes[2].plot(s.index.get_level_values(1), s.values, "o-", label=pair)
+            axes[2].set_ylim(0, 1.05)
+            axes[2].legend(fontsize=6)
+        axes[2].set_xlabel(p)
+        axes[2].set_ylabel("share of asserted measures passing")
+        fig.suptitle(f"trends against {p}", fontsize=10)
+        name = f"trend_{p}.png"
+        io.save_figure(fig, folder.record(name), dpi=120)
+        plt.close(fig)
+        figs[p] = name
+    return figs
+
+
+def summary_text(done, figs, df) -> str:
+    n_bad = sum(1 for d in done if d["error"])
+    lines = [f"# Sweep of {len(done)} scenes", "", f"{len(done) - n_bad} finished, {n_bad} failed; every measure of "
+             "every scene is in [results.csv](results.csv), each scene's own report in `scenes/`.", ""]
+    if n_bad:
+        lines += ["## Failed rows", "", "| row | error |", "|---|---|"]
+        lines += [f"| {d['row']['index']} | {str(d['error']).replace('|', '/')[:300]} |" for d in done if d["error"]]
+        lines.append("")
+    for p, name in figs.items():
+        lines += [f"## Against {p}", "", f"![trends against {p}]({name})", ""]
+    return "\n".join(lines)
