@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
+from independent_geometry import Geometry, gravity_oblique, sgn_paper
 from linmodel import Scene, simulate
 from linmodel.equilibrium import initial_state, linear_response, wall_reactions
 from linmodel.operators import build_operators, energy, energy_gradient, null_mode
@@ -13,10 +14,18 @@ SCENES = [Scene(L=12), Scene(L=9, alpha0=75, phig=10, kt=0.3), Scene(L=8, kw=5.0
 
 
 @pytest.mark.parametrize("scene", SCENES, ids=lambda s: f"L{s.L}-{s.walls}-{s.rotating}-kw{s.kw}")
-def test_initial_tangential_forces_vanish_and_state_is_equilibrium(scene):
+def test_initial_slips_cancel_the_geometric_tangential_displacement_and_state_is_equilibrium(scene):
     ops = build_operators(scene)
     st = initial_state(ops)
-    assert np.abs(st.T0).max() < 1e-13 * max(1.0, np.abs(st.N0).max())
+    # T = 0 from the disks' own motion (tests/independent_geometry.py) and eqs. 6-7's signs,
+    # not from the operator that defined Psi^0
+    geo = Geometry(scene.L, scene.alpha0)
+    n = geo.n
+    assert np.all(st.q0[2 * n :] == 0)
+    _, T_geo = geo.normal_and_tangential(geo.cartesian(st.q0[:n], st.q0[n : 2 * n]), st.q0[2 * n :])
+    assert np.abs(T_geo).max() > 0.1  # the frictionless packing does shear its contacts
+    T = T_geo + sgn_paper(geo.is_eta) * st.Psi0
+    assert np.abs(T).max() < 1e-12 * max(1.0, np.abs(st.N0).max())
     # the frictionless state solves the full (k_t > 0) equilibrium too, with Phi = 0
     q = ops.expand(spla.spsolve(ops.K, ops.rhs(0.0, st.Psi0)), 0.0)
     assert np.abs(q - st.q0).max() < 1e-9 * np.abs(st.q0).max()
@@ -25,19 +34,22 @@ def test_initial_tangential_forces_vanish_and_state_is_equilibrium(scene):
 
 def test_frictionless_forces_match_closed_form():
     """Away from the walls each line carries exactly its own weight component (Sec. 4):
-    ``N_eta^0 = -g_eta (L-1-i-j)`` for i >= 1 and ``N_xi^0 = -g_xi (L-1-i-j)`` for j >= 1."""
+    ``N_eta^0 = -g_eta (L-1-i-j)`` for i >= 1 and ``N_xi^0 = -g_xi (L-1-i-j)`` for j >= 1, with
+    g_xi, g_eta the oblique components of the tilted gravity vector (not the Scene's)."""
     scene = Scene(L=15, alpha0=65, phig=-8)
+    g_xi, g_eta = gravity_oblique(65.0, -8.0)
+    assert g_xi > 1.2 * g_eta  # a swap of the two would show
     ops = build_operators(scene)
     st = initial_state(ops)
     ci, cj = ops.lat.contact_ij()
     depth = scene.L - 1 - ci - cj
     eta, xi = ops.lat.is_eta, ~ops.lat.is_eta
     m = eta & (ci >= 1)
-    np.testing.assert_allclose(st.N0[m], -scene.g_eta * depth[m], rtol=1e-11)
+    np.testing.assert_allclose(st.N0[m], -g_eta * depth[m], rtol=1e-11)
     m = xi & (cj >= 1)
-    np.testing.assert_allclose(st.N0[m], -scene.g_xi * depth[m], rtol=1e-11)
+    np.testing.assert_allclose(st.N0[m], -g_xi * depth[m], rtol=1e-11)
     # the wall rows are more compressed: they carry the wall-parallel load of the lines
-    assert np.all(st.N0[eta & (ci == 0)] < -scene.g_eta * depth[eta & (ci == 0)])
+    assert np.all(st.N0[eta & (ci == 0)] < -g_eta * depth[eta & (ci == 0)])
 
 
 def test_wall_reactions_balance_weight():
