@@ -1,6 +1,6 @@
-"""The comparison: measures on synthetic fields with known answers, the mapping on the model's
-own kinematics, and the model against real YADE (small scene here, the default scene in
-``make validate``)."""
+"""The comparison: measures on synthetic fields with known answers (more in test_measures.py; the
+mapping in test_mapping.py), and the model against real YADE (small scene here, the default
+scene in ``make validate``)."""
 import shutil
 
 import numpy as np
@@ -8,8 +8,7 @@ import pytest
 
 from comparisons import measures as M
 from comparisons.compare import TOL
-from comparisons.mapping import dem_q
-from linmodel import Scene, simulate
+from linmodel import Scene
 from linmodel.coulomb import onset_from_ratio_history
 from linmodel.lattice import make_lattice
 
@@ -58,27 +57,6 @@ def test_jaccard_and_onset_from_ratio_history():
     th = np.linspace(0, 4, 41)
     assert onset_from_ratio_history(th, th / 2.5) == pytest.approx(2.5, abs=1e-12)
     assert onset_from_ratio_history(th, th / 10) is None
-
-
-def test_mapping_recovers_the_model_slip_from_its_own_kinematics():
-    """Fed the model's own displacements, rotations and T, the DEM mapping returns exactly the
-    model's Psi - Psi0 (eqs. 6-7 inverted)."""
-    import pandas as pd
-
-    sc = Scene(L=14)
-    res = simulate(sc, theta_end=5, dtheta=1e-3, snapshots=[0.0, 5])
-    ops, n = res.ops, res.ops.lat.n_sites
-    s0, s = res.state(0.0), res.state(5)
-    c, si = np.cos(sc.a0), np.sin(sc.a0)
-
-    def bodies(q):  # Cartesian displacement from (U, V): U = ux, V = c ux + s uy
-        ux = q[:n]
-        return pd.DataFrame({"ux": ux, "uy": (q[n : 2 * n] - c * ux) / si, "Phi": q[2 * n :]})
-
-    q = dem_q(bodies(s.q), bodies(s0.q), sc)
-    dPsi = ops.sgn * (s.T - ops.BT @ q)
-    np.testing.assert_allclose(dPsi, s.Psi - res.Psi0, atol=1e-9 * np.abs(s.Psi - res.Psi0).max())
-    assert np.abs(s.Psi - res.Psi0).max() > 1
 
 
 def _all_asserted_rows_pass(rows):
