@@ -78,8 +78,10 @@ def test_resolving_many_slips_gives_the_direct_loop_states(monkeypatch):
         assert d < 1e-8
 
 
-def test_coarse_steps_run_the_direct_loop():
-    """Below 6 steps per sync the fast method runs one solve per step: the same bits as 'direct'."""
+def test_fast_method_below_six_steps_per_sync_dispatches_to_the_direct_loop():
+    """Below 6 steps per sync method='fast' runs the direct loop itself (one solve per step), so
+    its output is bit for bit that of method='direct'. That the fast stepper, forced onto such a
+    grid, is still the paper loop: test_certificate.py."""
     scene = Scene(L=16)
     kw = dict(theta_end=4, dtheta=0.01, snapshots=[4])
     a = simulate(scene, method="direct", **kw)
