@@ -121,10 +121,13 @@ def test_equilibrium_residual_and_coulomb_at_every_snapshot(method):
         g = ops.P.T @ energy_gradient(ops, s.q, s.Psi_eq, s.theta)
         scale = np.abs(ops.P.T @ ops.G).max() + np.abs(ops.K @ (ops.P.T @ s.q)).max()
         assert np.abs(g).max() < 1e-9 * scale
-        # Coulomb (eq. 14) holds at every contact after the update, with equality where it slipped
-        lim = np.maximum(-scene.mu * s.N, 0) / scene.kt
-        assert np.all(np.abs(s.T) <= lim * (1 + 1e-12))
-        np.testing.assert_allclose(np.abs(s.T[s.slipped]), lim[s.slipped], rtol=1e-12)
+        # Coulomb (eq. 14) holds after the update in the state itself (q and the new Psi), with
+        # equality where it slipped (every step, from geometry: test_coulomb.py)
+        N, T = ops.forces(s.q, s.Psi)
+        lim = np.maximum(-scene.mu * N, 0) / scene.kt
+        assert np.all(np.abs(T) <= lim * (1 + 1e-12) + 1e-12)
+        assert s.slipped.any() or th < res.onset_theta_exact
+        np.testing.assert_allclose(np.abs(T[s.slipped]), lim[s.slipped], rtol=1e-11)
 
 
 def test_linear_response_before_onset():
