@@ -1,8 +1,6 @@
 """dem_reference against the real YADE engine (never mocked), on small scenes."""
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
@@ -166,8 +164,8 @@ def test_stock_yade_runs_generated_script(tmp_path, cache):
     # positive control of the port watcher: the stock launcher does listen (see yade.md)
     with watch_listeners(str(tmp_path)) as (seen, listeners):
         run_stock_yade(script, tmp_path / "out", wall_time_limit=300)
-    if not listeners:
-        warnings.warn("stock yade was not seen listening: the no-port check may be blind")
+    assert seen, "stock yade was never observed: the port watcher saw no process"
+    assert listeners, "stock yade was not seen listening: the no-port check would be blind"
     stock = load(tmp_path / "out")
     ours = load(run(scene, prot, cache, progress=False))
     assert np.allclose(stock.contacts(0.5)["Fn"], ours.contacts(0.5)["Fn"], rtol=1e-9, atol=1e-9)

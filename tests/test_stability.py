@@ -37,20 +37,32 @@ def test_out_of_range_parameters_stop_with_a_named_limit(params, msg):
         Scene(**params)
 
 
-def test_solver_refines_or_stops_when_round_off_grows():
-    """The solver checks every residual: a badly scaled system is refined or refused, never
-    returned silently wrong."""
+def _hilbert(m):
     import scipy.sparse as sp
 
+    i = np.arange(m)
+    return sp.csc_matrix(1.0 / (i[:, None] + i[None, :] + 1))
+
+
+def test_solver_refines_an_ill_conditioned_solve_to_within_tolerance():
+    """Hilbert matrix of order 8 (condition 1.5e10): the first solve misses 1e-12, refinement
+    brings the residual, measured here, below the 1e-9 the solver promises."""
+    from linmodel.solver import LinearSolver
+
+    K, b = _hilbert(8), np.ones(8)
+    lin = LinearSolver(K, fail_tol=1e-9)
+    x = lin.solve(b)
+    assert lin.n_refinements >= 1
+    rel = np.linalg.norm(K @ x - b) / np.linalg.norm(b)
+    assert rel < 1e-9 and rel == pytest.approx(lin.max_residual, rel=1e-6)
+
+
+def test_solver_refuses_a_solve_that_refinement_cannot_fix():
+    """Hilbert matrix of order 16 (condition 1e18, beyond double precision): a named error after
+    the refinement steps, never a silently wrong answer."""
     from linmodel.solver import LinearSolver, SolverError
 
-    n = 50
-    K = sp.diags(np.r_[np.ones(n - 1), 1e-18]).tocsc()  # numerically singular
-    lin = LinearSolver(K, fail_tol=1e-9)
-    b = np.ones(n)
-    try:
-        x = lin.solve(b)
-    except SolverError as e:
-        assert "residual" in str(e)
-    else:
-        assert np.linalg.norm(K @ x - b) / np.linalg.norm(b) < 1e-9
+    lin = LinearSolver(_hilbert(16), fail_tol=1e-9)
+    with pytest.raises(SolverError, match="residual .* exceeds 1e-09 after refinement"):
+        lin.solve(np.ones(16))
+    assert lin.n_refinements == 3
