@@ -131,3 +131,53 @@ def test_model_state_written_as_dem_tables_maps_back_to_the_model_slip():
     np.testing.assert_allclose(f["T"], m["T"], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(f["q"], m["q"] - s0.q, atol=1e-10 * np.abs(m["q"]).max())
     np.testing.assert_allclose(f["dPsi"], m["dPsi"], atol=1e-9 * np.abs(m["dPsi"]).max())
+
+
+def _engine_snapshot(path, geo, units, kt, u, phi, N, T, rng):
+    """A snapshot file in the runners' raw format (dem_reference/_script_template.py): per
+    interaction ``id1, id2, kind, i, j``, normal and shear force *on id2*, contact point, unit
+    normal from id1 to id2 and overlap, in engine units; bodies 0 and 1 are the walls."""
+    body = np.arange(geo.n) + 2
+    d, tan = geo.direction(), geo.tangent()
+    ci, cj = geo.contact_ij()
+    rows = []
+    for c, (lo, up, direction) in enumerate(geo.contacts):
+        f_low = N[c] * d[c] + kt * T[c] * tan[c]  # model units: the force on the lower disk
+        id1, id2 = (lo, up) if rng.random() < 0.5 else (up, lo)  # engines do not sort pairs
+        n = d[c] if id2 == up else -d[c]
+        f2 = (-f_low if id2 == up else f_low) * units.force
+        fn = (f2 @ n) * n
+        fs = f2 - fn
+        cp = units.diameter * 0.5 * (geo.pos[lo] + geo.pos[up])
+        rows.append([body[id1], body[id2], 0 if direction == "xi" else 1, ci[c], cj[c], *fn, *fs, *cp, *n,
+                     max(-N[c], 0.0) * units.displacement])
+    ref = units.diameter * geo.pos
+    ij = np.array(geo.sites)
+    np.savez(path, contacts=np.array(rows, float), body_id=body, i=ij[:, 0], j=ij[:, 1],
+             pos=ref + units.displacement * u, refpos=ref, rot=phi * units.displacement / units.diameter,
+             vel=np.zeros((geo.n, 2)))
+
+
+def test_engine_snapshot_through_the_reader_and_the_mapping_gives_the_chosen_state(tmp_path):
+    """The whole engine-free chain: raw engine files -> DemRun tables (reader's signs and units)
+    -> dem_fields, in units with m g != 1 and 2a != 1 so that no conversion can hide."""
+    from dem_reference.reader import DemRun
+    from dem_reference.units import Units
+
+    scene = Scene(L=6, alpha0=73.0, kt=0.15)
+    units = Units(diameter=2.0, m=3.0, g=1.5, kn=1e4)
+    run, geo, want = _synthetic(scene, seed=5)
+    rng = np.random.default_rng(6)
+    snaps = []
+    for k, th in enumerate((0.0, 2.0)):
+        u, phi, N, T, _ = run.states[th]
+        _engine_snapshot(tmp_path / f"snap_{k:03d}.npz", geo, units, scene.kt, u, phi, N, T, rng)
+        snaps.append({"theta": th, "file": f"snap_{k:03d}.npz"})
+    dem = DemRun(path=tmp_path, meta={"snapshots": snaps}, scene=scene, units=units, kw=100.0)
+    c = dem.contacts(2.0)
+    np.testing.assert_allclose(c["Fn"], -want["N"], rtol=1e-12)
+    np.testing.assert_allclose(c["Ft"], scene.kt * want["T"], rtol=1e-11, atol=1e-12)
+    f = dem_fields(dem, 2.0, build_operators(scene))
+    np.testing.assert_allclose(f["N"], want["N"], rtol=1e-12)
+    np.testing.assert_allclose(f["q"], geo.q_of(want["du"], want["dphi"]), atol=1e-8)
+    np.testing.assert_allclose(f["dPsi"], want["dPsi"], atol=1e-8)
