@@ -89,10 +89,10 @@ def test_fast_loop_equals_direct_loop_on_random_small_scenes(monkeypatch):
     total_rollbacks, ran = 0, 0
     for _ in range(16):
         dtheta = float(rng.choice([5e-4, 1e-3, 2e-3]))
-        scene = Scene(L=int(rng.integers(6, 14)), mu=float(rng.choice([0.05, 0.1, 0.2, 0.5, 1.0])),
-                      kt=float(rng.choice([0.05, 0.1, 0.3, 1.0])), alpha0=float(rng.uniform(45, 80)),
-                      phig=0.0)
-        scene = Scene(**{**scene.to_dict(), "phig": float(rng.uniform(-0.8, 0.8) * scene.alpha0 / 2)})
+        L = int(rng.integers(6, 14))
+        mu, kt = float(rng.choice([0.05, 0.1, 0.2, 0.5, 1.0])), float(rng.choice([0.05, 0.1, 0.3, 1.0]))
+        alpha0 = float(rng.uniform(45, 80))
+        scene = Scene(L=L, mu=mu, kt=kt, alpha0=alpha0, phig=float(rng.uniform(-0.8, 0.8) * alpha0 / 2))
         onset = simulate(scene, theta_end=0).onset_theta_exact
         end = round((onset + 1.0) / dtheta) * dtheta
         mid = round((onset + 0.4) / dtheta) * dtheta
@@ -110,3 +110,65 @@ def test_fast_stepper_forced_onto_coarse_steps_equals_the_direct_loop(monkeypatc
     monkeypatch.setattr(simmod, "FAST_MIN_STEPS_PER_SYNC", 1)
     kw = dict(theta_end=4, dtheta=0.01, snapshots=[2.5, 4])
     _held_to_direct(monkeypatch, Scene(L=16), **kw)
+
+
+def _reference_interval(F, F1, M, sgn, mu, kt, dtheta, steps):
+    """The paper loop on contact forces with every contact checked at every step: ``F`` the
+    equilibrium forces [N; T] at the first step, ``M`` every contact's response to a unit slip."""
+    from linmodel.coulomb import slip_update
+
+    nc = sgn.size
+    F, out, slip = F.copy(), [], np.zeros(nc)
+    for _ in range(steps):
+        broken, dPsi, _ = slip_update(F[:nc], F[nc:], sgn, mu, kt)
+        out.append(tuple(np.flatnonzero(broken)))
+        slip += np.abs(dPsi)
+        F = F + M @ dPsi + dtheta * F1
+    return out, F, slip
+
+
+def test_certificate_rejects_an_interval_where_slips_push_an_unwatched_contact_past_its_limit():
+    """A hand-built interval: contact A is driven past its limit at every step and slips; contact B,
+    far from its limit at the start and so not watched, is pushed over it by A's slips alone
+    (nothing else moves). Its margin is set between the push it gets and half the certificate's
+    bound on it, so only a certificate with its full bound rejects the interval and redoes it with
+    B watched; the slip sequence must be that of checking every contact at every step."""
+    from linmodel.operators import build_operators
+    from linmodel.solver import LinearSolver
+    from linmodel.stepping import StepContext
+
+    scene = Scene(L=6, mu=0.5, kt=0.5)
+    ops = build_operators(scene)
+    ctx = StepContext(ops, LinearSolver(ops.K), 1e-3)
+    nc, mu, kt, steps = ctx.nc, scene.mu, scene.kt, 40
+    zero = np.zeros(nc)
+    _, N0, T0 = ctx.solve_state(0.0, zero)
+    M = np.empty((2 * nc, nc))
+    for c in range(nc):  # every response column from two solves (the map is affine)
+        _, N1, T1 = ctx.solve_state(0.0, np.eye(nc)[c])
+        M[:, c] = np.r_[N1 - N0, T1 - T0]
+    A = ops.lat.contact_id(2, 2, "eta")
+    F = np.r_[-np.ones(nc), np.zeros(nc)]
+    F[nc + A] = mu / kt  # A exactly on its limit at the sync: not broken there, broken after
+    F1 = np.zeros(2 * nc)
+    F1[nc + A] = 1.0  # only A's T is driven
+    events, F_end, slip = _reference_interval(F, F1, M, ops.sgn, mu, kt, ctx.dtheta, steps)
+    assert all(e == (A,) for e in events[1:]) and events[0] == ()
+    # what A's slips did to everyone else's margin, and the certificate's bound on it
+    push_N, push_T = F_end[:nc] - F[:nc], F_end[nc:] - F[nc:]
+    bound = (mu * np.abs(M[:nc, A]) + kt * np.abs(M[nc:, A])) * slip[A]
+    push = mu * push_N + kt * np.abs(push_T)  # margin lost by a contact whose T grows with it
+    push[A] = -np.inf
+    B = int(np.argmax(push / bound))
+    assert push[B] > 0.6 * bound[B]
+    F[nc + B] = np.sign(push_T[B]) * 1e-3  # T_B grows under the push
+    F[B] = -(0.5 * (push[B] + 0.5 * bound[B]) + kt * 1e-3) / mu  # margin between half bound and push
+    events, _, _ = _reference_interval(F, F1, M, ops.sgn, mu, kt, ctx.dtheta, steps)
+    assert any(B in e for e in events), "B must really break in the interval"
+
+    ctx.solve_state = lambda theta, Psi: (np.zeros(3 * ops.lat.n_sites), F[:nc].copy(), F[nc:].copy())
+    st = FastStepper(ctx, F1, sync_every=steps)
+    log = {}
+    st.run(0, steps - 1, zero.copy(), lambda k, info: log.__setitem__(k, tuple(sorted(int(c) for c in info["broken"]))))
+    assert st.n_rollbacks >= 1
+    assert [log[k] for k in range(steps)] == events
