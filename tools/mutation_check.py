@@ -11,6 +11,7 @@ the mutant STALE (update the list). Exit status: 0 when every mutant was killed,
     python tools/mutation_check.py                 # all mutants (about 15 minutes on 2 cores)
     python tools/mutation_check.py --only coulomb  # those whose name contains 'coulomb'
     python tools/mutation_check.py --list
+    python tools/mutation_check.py --only operators tests/test_kinematics.py  # one file's reach
 """
 from __future__ import annotations
 
@@ -163,9 +164,9 @@ def mutated(text: str, spans) -> str:
     return "".join(out + [text[pos:]])
 
 
-def run_suite(copy: Path, python: str, timeout: float):
+def run_suite(copy: Path, python: str, timeout: float, tests=()):
     """``(passed, first failure or None, seconds)``; a timeout counts as a failure."""
-    cmd = [python, "-m", "pytest", "-q", "-x", "-m", "not dem", "-p", "no:cacheprovider"]
+    cmd = [python, "-m", "pytest", "-q", "-x", "-m", "not dem", "-p", "no:cacheprovider", *tests]
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", OPENBLAS_NUM_THREADS="1", MPLBACKEND="Agg")
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, cwd=copy, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -198,6 +199,7 @@ def main(argv=None):
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per suite run (default 600)")
     ap.add_argument("--python", default=sys.executable, help="interpreter with the test dependencies")
     ap.add_argument("--list", action="store_true", help="list the mutants and whether they apply, and stop")
+    ap.add_argument("tests", nargs="*", help="test files or node ids to run instead of the whole engine-free suite")
     args = ap.parse_args(argv)
     chosen = [m for m in MUTANTS if args.only in m.name]
     if args.list:
@@ -209,10 +211,10 @@ def main(argv=None):
         copy = Path(tmp) / "project"
         shutil.copytree(ROOT, copy, ignore=COPY_IGNORE)
         check_imports(copy, args.python)
-        ok, fail, dt = run_suite(copy, args.python, args.timeout)
+        ok, fail, dt = run_suite(copy, args.python, args.timeout, args.tests)
         if not ok:
             sys.exit(f"the unmutated suite fails in the copy ({fail}); fix that first")
-        print(f"unmutated suite passes in {dt:.0f} s; {len(chosen)} mutants", flush=True)
+        print(f"unmutated {'tests' if args.tests else 'suite'} pass in {dt:.0f} s; {len(chosen)} mutants", flush=True)
         rows = []
         for m in chosen:
             plan, why = locate(copy, m)
@@ -223,7 +225,7 @@ def main(argv=None):
                 try:
                     for p, spans in plan.items():
                         p.write_text(mutated(originals[p], spans))
-                    passed, fail, dt = run_suite(copy, args.python, args.timeout)
+                    passed, fail, dt = run_suite(copy, args.python, args.timeout, args.tests)
                 finally:
                     for p, t in originals.items():
                         p.write_text(t)
