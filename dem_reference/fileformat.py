@@ -28,7 +28,7 @@ CONTACT_FIELDS = ["id1", "id2", "kind", "i", "j", "fn_x", "fn_y", "fs_x", "fs_y"
 HIST_KEYS = ["theta", "max_ratio", "n_sliding", "torque_row", "torque_wall", "unbalanced",
              "kinetic", "n_contacts", "iteration", "rate"]
 SNAPSHOT_KEYS = ["theta", "alpha", "iteration", "time", "contacts", "body_id", "i", "j", "pos", "refpos",
-                 "rot", "vel", "wall_rot"]
+                 "rot", "vel", "wall_rot"]  # and, where the engine integrates displacements, tracked_pos
 META = "meta.json"
 HISTORY = "history.csv"
 MANIFEST = "manifest.json"

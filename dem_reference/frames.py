@@ -30,7 +30,9 @@ class RawFrame:
     pos, vel (n, 2); omega, rot (n,) per disk in lattice order; ``pairs`` (m, 2) lattice indices
     of touching disks with ``f_pair`` (m, 2) the force on the second; ``wall`` (w,) 0 (xi) or 1
     (eta), ``wall_disk`` (w,) lattice index, ``f_wall`` (w, 2) the force on the disk and
-    ``wall_overlap`` (w,); ``alpha`` the turning wall's opening in rad."""
+    ``wall_overlap`` (w,); ``alpha`` the turning wall's opening in rad; ``displacement``, where
+    the engine integrates it itself, each disk's displacement since the first frame (free of the
+    rounding of positions: the result's ``tracked_pos`` is the first frame's positions plus it)."""
 
     theta: float
     alpha: float
@@ -47,6 +49,7 @@ class RawFrame:
     wall_disk: np.ndarray
     f_wall: np.ndarray
     wall_overlap: np.ndarray
+    displacement: np.ndarray | None = None  # since the first frame, integrated by the engine (n, 2)
 
 
 def pair_kinds(sites: np.ndarray, k1: np.ndarray, k2: np.ndarray):
@@ -205,12 +208,15 @@ class Frames:
             disk = c[:, 2] <= ff.KIND["diag"]
             self.settled_max_shear = float(np.abs(c[disk, 7:9]).max()) if disk.any() else 0.0
         self.history.append(row)
+        if first:
+            self.pos0 = fr.pos.copy()
         if round(fr.theta, 9) in self.snap_at:
+            extra = {} if fr.displacement is None else dict(tracked_pos=self.pos0 + fr.displacement)
             name = ff.snapshot_name(len(self.snapshots))
             ff.write_snapshot(self.work / name, theta=fr.theta, alpha=fr.alpha, iteration=fr.iteration,
                               time=fr.time, contacts=c, body_id=np.arange(self.n) + ff.DISK_BODY0,
                               i=self.sites[:, 0], j=self.sites[:, 1], pos=fr.pos, refpos=self.g.ref_positions(),
-                              rot=fr.rot, vel=fr.vel, wall_rot=self.g.spin * fr.alpha)
+                              rot=fr.rot, vel=fr.vel, wall_rot=self.g.spin * fr.alpha, **extra)
             self.snapshots.append({"theta": fr.theta, "file": name, "iteration": int(fr.iteration)})
 
     def finish(self) -> dict:

@@ -141,7 +141,8 @@ class DemRun:
         the lattice site (m g / k_n), rotation ``rot`` (rad, counter-clockwise) and ``Phi``."""
         d = self._raw(theta)
         u = self.units
-        disp = d["pos"] - d["refpos"]
+        # an engine that integrates displacements itself (LIGGGHTS) gives them drift-free
+        disp = (d["tracked_pos"] if "tracked_pos" in d else d["pos"]) - d["refpos"]
         df = pd.DataFrame({
             "i": d["i"].astype(int), "j": d["j"].astype(int),
             "x": d["pos"][:, 0] / u.diameter, "y": d["pos"][:, 1] / u.diameter,

@@ -83,10 +83,10 @@ class LiggghtsEngine(Engine):
         return liggghts_available() and mpirun_available()
 
     def comparison_protocol(self, base, rate_factor):
-        # LIGGGHTS turns at the default rate throughout: slowing it *adds* error. Its kinematic
-        # slip reconstruction before the onset (max |dPsi| at theta = 2, L = 10) is 5e-4 at the
-        # default rate and 0.038 at a quarter of it (benchmarks/results/liggghts_noise_L10.csv),
-        # and at L = 30 the default rate passes 58/58 measures, half of it 57/58, a quarter 41/58.
+        # One rate throughout (the deck has no state-driven rate): the default one. With the
+        # displacement accumulators and the dither, slower rates no longer add error (the slip
+        # rebuilt before the onset, L = 10, theta = 2: 4.6e-5, 2.3e-5, 1.4e-5 at the default rate,
+        # a half and a quarter of it; benchmarks/results/liggghts_noise_L10.csv).
         return base.replace(rate_elastic=None)
 
     def check(self, scene, protocol, options):
@@ -131,9 +131,13 @@ class LiggghtsEngine(Engine):
         settle_it = int(info["settled_fields"].get("step", 0))
         frames = Frames(g, work)
         dd = work / DUMP_DIR
-        atoms = walls = None
+        atoms = walls = setup = None
+        m = g.units.m
         for k, step in enumerate(steps):
-            atoms = read_dump(dd / f"atoms.{step}.txt", 10)
+            atoms = read_dump(dd / f"atoms.{step}.txt", 12)
+            if setup is None:
+                # store/state adds one increment when it is set up, before the first step: take it off
+                setup = (atoms[:, 4:6] - 0.5 * dt * atoms[:, 7:9] / m) * dt
             pairs = read_dump(dd / f"pairs.{step}.txt", 4)
             walls = read_dump(dd / f"walls.{step}.txt", 5)
             ids = atoms[:, 0].astype(int)
@@ -147,7 +151,8 @@ class LiggghtsEngine(Engine):
                 rot=atoms[:, 9], pairs=pairs[:, :2].astype(np.int64) - 1,
                 f_pair=-fr.vec_to_model(pairs[:, 2:4]),  # the dump's force acts on the first atom
                 wall=walls[:, 0].astype(np.int64), wall_disk=walls[:, 1].astype(np.int64) - 1,
-                f_wall=fr.vec_to_model(walls[:, 2:4]), wall_overlap=walls[:, 4]))
+                f_wall=fr.vec_to_model(walls[:, 2:4]), wall_overlap=walls[:, 4],
+                displacement=fr.vec_to_model(atoms[:, 10:12] - setup)))
         meta = frames.finish()
         if (dd / "log.lammps").exists():
             shutil.copy(dd / "log.lammps", work / "log.lammps")

@@ -76,6 +76,11 @@ class LiggghtsOptions:
     check_every     history intervals between stability checks while turning
     skin            neighbour skin in units of 2a
     np              MPI processes (1: a serial run, an isolated MPI singleton)
+    dither          a random force per disk and step while the wall turns, this many ulps of the
+                    largest coordinate (times m / dt^2): without it, at slow rates the rounding of
+                    x += v dt is systematic and positions drift from what the shear springs
+                    integrate (L = 30 at a quarter of the default rate: T off the model by 0.57%,
+                    YADE's 0.19%; with 0.25: 0.19%); 0: none
     vtk_every       also write LIGGGHTS' own VTK files (dump custom/vtk of the disks, mesh/vtk of
                     the walls) every this many history intervals, under dump/vtk/ in the result
                     (the contacts are in dem_reference's own .vtu files); 0: none
@@ -90,6 +95,7 @@ class LiggghtsOptions:
     skin: float = 0.2
     np: int = 1
     vtk_every: int = 0
+    dither: float = 0.25
 
     def __post_init__(self):
         for name in ("zeta", "zeta_t"):
@@ -99,6 +105,8 @@ class LiggghtsOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise DeckError(f"{name} must be >= 0, got {v}")
+        if not (isinstance(self.dither, (int, float)) and math.isfinite(self.dither) and 0 <= self.dither <= 4):
+            raise DeckError(f"dither must be in [0, 4] ulps, got {self.dither!r}")
         if isinstance(self.vtk_every, bool) or int(self.vtk_every) != self.vtk_every or self.vtk_every < 0:
             raise DeckError(f"vtk_every must be an integer >= 0 (history intervals), got {self.vtk_every!r}")
         if isinstance(self.np, bool) or int(self.np) != self.np or self.np < 1:
@@ -182,6 +190,13 @@ class DeckGeometry:
         n_h = max(1, math.ceil(dalpha / (p.rate * dt) - 1e-9))
         omega = dalpha / (n_h * dt)
         return n_h, omega, n_int, snaps
+
+    def dither_sigma(self) -> float:
+        """``dither`` ulps of the largest disk coordinate in the engine frame, as a force."""
+        if not self.options.dither:
+            return 0.0
+        x = np.abs(self.frame.to_lig(self.g.start_positions())).max() * 1.05
+        return self.options.dither * math.ulp(x) * self.g.units.m / self.dt() ** 2
 
     def wall_nodes(self, wall):
         """Mesh nodes along a wall (model frame): squares of side 2a with edges at s = k + 1/4
@@ -279,7 +294,24 @@ def deck_variables(dg: DeckGeometry) -> dict:
         n_h=(n_h, "steps per history interval: n_h dt omega is one history_dtheta"),
         grav=(u.g, "|g|"),
         settle_tol=(g.protocol.settle_tol, "settled once the unbalanced force is below this"),
+        dither_sigma=(dg.dither_sigma(), "random force per disk while turning (LiggghtsOptions.dither)"),
     )
+
+
+# dither: the seeds of LIGGGHTS' normal() must be primes above 10000 (others abort without a word)
+DITHER_SEEDS = (15485863, 32452843)
+
+
+def _dither_text(options: LiggghtsOptions) -> str:
+    if not options.dither:
+        return ""
+    return f"""# dither: a zero-mean random force per disk and step (sigma dither_sigma: {options.dither:g} ulp of the
+# largest coordinate times m / dt^2), so that v dt varies by a fraction of an ulp from step to step
+# and the rounding of x += v dt averages out instead of drifting: YADE's disks vibrate that much
+variable        ditx atom normal(0.0,${{dither_sigma}},{DITHER_SEEDS[0]})
+variable        dity atom normal(0.0,${{dither_sigma}},{DITHER_SEEDS[1]})
+fix             dither all addforce v_ditx v_dity 0.0
+"""
 
 
 def _native_vtk(options: LiggghtsOptions) -> str:
@@ -320,7 +352,7 @@ def _deck_text(dg: DeckGeometry) -> str:
     chunk = options.check_every
     n_chunks, rest = divmod(n_int, chunk)
     R = dg.frame.R
-    atom_fmt = "%d %d " + " ".join(["%.17g"] * 8)
+    atom_fmt = "%d %d " + " ".join(["%.17g"] * 10)
     width = max(len(k) for k in V)
     variables = "\n".join(f"variable        {k:<{width}} index {_fmt(v) if isinstance(v, float) else v}   # {c}"
                            for k, (v, c) in V.items())
@@ -422,16 +454,25 @@ print           "DEM_SETTLED step=$(step) unbalanced=${{unbal}}"
 fix             m_mu all property/global coefficientFriction peratomtypepair 3 {_pairs("${mu}", "0")}
 unfix           drag
 fix             drag all viscous ${{drag_turn}}
-unfix           twod
+{_dither_text(options)}unfix           twod
 fix             twod all enforce2d
 reset_timestep  0
 
-# disk rotation angle (rad, counter-clockwise), accumulated from here (frictionless: none before)
+# disk rotation angle (rad, counter-clockwise), accumulated from here (frictionless: none before),
+# and each disk's displacement, accumulated from the half-step velocity that nve/sphere adds to
+# x, times dt: the shear springs integrate the same velocities, and the sum is never rounded to
+# the ulp of a coordinate (x += v dt is, and its rounding is systematic at slow rates)
 variable        rotnew atom f_rot+omegaz*${{dt}}
 fix             rot all store/state 0 omegaz
+variable        zero atom 0.0
+fix             acc all store/state 0 v_zero v_zero
 run             0
 unfix           rot
+unfix           acc
 fix             rot all store/state 1 v_rotnew
+variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}
+variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}
+fix             acc all store/state 1 v_dxa v_dya
 
 # --- 3. turn the wall: n_h steps per {protocol.history_dtheta:g} theta, {n_int} intervals -----------------
 variable        theta equal step*${{dt}}*${{omega}}/{_fmt(g.rad_per_theta)}
@@ -441,7 +482,7 @@ unfix           twod
 fix             twod all enforce2d
 
 # one frame per history interval (files named by the step since the friction switch)
-dump            d_atoms all custom ${{n_h}} {DUMP_DIR}/atoms.*.txt id type x y vx vy omegaz fx fy f_rot
+dump            d_atoms all custom ${{n_h}} {DUMP_DIR}/atoms.*.txt id type x y vx vy omegaz fx fy f_rot f_acc[1] f_acc[2]
 dump_modify     d_atoms sort id format "{atom_fmt}"
 dump            d_pairs all local ${{n_h}} {DUMP_DIR}/pairs.*.txt c_pgl[1] c_pgl[2] c_pgl[4] c_pgl[5]
 dump_modify     d_pairs format "%.0f %.0f %.17g %.17g"
