@@ -65,7 +65,7 @@ class LinearSolver:
         r = b - self.K @ x
         return r, (np.linalg.norm(r) / nb if nb > 0 else np.linalg.norm(r))
 
-    def solve(self, b: np.ndarray, check: bool = True) -> np.ndarray:
+    def solve(self, b: np.ndarray) -> np.ndarray:
         """Solve ``K x = b``; the relative residual of the direct solvers is kept below fail_tol."""
         self.n_solves += 1
         if self._direct is None:
@@ -73,13 +73,10 @@ class LinearSolver:
             if info != 0:
                 raise SolverError(f"CG did not reach rtol {self.cg_rtol} in {10 * b.size} iterations")
             self._x_prev = x
-            if check:
-                _, rel = self._residual(x, b)
-                self.max_residual = max(self.max_residual, rel)
+            _, rel = self._residual(x, b)
+            self.max_residual = max(self.max_residual, rel)
             return x
         x = self._direct(b)
-        if not check:
-            return x
         r, rel = self._residual(x, b)
         for _ in range(3):
             if rel <= self.refine_tol:
