@@ -88,7 +88,7 @@ MUTANTS = [
     M("coulomb: closed-form onset with the wrong sign of the N slope",
       "    slope = kt * np.abs(T1) + mu * N1", "    slope = kt * np.abs(T1) - mu * N1"),
     M("coulomb: closed-form onset without mu",
-      "        th = np.where(slope > 0, -mu * N0 / slope, np.inf)", "        th = np.where(slope > 0, -N0 / slope, np.inf)"),
+      "        th = np.where(slope > noise, -mu * N0 / slope, np.inf)", "        th = np.where(slope > noise, -N0 / slope, np.inf)"),
     M("coulomb: onset from history extrapolated from the wrong row",
       "    est = th[k - 1] + (1 - r[k - 1]) / slope", "    est = th[k - 2] + (1 - r[k - 1]) / slope"),
     M("coulomb: ratio 0 for a sheared contact without a limit",
@@ -112,7 +112,7 @@ MUTANTS = [
     M("mapping: T without the division by k_t",
       '    T = c["Ft"].to_numpy() / ops.scene.kt', '    T = c["Ft"].to_numpy()'),
     M("mapping: V with cos and sin swapped",
-      "    return np.concatenate([dux, ex * dux + ey * duy, dphi])", "    return np.concatenate([dux, ey * dux + ex * duy, dphi])"),
+      "    return d[:, 0], np.cos(alpha0_rad) * d[:, 0] + np.sin(alpha0_rad) * d[:, 1]", "    return d[:, 0], np.sin(alpha0_rad) * d[:, 0] + np.cos(alpha0_rad) * d[:, 1]"),
     M("mapping: slip with the wrong sign", "    dPsi = ops.sgn * (T - ops.BT @ q)", "    dPsi = ops.sgn * (ops.BT @ q - T)"),
     # --- measures ---------------------------------------------------------------------------------
     M("measures: Jaccard over the smaller set", "    u = (a | b).sum()", "    u = min(a.sum(), b.sum())"),
