@@ -1,27 +1,94 @@
-"""Which processes listen on the network: the check behind "the runner opens no port"."""
+"""Which processes listen on the network, on which addresses, and whether anything outside the
+machine could reach them: the check behind "the runner opens no reachable port"."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import ipaddress
 import os
 import re
+import socket
+import struct
 import threading
 import time
 from pathlib import Path
 
+LISTEN = "0A"
 
-def listening_inodes() -> set:
-    """Socket inodes in LISTEN state (TCP, v4 and v6)."""
-    out = set()
-    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+
+def _address(hex_addr: str, v6: bool) -> str:
+    """/proc/net/tcp's little-endian hex address as text (``0100007F`` -> ``127.0.0.1``)."""
+    raw = bytes.fromhex(hex_addr)
+    if not v6:
+        return socket.inet_ntop(socket.AF_INET, raw[::-1])
+    # four host-order 32-bit words
+    return socket.inet_ntop(socket.AF_INET6, b"".join(struct.pack(">I", w) for w in struct.unpack("<4I", raw)))
+
+
+def _listen_table(net_dir: Path) -> dict:
+    """inode -> (address, port) of the TCP sockets in LISTEN state in one network namespace
+    (``/proc/net`` is the reader's, ``/proc/PID/net`` the process's own)."""
+    out = {}
+    for name, v6 in (("tcp", False), ("tcp6", True)):
         try:
-            lines = Path(f).read_text().splitlines()[1:]
+            lines = (net_dir / name).read_text().splitlines()[1:]
         except OSError:
             continue
         for line in lines:
             parts = line.split()
-            if len(parts) > 9 and parts[3] == "0A":
-                out.add(parts[9])
+            if len(parts) > 9 and parts[3] == LISTEN:
+                addr, port = parts[1].split(":")
+                out[parts[9]] = (_address(addr, v6), int(port, 16))
     return out
+
+
+def listening_inodes() -> set:
+    """Socket inodes in LISTEN state (TCP, v4 and v6) in this process's network namespace."""
+    return set(_listen_table(Path("/proc/net")))
+
+
+def interfaces(pid: int | str = "self") -> list:
+    """Network interfaces of the namespace ``pid`` lives in (``/proc/PID/net/dev``)."""
+    try:
+        lines = Path(f"/proc/{pid}/net/dev").read_text().splitlines()[2:]
+    except OSError:
+        return []
+    return [ln.split(":", 1)[0].strip() for ln in lines if ":" in ln]
+
+
+def net_namespace(pid: int | str = "self") -> str:
+    try:
+        return os.readlink(f"/proc/{pid}/ns/net")
+    except OSError:
+        return ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Listener:
+    """One listening socket of a watched process, seen from that process's own namespace."""
+
+    pid: int
+    address: str
+    port: int
+    namespace: str        # e.g. 'net:[4026532174]'
+    host_namespace: bool  # the namespace the watcher (and the machine's interfaces) live in
+    interfaces: tuple     # of that namespace
+
+    @property
+    def loopback_only(self) -> bool:
+        """Bound to a loopback address, or in a namespace with no interface but ``lo``."""
+        if ipaddress.ip_address(self.address.split("%")[0]).is_loopback:
+            return True
+        return set(self.interfaces) <= {"lo"}
+
+    @property
+    def reachable(self) -> bool:
+        """Could a peer outside this machine connect to it?"""
+        return not self.loopback_only
+
+    def __str__(self):
+        where = "host namespace" if self.host_namespace else f"private {self.namespace}"
+        return f"pid {self.pid} {self.address}:{self.port} ({where}, interfaces {','.join(self.interfaces)})"
 
 
 def _matches(proc: Path, pattern: str, by: str) -> bool:
@@ -35,7 +102,7 @@ def socket_inodes_of(pattern: str, by: str = "cmdline") -> dict:
     ``by='cwd'``) contains ``pattern``."""
     found = {}
     for p in Path("/proc").iterdir():
-        if not p.name.isdigit():
+        if not p.name.isdigit() or int(p.name) == os.getpid():
             continue
         try:
             if not _matches(p, pattern, by):
@@ -51,10 +118,29 @@ def socket_inodes_of(pattern: str, by: str = "cmdline") -> dict:
     return found
 
 
+def listeners_of(procs: dict) -> set:
+    """The listening sockets among ``procs`` (pid -> socket inodes), each read in the network
+    namespace of its own process: a socket bound to 0.0.0.0 in a private namespace that has only
+    ``lo`` is as unreachable as one bound to 127.0.0.1."""
+    host = net_namespace()
+    out = set()
+    for pid, inodes in procs.items():
+        # the namespace first: a process that exits meanwhile leaves no half-known record
+        ns, ifs = net_namespace(pid), tuple(interfaces(pid))
+        if not ns or not ifs:
+            continue
+        table = _listen_table(Path(f"/proc/{pid}/net"))
+        for ino in inodes & set(table):
+            addr, port = table[ino]
+            out.add(Listener(pid, addr, port, ns, ns == host, ifs))
+    return out
+
+
 @contextlib.contextmanager
 def watch_listeners(pattern: str, by: str = "cmdline", every: float = 0.02):
-    """While the block runs, record the matching processes (``seen``: pid -> inodes) and any
-    of their sockets that listen (``listeners``). Yields ``(seen, listeners)``."""
+    """While the block runs, record the matching processes (``seen``: pid -> inodes) and every
+    listening socket of theirs (``listeners``: ``Listener`` objects with address, port and
+    namespace). Yields ``(seen, listeners)``."""
     stop, seen, listeners = threading.Event(), {}, set()
 
     def watch():
@@ -62,9 +148,7 @@ def watch_listeners(pattern: str, by: str = "cmdline", every: float = 0.02):
             procs = socket_inodes_of(pattern, by)
             if procs:
                 seen.update(procs)
-                listen = listening_inodes()
-                for inodes in procs.values():
-                    listeners.update(inodes & listen)
+                listeners.update(listeners_of(procs))
             time.sleep(every)
 
     t = threading.Thread(target=watch, daemon=True)

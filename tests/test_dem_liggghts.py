@@ -83,3 +83,20 @@ def test_two_processes_agree_with_serial(cache, run10):
         assert np.abs(c1["Ft"] - c2["Ft"]).max() < 1e-4
         assert (c1["sliding"] == c2["sliding"]).all()
     assert abs(r1.onset() - r2.onset()) < 1e-4
+
+
+@pytest.mark.skipif(not mpirun_available(), reason="mpirun not installed (apt-get install -y openmpi-bin)")
+def test_mpi_run_listens_on_loopback_only(tmp_path):
+    """Under mpirun (np = 2) Open MPI's runtime must listen (its out-of-band TCP), and binds
+    INADDR_ANY whatever its MCA parameters say: every socket it opens must be unreachable from
+    outside, bound to loopback or in a private network namespace that has only ``lo``."""
+    from netwatch import net_namespace, watch_listeners
+
+    with watch_listeners(str(tmp_path), by="cwd") as (seen, listeners):
+        run(Scene(L=6), Protocol(theta_end=1.0, snapshots=()), tmp_path, np=2, progress=False)
+    assert seen, "mpirun was never observed: the check would be vacuous"
+    assert listeners, "mpirun was not seen listening: the watcher may be blind (positive control)"
+    reachable = [str(x) for x in listeners if x.reachable]
+    assert not reachable, f"reachable listening sockets: {reachable}"
+    assert all(not x.host_namespace and x.namespace != net_namespace() for x in listeners), \
+        [str(x) for x in listeners]

@@ -21,10 +21,30 @@ MPIRUN = os.environ.get("DEM_MPIRUN", "mpirun")
 # default spawns an ``orted`` and listens on TCP on all interfaces (the tcp btl too). Serial
 # runs are isolated singletons with shared-memory transports only: no listening socket.
 SERIAL_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader"}
-# With np > 1 the ranks talk through shared memory, but mpirun's own runtime keeps TCP
-# listeners (out-of-band messages, confined to loopback here; its PMIx server binds all
-# interfaces and cannot be switched off in 4.1: "oob ^tcp" and "ptl usock" refuse to start).
+# With np > 1 the ranks talk through shared memory, but mpirun's own runtime (ORTE) keeps TCP
+# listeners for its out-of-band messages, and Open MPI 4.1 binds them to INADDR_ANY and
+# in6addr_any whatever the MCA parameters say (oob_tcp_if_include only chooses the addresses
+# it advertises; "oob ^tcp" leaves no transport and mpirun refuses to start). Only its PMIx
+# tool listener is on 127.0.0.1. So mpirun runs in a private network namespace holding
+# nothing but the loopback interface: 0.0.0.0 there is 127.0.0.1, and nothing it opens is
+# reachable from outside (tests/test_dem_liggghts.py reads the addresses in its namespace).
 MPI_ARGS = ["--allow-run-as-root", "--mca", "btl", "self,vader", "--mca", "oob_tcp_if_include", "lo"]
+UNSHARE = os.environ.get("DEM_UNSHARE", "unshare")
+# ``ip`` (iproute2) brings the new namespace's loopback up; mpirun then replaces the shell
+LOOPBACK_ONLY = [UNSHARE, "--net", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh"]
+
+
+def private_network_available() -> str | None:
+    """None if a private network namespace can be made here (root, or user namespaces), else why not."""
+    import subprocess
+
+    if shutil.which(UNSHARE) is None or shutil.which("ip") is None:
+        return "needs unshare (util-linux) and ip (iproute2)"
+    try:
+        r = subprocess.run([*LOOPBACK_ONLY, "true"], capture_output=True, text=True, timeout=20)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return f"unshare --net failed: {e}"
+    return None if r.returncode == 0 else f"unshare --net failed: {r.stderr.strip() or r.returncode}"
 
 
 def liggghts_available() -> bool:
@@ -93,6 +113,9 @@ class LiggghtsEngine(Engine):
         check(scene, protocol, options)
         if options.np > 1 and not mpirun_available():
             raise DeckError(f"np = {options.np} needs {MPIRUN}: apt-get install -y openmpi-bin")
+        if options.np > 1 and (why := private_network_available()):
+            raise DeckError(f"np = {options.np} runs mpirun in a private network namespace (its runtime "
+                            f"listens on every interface otherwise), which this machine refuses: {why}")
 
     def inputs(self, scene, protocol, options):
         return input_texts(scene, protocol, options)
@@ -106,7 +129,7 @@ class LiggghtsEngine(Engine):
         base = [LIGGGHTS, "-in", DECK, "-log", "none"]
         if options.np <= 1:
             return base
-        return [MPIRUN, *MPI_ARGS, "-np", str(int(options.np)), *base]
+        return [*LOOPBACK_ONLY, MPIRUN, *MPI_ARGS, "-np", str(int(options.np)), *base]
 
     def env(self, options):
         return SERIAL_ENV if options.np <= 1 else {}
@@ -171,4 +194,4 @@ class LiggghtsEngine(Engine):
 ENGINE = LiggghtsEngine()
 
 __all__ = ["ENGINE", "LiggghtsEngine", "LiggghtsOptions", "DeckError", "liggghts_available", "mpirun_available",
-           "DATA", "DECK"]
+           "DATA", "DECK", "private_network_available"]
