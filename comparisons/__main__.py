@@ -38,6 +38,11 @@ def main(argv=None) -> int:
                    help="write into a folder that holds other files (only the project's own files are replaced)")
     r.add_argument("--cache", default=".cache/dem", help="cache of DEM results")
     r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--ensemble", type=int, default=0,
+                   help="round-off ensemble of the model (that many perturbed runs): the late, chaotic measures "
+                        "are asserted against max(tolerance, 2 ensemble std)")
+    r.add_argument("--serial", action="store_true",
+                   help="run the engines one after another (default: side by side, one process each)")
     r.add_argument("--np", type=int, default=None, help="MPI processes for LIGGGHTS (default 1)")
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
@@ -50,6 +55,8 @@ def main(argv=None) -> int:
             raise SceneError(f"theta_end must be in [1, 1e4), got {a.theta_end}")
         if not (math.isfinite(a.rate_factor) and 0 < a.rate_factor <= 100):
             raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
+        if not 0 <= a.ensemble <= 50:
+            raise SceneError(f"ensemble must be in [0, 50] members, got {a.ensemble}")
         if a.np is not None and "liggghts" not in engines:
             raise SceneError("--np (MPI processes) is an option of LIGGGHTS, which is not among the engines")
         options = {n: dem_reference.get_engine(n).make_options(np=a.np if n == "liggghts" else None)
@@ -69,7 +76,8 @@ def main(argv=None) -> int:
 
     try:
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
-                        progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite)
+                        progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
+                        parallel=not a.serial, ensemble=a.ensemble)
     except dem_reference.ProtocolError as e:
         return bad_input(PROG, e)
     except dem_reference.DEMError as e:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import measures as M
+from .ensemble import ENSEMBLE_SIGMAS
 
 TOL = dict(
     onset_rel=0.01,  # onset theta within 1%
@@ -39,10 +40,13 @@ class Row:
     theta: float | None = None
     score: float | None = None
     width: float | None = None
+    spread: float | None = None  # the model's round-off ensemble std of the score, when one was given
+    widened: bool = False  # the tolerance was max(target, ENSEMBLE_SIGMAS x spread) and the spread won
 
     def as_dict(self):
         return dict(measure=self.measure, theta=self.theta, a=self.a, b=self.b, diff=self.diff,
-                    tolerance=self.tolerance, ok=self.ok, score=self.score, width=self.width)
+                    tolerance=self.tolerance, ok=self.ok, score=self.score, width=self.width,
+                    spread=self.spread, widened=self.widened)
 
 
 def _fmt(x, nd=4):
@@ -55,6 +59,24 @@ def _fmt(x, nd=4):
 
 def _rel_tol(t):
     return f"abs(rel) <= {t:.0%}"
+
+
+def widen(target: float, spread: float | None):
+    """``(bound, spread, widened)``: the target, or ``ENSEMBLE_SIGMAS`` ensemble standard
+    deviations where the model's own round-off spread is larger (a chaotic late measure)."""
+    if spread is None or not np.isfinite(spread):
+        return target, None, False
+    w = ENSEMBLE_SIGMAS * spread
+    return (w, spread, True) if w > target else (target, spread, False)
+
+
+def _widened_text(target_text: str, bound: float, spread, widened: bool, pct=True) -> str:
+    if spread is None:
+        return target_text
+    fmt = (lambda x: f"{x:.2%}") if pct else (lambda x: f"{x:.3g}")
+    if widened:
+        return f"{target_text.split('<=')[0]}<= {fmt(bound)} ({ENSEMBLE_SIGMAS:g} ensemble std; target {target_text.split('<=')[1].strip()})"
+    return f"{target_text} (ensemble std {fmt(spread)})"
 
 
 def common_thetas(a, b):
@@ -115,7 +137,7 @@ def field_rows(a, b, common, tol):
                       tol["field_rel"])
 
 
-def slip_rows(a, b, t, tol, exceptions):
+def slip_rows(a, b, t, tol, exceptions, spread=None):
     """At one snapshot: slipped-set Jaccard, total slip, eta share, zone depth."""
     lat = a.ops.lat
     fa, fb = a.at(t), b.at(t)
@@ -132,20 +154,23 @@ def slip_rows(a, b, t, tol, exceptions):
     exceptions[t] = M.set_exceptions(lat, sa, sb)
     yield Row(f"slipped set Jaccard, theta={t:g}", int(sa.sum()), int(sb.sum()), J,
               f">= {lim}" if lim else "reported", (J >= lim) if lim else None, t, J, (1 - lim) if lim else None)
-    ta, tb = M.total_slip(fa["dPsi"]), M.total_slip(fb["dPsi"])
+    ta, tb = M.total_slip(fa["dPsi"], a.scene), M.total_slip(fb["dPsi"], b.scene)
     rel = tb / ta - 1 if ta > 0 else None
     chk = t <= tol["slip_torque_until"]
-    yield Row(f"total slip, theta={t:g}", ta, tb, rel, _rel_tol(tol["total_slip_rel"]) if chk else "reported",
-              (rel is not None and abs(rel) <= tol["total_slip_rel"]) if chk else None, t, rel, tol["total_slip_rel"])
-    ea, eb = M.eta_share(lat, fa["dPsi"]), M.eta_share(lat, fb["dPsi"])
+    bound, sd, wide = widen(tol["total_slip_rel"], None if spread is None else spread.total_slip.get(float(t)))
+    text = _widened_text(_rel_tol(tol["total_slip_rel"]), bound, sd, wide) if chk else "reported"
+    yield Row(f"total slip, theta={t:g}", ta, tb, rel, text,
+              (rel is not None and abs(rel) <= bound) if chk else None, t, rel, bound, sd, wide and chk)
+    ea, eb = M.eta_share(lat, fa["dPsi"], a.scene), M.eta_share(lat, fb["dPsi"], b.scene)
     yield Row(f"eta share of slip, theta={t:g}", ea, eb, None, f">= {tol['eta_share']} in both",
               ea >= tol["eta_share"] and eb >= tol["eta_share"], t, eb, 1 - tol["eta_share"])
     yield Row(f"zone depth reached, theta={t:g}", M.zone_depth(lat, sa), M.zone_depth(lat, sb), None,
               "reported", None, t)
 
 
-def torque_rows(a, b, tol):
-    """The wall torque against theta: the largest relative difference up to slip_torque_until."""
+def torque_rows(a, b, tol, spread=None):
+    """The wall torque against theta: the largest relative difference up to slip_torque_until
+    (with an ensemble spread: the largest difference measured in its own bound, theta by theta)."""
     th = b.history["theta"].to_numpy()
     th = th[(th > 0) & (th <= min(tol["slip_torque_until"], a.history["theta"].max()))]
     if not th.size:
@@ -153,13 +178,16 @@ def torque_rows(a, b, tol):
     ta = np.interp(th, a.history["theta"].to_numpy(), a.history["wall_torque"].to_numpy())
     tb = np.interp(th, b.history["theta"].to_numpy(), b.history["wall_torque"].to_numpy())
     rel = np.abs(tb / ta - 1)
-    k = int(np.argmax(rel))
+    sd = spread.torque_at(th) if spread is not None else None
+    bounds = np.full(th.shape, tol["torque_rel"]) if sd is None else np.maximum(tol["torque_rel"], ENSEMBLE_SIGMAS * sd)
+    k = int(np.argmax(rel / bounds))
+    bound, s_k, wide = widen(tol["torque_rel"], None if sd is None else float(sd[k]))
+    text = _widened_text(f"<= {tol['torque_rel']:.0%}", bound, s_k, wide)
     yield Row(f"wall torque, max rel. diff theta<={tol['slip_torque_until']:g}", float(ta[k]), float(tb[k]),
-              float(rel[k]), f"<= {tol['torque_rel']:.0%}", float(rel[k]) <= tol["torque_rel"], float(th[k]),
-              float(rel[k]), tol["torque_rel"])
+              float(rel[k]), text, float(rel[k]) <= bound, float(th[k]), float(rel[k]), bound, s_k, wide)
 
 
-def orientation_rows(a, b, common, tol, details):
+def orientation_rows(a, b, common, tol, details, spread=None):
     """Zone angle to eta per window from orient_from on, and the mean over the windows."""
     ends = [t for t in common if t >= tol["orient_from"]]
     w = tol["orient_window"]
@@ -183,9 +211,10 @@ def orientation_rows(a, b, common, tol, details):
                   "reported (eta largest = zones along eta)", None, t)
     if ma and mb:
         d = float(np.mean(mb) - np.mean(ma))
+        bound, sd, wide = widen(tol["orient_mean_diff"], None if spread is None else spread.zone_angle_mean)
+        text = _widened_text(f"abs(diff) <= {tol['orient_mean_diff']:g}", bound, sd, wide, pct=False) + " deg"
         yield Row(f"mean zone angle over windows ending {tol['orient_from']:g}-{ends[-1]:g}", float(np.mean(ma)),
-                  float(np.mean(mb)), d, f"abs(diff) <= {tol['orient_mean_diff']:g} deg",
-                  abs(d) <= tol["orient_mean_diff"], score=d, width=tol["orient_mean_diff"])
+                  float(np.mean(mb)), d, text, abs(d) <= bound, score=d, width=bound, spread=sd, widened=wide)
 
 
 def tension_row(a, b, common):
@@ -195,15 +224,19 @@ def tension_row(a, b, common):
     return Row("first theta with tension (model N>0) / opened contact (DEM)", ta, tb, None, "reported", None)
 
 
-def compare_sides(a, b, tol=TOL):
-    """Rows of the comparison of side ``a`` (reference, usually the model) with side ``b``."""
+def compare_sides(a, b, tol=TOL, spread=None):
+    """Rows of the comparison of side ``a`` (reference, usually the model) with side ``b``.
+
+    ``spread``: an ``ensemble.Spread`` of the model on this scene; the late, chaotic measures
+    (total slip, wall torque, mean zone angle) are then asserted against
+    ``max(tolerance, 2 ensemble std)``, every other row keeps its tolerance."""
     common = common_thetas(a, b)
     details = dict(exceptions={}, orientation={})
     rows = list(onset_rows(a, b, tol)) + list(field_rows(a, b, common, tol))
     for t in common:
-        rows += slip_rows(a, b, t, tol, details["exceptions"])
-    rows += torque_rows(a, b, tol)
-    rows += orientation_rows(a, b, common, tol, details)
+        rows += slip_rows(a, b, t, tol, details["exceptions"], spread)
+    rows += torque_rows(a, b, tol, spread)
+    rows += orientation_rows(a, b, common, tol, details, spread)
     rows.append(tension_row(a, b, common))
     return rows, details
 
@@ -216,6 +249,6 @@ def verdict(rows) -> tuple[int, int]:
 def rows_to_markdown(rows, a_name, b_name) -> str:
     out = [f"| measure | {a_name} | {b_name} | difference | tolerance | result |", "|---|---|---|---|---|---|"]
     for r in rows:
-        res = "-" if r.ok is None else ("pass" if r.ok else "**FAIL**")
+        res = "-" if r.ok is None else ("pass" if r.ok else "**FAIL**") + (" (ensemble)" if r.widened else "")
         out.append(f"| {r.measure} | {_fmt(r.a)} | {_fmt(r.b)} | {_fmt(r.diff)} | {r.tolerance} | {res} |")
     return "\n".join(out)

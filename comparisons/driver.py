@@ -6,6 +6,7 @@ against each engine (like with like), and engine against engine when there are t
 """
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import itertools
 import platform
@@ -17,10 +18,12 @@ import numpy as np
 import dem_reference
 import linmodel
 from linmodel import io
+from dem_reference.process import kill_running
 from linmodel.outdir import OutputFolder
 
 from . import figures as F
 from .compare import compare_sides, verdict
+from .ensemble import ensemble_spread
 from .report import report_text
 from .sides import dem_side, model_side
 
@@ -51,25 +54,65 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
     return {e.name: e.comparison_protocol(base, rate_factor) for e in engines}
 
 
-def dem_sides(scene, engines, protocols, options, cache, progress, ops):
-    sides = []
-    for eng in engines:
+def start_engines(scene, engines, protocols, options, cache, progress, parallel=True):
+    """Start every engine's run (or find it cached); a dict name -> future of its result path.
+
+    Side by side, one thread per engine around ``dem_reference.run`` (each engine is its own
+    subprocess on one core), so ``ENGINE=all`` costs the slowest engine, not the sum; the
+    model runs meanwhile in the calling thread. ``parallel=False`` runs them one after another
+    (for timing an engine alone on a shared machine)."""
+    def one(eng):
         prot = protocols[eng.name]
         if progress:
             print(f"[compare] {eng.name}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
+        t0 = time.perf_counter()
         path = dem_reference.run(eng, scene, prot, options.get(eng.name), cache, progress=progress)
-        side = dem_side(dem_reference.load(path), ops, eng.title, eng.name)
-        side.info.update(version=eng.version(), rate=prot.rate, rate_elastic=prot.rate_elastic)
-        sides.append(side)
+        return path, time.perf_counter() - t0
+
+    if not parallel:
+        out = {}
+        for eng in engines:
+            f = concurrent.futures.Future()
+            f.set_result(one(eng))
+            out[eng.name] = f
+        return out
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
+    futures = {eng.name: pool.submit(one, eng) for eng in engines}
+    pool.shutdown(wait=False)
+    return futures
+
+
+def dem_sides(engines, protocols, futures, ops):
+    """The DEM sides, once every engine has finished; the first engine failure is raised after
+    the others have been stopped (a half-run comparison is no comparison)."""
+    sides = []
+    try:
+        for eng in engines:
+            path, waited = futures[eng.name].result()
+            prot = protocols[eng.name]
+            side = dem_side(dem_reference.load(path), ops, eng.title, eng.name)
+            side.info.update(version=eng.version(), rate=prot.rate, rate_elastic=prot.rate_elastic,
+                             waited_seconds=waited)
+            sides.append(side)
+    except BaseException:
+        kill_running()
+        for f in futures.values():
+            try:
+                f.result()
+            except BaseException:
+                pass
+        raise
     return sides
 
 
 def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
                 cache=".cache/dem", progress=True, protocol=None, options=None, rate_factor=SLIDING_RATE_FACTOR,
-                overwrite=False):
+                overwrite=False, parallel=True, ensemble=0):
     """Run everything, write ``out/report.md``, ``out/summary.json`` and the PNG figures.
 
-    ``engines``: names in ``dem_reference.ENGINES``; ``options``: engine name -> its options."""
+    ``engines``: names in ``dem_reference.ENGINES``; ``options``: engine name -> its options;
+    ``ensemble``: that many round-off perturbed runs of the rigid-wall model, whose spread widens
+    the tolerance of the late, chaotic measures to ``max(tolerance, 2 std)`` (``ensemble.py``)."""
     t0 = time.perf_counter()
     cache = Path(cache)
     engines = [dem_reference.get_engine(e) for e in engines]
@@ -86,13 +129,22 @@ def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="repo
         raise dem_reference.RequestError(f"every engine must use the same wall stiffness, got {sorted(kws)}")
     kw = kws.pop()
     with OutputFolder(out, "comparisons run", overwrite=overwrite) as folder:  # checked and locked before any run
-        m_rigid, m_elastic = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
-        dem = dem_sides(scene, engines, protocols, options, cache, progress, m_rigid.ops)
+        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel)
+        try:
+            m_rigid, m_elastic = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
+            spread = (ensemble_spread(m_rigid, theta_end, dtheta, snaps, ensemble, cache, progress=progress)
+                      if ensemble else None)
+        except BaseException:
+            kill_running()
+            raise
+        dem = dem_sides(engines, protocols, futures, m_rigid.ops)
         pairs = [(m, d) for d in dem for m in (m_rigid, m_elastic)] + list(itertools.combinations(dem, 2))
-        results = [(a, b, *compare_sides(a, b)) for a, b in pairs]
+        results = [(a, b, *compare_sides(a, b, spread=spread)) for a, b in pairs]
         figs = F.report_figures(folder, [m_rigid] + dem, results, snaps)
         summary = _summary(scene, protocols, options, dtheta, theta_end, [m_rigid, m_elastic], dem, results, figs,
                            time.perf_counter() - t0)
+        summary["engines_side_by_side"] = bool(parallel and len(engines) > 1)
+        summary["ensemble"] = spread.to_dict() if spread is not None else None
         io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, [m_rigid, m_elastic], dem,
                                                                results, figs, summary))
         io.write_json(folder.record("summary.json"), summary)
@@ -112,6 +164,8 @@ def _summary(scene, protocols, options, dtheta, theta_end, models, dem, results,
         run_seconds={s.info.get("engine", s.name): s.seconds for s in sides},
         engines={s.info["engine"]: s.info.get("version") for s in dem},
         dem_rates={s.info["engine"]: s.info.get("rate") for s in dem},
+        # this request's wait for each engine: a cached run is a few seconds
+        dem_waited_seconds={s.info["engine"]: s.info.get("waited_seconds") for s in dem},
         onset={s.info.get("engine", s.name): s.onset for s in sides},
         comparisons=comps, figures=figs, total_seconds=seconds,
         machine=dict(python=platform.python_version(), node=platform.node(), cpu=platform.processor()),

@@ -70,7 +70,7 @@ def histories(sides, path):
         axes[0].plot(h["theta"], h["max_ratio"], label=s.name)
         axes[1].plot(h["theta"], h["wall_torque"], label=s.name)
         th = sorted(s.thetas)
-        axes[2].plot(th, [M.total_slip(s.at(t)["dPsi"]) for t in th], "o-", label=s.name, ms=3)
+        axes[2].plot(th, [M.total_slip(s.at(t)["dPsi"], s.scene) for t in th], "o-", label=s.name, ms=3)
     axes[0].set_ylabel(r"max $|F_t| / (\mu F_n)$")
     axes[1].set_ylabel(r"wall torque about the pivot ($m g\, 2a$)")
     axes[2].set_ylabel(r"total slip $\sum |\Psi - \Psi^0|$")

@@ -48,15 +48,29 @@ def set_exceptions(lat, a, b):
     return out
 
 
-def total_slip(dPsi) -> float:
-    """``sum |Psi - Psi0|`` over contacts."""
-    return float(np.abs(dPsi).sum())
+def slipped_slip(dPsi, scene) -> np.ndarray:
+    """``|Psi - Psi0|`` on the slipped set, 0 elsewhere: what the slip measures sum.
+
+    Not over every contact: a DEM's slip is rebuilt from positions and rotations, which carry a
+    noise floor of ~0.01 m g / k_n per contact at L = 100 (YADE, theta = 1 to 8, no xi contact
+    ever at its limit: the xi contacts alone summed to 2.1 at theta = 1, before any slip, and 4.0
+    at theta = 8). Summed over L (L - 1) contacts that floor grows as L^2: at L = 100 it made 12%
+    of the model's total slip at theta = 3 and 6% "slip on xi contacts". The slipped set's
+    threshold (``SLIPPED_REL``) is 6x above that floor, and the same rule applies to both sides."""
+    d = np.abs(np.asarray(dPsi, float))
+    return np.where(slipped_set(d, scene), d, 0.0)
 
 
-def eta_share(lat, dPsi) -> float:
+def total_slip(dPsi, scene) -> float:
+    """``sum |Psi - Psi0|`` over the slipped set (``slipped_slip``)."""
+    return float(slipped_slip(dPsi, scene).sum())
+
+
+def eta_share(lat, dPsi, scene) -> float:
     """Share of the total slip carried by eta contacts (1 when nothing slipped)."""
-    tot = np.abs(dPsi).sum()
-    return 1.0 if tot == 0 else float(np.abs(dPsi[lat.is_eta]).sum() / tot)
+    d = slipped_slip(dPsi, scene)
+    tot = d.sum()
+    return 1.0 if tot == 0 else float(d[lat.is_eta].sum() / tot)
 
 
 def zone_depth(lat, mask) -> int:

@@ -16,7 +16,7 @@ def three_way(results) -> str:
                 order.append(r.measure)
                 cells[r.measure] = [""] * len(results)
                 tols[r.measure] = r.tolerance
-            res = "" if r.ok is None else (" pass" if r.ok else " **FAIL**")
+            res = "" if r.ok is None else (" pass" if r.ok else " **FAIL**") + (" (ensemble)" if r.widened else "")
             val = _fmt(r.diff) if r.diff is not None else f"{_fmt(r.a)} / {_fmt(r.b)}"
             cells[r.measure][k] = val + res
     out = ["| measure | tolerance | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
@@ -76,6 +76,34 @@ def verdict_section(summary) -> list:
     return lines
 
 
+def ensemble_section(summary) -> list:
+    """What the model's round-off ensemble was and which tolerances it widened."""
+    from .ensemble import ENSEMBLE_SIGMAS
+
+    e = summary.get("ensemble")
+    if not e:
+        return []
+    widened = {}
+    for c in summary["comparisons"]:
+        for r in c["rows"]:
+            if r.get("widened"):
+                widened.setdefault(r["measure"], []).append(f"{c['a']} vs {c['b']}: {r['tolerance']}")
+    slip = e["total_slip"]
+    late = ", ".join(f"theta = {k}: {v:.2%}" for k, v in slip.items() if float(k) in (4, 8, 12, 16, 20))
+    lines = ["## The model's own spread (round-off ensemble)", "",
+             f"The rigid-wall model was run {e['members'] - 1} more times with Psi^0 x (1 + {e['perturbation']:g} xi) "
+             f"(seeds 1 to {e['members'] - 1}; {e['seconds']:.0f} s). Standard deviation over the {e['members']} runs, "
+             f"relative to their mean: total slip {late}; wall torque up to {e['torque_max']:.2%} "
+             f"({', '.join(f'theta = {k}: {v:.2%}' for k, v in e['torque_at'].items())}); mean zone angle "
+             + (f"{e['zone_angle_mean']:.2f} deg." if e["zone_angle_mean"] is not None else "-."),
+             "",
+             f"Total slip, wall torque and the mean zone angle are asserted against max(tolerance, "
+             f"{ENSEMBLE_SIGMAS:g} ensemble std) in every pair; every other row keeps its tolerance. Rows where the "
+             "spread is the larger are marked '(ensemble)':", ""]
+    lines += [f"- {m}: " + "; ".join(v) for m, v in widened.items()] or ["- none: the spread stays below every tolerance."]
+    return lines + [""]
+
+
 def pair_section(a, b, rows, det) -> list:
     lines = [f"## {a.name} against {b.name}", "", f"Walls: {a.name}: {a.walls}; {b.name}: {b.walls}.", "",
              rows_to_markdown(rows, a.name, b.name), ""]
@@ -90,11 +118,17 @@ def pair_section(a, b, rows, det) -> list:
 
 
 def closing_sections(summary, figs, scene) -> list:
-    lines = ["## Run times", "", "| run | seconds |", "|---|---|"]
+    waited = summary.get("dem_waited_seconds", {})
+    lines = ["## Run times", "", "| run | seconds (when it ran) | this request waited |", "|---|---|---|"]
     for k, v in summary["run_seconds"].items():
-        lines.append(f"| {k} | {v:.1f} |")
-    lines += ["", "DEM runs are cached by a key of the scene, protocol, options and input files; a cached "
-              "run shows the time it took when it ran.", "", "## Engine versions", ""]
+        w = waited.get(k)
+        lines.append(f"| {k} | {v:.1f} | {'-' if w is None else f'{w:.1f}'} |")
+    side = ("the engines ran side by side, one process each" if summary.get("engines_side_by_side")
+            else "one engine" if len(waited) <= 1 else "the engines ran one after another")
+    lines += ["", f"Whole comparison: {summary['total_seconds']:.1f} s of wall time ({side}; the model runs "
+              "while the engines do). DEM runs are cached by a key of the scene, protocol, options and input "
+              "files; a cached run shows the time it took when it ran, and this request's wait is then a few "
+              "seconds.", "", "## Engine versions", ""]
     lines += [f"- {k}: {v}" for k, v in summary["engines"].items()]
     lines += ["", "## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
     lines += ["", "## How to read this", "",
@@ -113,6 +147,7 @@ def report_text(scene, protocols, dtheta, models, dem, results, figs, summary) -
     lines = ["# Model against DEM: " + ", ".join(s.name for s in dem), ""]
     lines += what_was_compared(scene, protocols, dtheta, summary, dem)
     lines += verdict_section(summary)
+    lines += ensemble_section(summary)
     if len(results) > 2:
         lines += ["## All comparisons side by side", "", three_way(results), ""]
     for a, b, rows, det in results:

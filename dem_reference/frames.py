@@ -20,6 +20,11 @@ class FrameError(RuntimeError):
     """The engine's output is not the model's scene, or the run was unstable."""
 
 
+# A contact "near" its Coulomb limit (the history's n_near): within this fraction of it, not
+# yet at it. The events of the sliding phase show as contacts passing through this band.
+NEAR_LIMIT = 0.03
+
+
 
 @dataclasses.dataclass
 class RawFrame:
@@ -45,6 +50,7 @@ class RawFrame:
     wall_disk: np.ndarray
     f_wall: np.ndarray
     wall_overlap: np.ndarray
+    held: int = 0  # iterations the wall stood still since the previous frame (a relaxing hold)
 
 
 def pair_kinds(sites: np.ndarray, k1: np.ndarray, k2: np.ndarray):
@@ -117,6 +123,8 @@ class Frames:
         Fn = np.abs(np.einsum("ij,ij->i", c[disk, 5:7], c[disk, 11:13]))
         Ft = np.hypot(c[disk, 7], c[disk, 8])
         ratio = coulomb_ratio(-Fn, Ft, self.scene.mu, 1.0)
+        at_limit = ratio >= 1 - AT_LIMIT
+        is_xi = kind[disk] == ff.KIND["xi"]
         t_w, n_w = g.wall_frame(fr.alpha)
         turning = c[:, 2] == ff.KIND[self.scene.rotating + "-wall"]
         f_on_disk = c[turning, 5:7] + c[turning, 7:9]
@@ -141,9 +149,10 @@ class Frames:
         kinetic = float(0.5 * u.m * (fr.vel ** 2).sum() + 0.5 * g.inertia * (fr.omega ** 2).sum())
         unit_torque = u.m * u.g * u.diameter
         return dict(theta=fr.theta, max_ratio=float(ratio.max()) if ratio.size else 0.0,
-                    n_sliding=int((ratio >= 1 - AT_LIMIT).sum()), torque_row=torque_row / unit_torque,
+                    n_sliding=int(at_limit.sum()), n_sliding_xi=int((at_limit & is_xi).sum()),
+                    n_near=int(((ratio >= 1 - NEAR_LIMIT) & ~at_limit).sum()), torque_row=torque_row / unit_torque,
                     torque_wall=torque_wall / unit_torque, unbalanced=unbalanced, kinetic=kinetic,
-                    n_contacts=int(disk.sum()), iteration=int(fr.iteration), rate=float(fr.rate))
+                    n_contacts=int(disk.sum()), iteration=int(fr.iteration), rate=float(fr.rate), held=int(fr.held))
 
     def check_settled(self, c: np.ndarray):
         """The settled state holds exactly the model's contacts: L(L-1) lattice pairs, nothing

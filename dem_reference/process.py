@@ -13,6 +13,24 @@ import time
 from pathlib import Path
 
 TAIL_LINES = 40
+# Engines started by ``execute`` and still running (several at once when runs go side by side
+# in threads): ``kill_running`` ends exactly these, e.g. when the caller is interrupted.
+_RUNNING: dict = {}
+_RUNNING_LOCK = threading.Lock()
+
+
+def kill_running() -> int:
+    """Kill every engine ``execute`` started that is still running (their own process groups,
+    by id); how many."""
+    with _RUNNING_LOCK:
+        procs = list(_RUNNING.values())
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    return len(procs)
 
 
 class DEMError(RuntimeError):
@@ -53,6 +71,8 @@ def execute(cmd, cwd: Path, *, label: str, wall_time_limit: float, env: dict | N
 
     reader = threading.Thread(target=stream, daemon=True)
     reader.start()
+    with _RUNNING_LOCK:
+        _RUNNING[proc.pid] = proc
     try:
         code = proc.wait(timeout=wall_time_limit)
     except subprocess.TimeoutExpired:
@@ -66,6 +86,9 @@ def execute(cmd, cwd: Path, *, label: str, wall_time_limit: float, env: dict | N
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
         raise
+    finally:
+        with _RUNNING_LOCK:
+            _RUNNING.pop(proc.pid, None)
     reader.join(10)
     proc.stdout.close()
     info["seconds"] = time.time() - t0

@@ -36,6 +36,17 @@ class Protocol:
                     Coulomb limit (the state is then linear, so speed costs no accuracy);
                     ``None``: ``rate`` throughout
     elastic_ratio   max ``|F_t|/(mu F_n)`` below which ``rate_elastic`` applies
+    rate_fast       past the onset, the rate between slip events: while no contact is within
+                    ``near_limit`` of its Coulomb limit (contacts at it, sliding, excluded) and
+                    the unbalanced force is below ``event_unbalanced``; ``None``: ``rate``
+                    throughout the sliding phase
+    near_limit      the band below the Coulomb limit that makes a contact "near" (slow down)
+    event_unbalanced  unbalanced force above which a slip event is under way (slow down)
+    control_t0      how often (in elastic times ``sqrt(m/k_n)``) the rate control looks at the state
+    relax_unbalanced  at every snapshot angle hold the wall until the unbalanced force is below
+                    this (the snapshot is then the relaxed state, free of the elastic lag of the
+                    driving); ``None``: no hold
+    relax_max_t0    the longest such hold, in elastic times
     kw_rigid        wall stiffness in ``k_n`` used when ``scene.kw`` is None (rigid model walls):
                     100 matched the rigid model's onset to 0.03%
     include_diagonal  keep the (i+1,j)-(i,j+1) pairs (the paper says they do not matter)
@@ -58,6 +69,12 @@ class Protocol:
     rate: float = DEFAULT_UNITS.rate_for(RATE_T0)
     rate_elastic: float | None = None
     elastic_ratio: float = 0.9
+    rate_fast: float | None = None
+    near_limit: float = 0.03
+    event_unbalanced: float | None = None
+    control_t0: float = 20.0
+    relax_unbalanced: float | None = None
+    relax_max_t0: float = 2000.0
     kw_rigid: float = 100.0
     include_diagonal: bool = False
     theta_end: float = 20.0
@@ -86,10 +103,14 @@ class Protocol:
                 raise ProtocolError(f"{name} must be a finite number > 0, got {v!r}")
 
         for name in ("settle_tol", "rate", "kw_rigid", "history_dtheta", "dt_safety",
-                     "wall_time_limit", "max_unbalanced", "max_kinetic", "settle_max_t0"):
+                     "wall_time_limit", "max_unbalanced", "max_kinetic", "settle_max_t0", "control_t0",
+                     "relax_max_t0"):
             positive(name)
-        if self.rate_elastic is not None:
-            positive("rate_elastic")
+        for name in ("rate_elastic", "rate_fast", "event_unbalanced", "relax_unbalanced"):
+            if getattr(self, name) is not None:
+                positive(name)
+        if not (_real(self.near_limit) and 0.0 < self.near_limit < 1.0):
+            raise ProtocolError(f"near_limit must be in (0, 1), got {self.near_limit!r}")
         if self.settle_start not in ("lattice", "model"):
             raise ProtocolError(f"settle_start must be 'lattice' or 'model', got {self.settle_start!r}")
         if not (_real(self.elastic_ratio) and 0.0 < self.elastic_ratio < 1.0):

@@ -152,10 +152,13 @@ class DemRun:
         return self._attrs(df, theta)
 
     def history(self) -> pd.DataFrame:
-        """theta, max_ratio (max |F_t|/(mu F_n)), n_sliding, torque_row (wall torque about the
-        pivot from the contact forces on the wall row, m g 2a, the model's ``sum_i i R_i``),
-        torque_wall (the same from the wall's own contacts; noisy with stiff walls),
-        unbalanced, kinetic, n_contacts, iteration, rate (rad per time unit)."""
+        """theta, max_ratio (max |F_t|/(mu F_n)), n_sliding (disk contacts at the limit),
+        n_sliding_xi (of them on xi contacts), n_near (within ``frames.NEAR_LIMIT`` of it, not at
+        it), torque_row (wall torque about the pivot from the contact forces on the wall row,
+        m g 2a, the model's ``sum_i i R_i``), torque_wall (the same from the wall's own contacts;
+        noisy with stiff walls), unbalanced, kinetic, n_contacts, iteration, rate (rad per time
+        unit, the last used), held (iterations the wall stood still since the previous row).
+        Results written before a column existed lack it."""
         df = pd.read_csv(self.path / "history.csv")
         return self._attrs(df, float("nan"))
 

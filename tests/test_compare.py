@@ -135,3 +135,28 @@ def test_three_way_small_scene(tmp_path):
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]
         assert not failed, (comp["a"], comp["b"], failed)
+
+
+def test_ensemble_spread_widens_only_chaotic_rows():
+    """A spread below the tolerance changes nothing; one above it makes the bound
+    2 ensemble std for that row only, and the row says so."""
+    from comparisons.compare import compare_sides
+    from comparisons.ensemble import ENSEMBLE_SIGMAS, Spread, run_members, spread_of
+    from comparisons.sides import model_side
+
+    sc = Scene(L=12)
+    snaps = [float(t) for t in range(1, 7)]
+    ref = model_side(simulate(sc, theta_end=6, dtheta=2e-3, snapshots=[0.0] + snaps), "ref")
+    members = run_members(sc, 6, 2e-3, snaps, 2)
+    sp = spread_of(ref, members)
+    assert sp.members == 3 and max(sp.total_slip.values()) < 1e-6  # deterministic this early
+    plain, _ = compare_sides(ref, members[0])
+    with_sp, _ = compare_sides(ref, members[0], spread=sp)
+    assert [r.ok for r in plain] == [r.ok for r in with_sp] and not any(r.widened for r in with_sp)
+    # a made-up spread of 10% at theta = 5: that row's bound becomes 20%, no other row moves
+    big = Spread(total_slip={**sp.total_slip, 5.0: 0.10}, torque=sp.torque, zone_angle_mean=None,
+                 members=3, perturbation=sp.perturbation)
+    rows, _ = compare_sides(ref, members[0], spread=big)
+    wide = [r for r in rows if r.widened]
+    assert [r.measure for r in wide] == ["total slip, theta=5"]
+    assert wide[0].width == pytest.approx(ENSEMBLE_SIGMAS * 0.10) and "ensemble std" in wide[0].tolerance

@@ -90,10 +90,12 @@ def test_two_rates(cache):
     prot = Protocol(theta_end=3.0, snapshots=(), rate_elastic=4 * Protocol().rate, elastic_ratio=0.8)
     r = load(run(Scene(L=8), prot, cache, progress=False))
     h = r.history()
-    prev = h["max_ratio"].shift(1)  # each step's rate is chosen from the state before it
+    # a row's rate is the last one used before it, chosen from the state at the start of its
+    # chunk; the ratio grows monotonically before the onset
+    prev = h["max_ratio"].shift(1)
     fast = np.isclose(h["rate"], prot.rate_elastic, rtol=1e-8)
     slow = np.isclose(h["rate"], prot.rate, rtol=1e-8)
     assert fast[1] and slow[-1] and (fast | slow)[1:].all()
-    assert (prev[fast] < 0.8).all() and (prev[slow] >= 0.8).all()
+    assert (prev[fast] < 0.8).all() and (h["max_ratio"][slow] >= 0.8).all()
     exact = model_onset(Scene(L=8, kw=r.kw))
     assert abs(r.onset() - exact) / exact < 0.01

@@ -190,9 +190,10 @@ def check(scene: Scene, protocol: Protocol, options: LiggghtsOptions):
     if scene.walls != "sliding":
         raise DeckError("DEM walls are frictionless: only walls='sliding' scenes can be run "
                         f"(got walls={scene.walls!r})")
-    if protocol.rate_elastic is not None:
-        raise DeckError("rate_elastic is not supported by the LIGGGHTS deck (it needs the state's "
-                        "Coulomb ratios inside the engine); use rate_elastic=None")
+    for name in ("rate_elastic", "rate_fast", "relax_unbalanced"):
+        if getattr(protocol, name) is not None:
+            raise DeckError(f"{name} is not supported by the LIGGGHTS deck (a state-driven wall needs the "
+                            f"state inside the engine's loop); use {name}=None")
     DeckGeometry(Geometry(scene, protocol), options).turning_plan()
 
 

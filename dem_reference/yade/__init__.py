@@ -27,7 +27,7 @@ class YadeEngine(Engine):
     packages = ("yade",)
     write_command = "write-script"
     Options = YadeOptions
-    progress_prefixes = ("PROGRESS", "SETTLED", "DONE")
+    progress_prefixes = ("PROGRESS", "SETTLED", "RELAX", "DONE")
     markers = {"settled": "SETTLED"}
 
     def available(self) -> bool:
@@ -58,7 +58,8 @@ class YadeEngine(Engine):
         for f in files:
             d = np.load(f)
             frames.add(RawFrame(theta=float(d["theta"]), alpha=float(d["alpha"]), iteration=int(d["iteration"]),
-                                time=float(d["time"]), rate=float(d["rate"]), **{k: d[k] for k in FRAME_KEYS}))
+                                time=float(d["time"]), rate=float(d["rate"]),
+                                held=int(d["held"]) if "held" in d.files else 0, **{k: d[k] for k in FRAME_KEYS}))
         meta = dict(engine_meta, **frames.finish())
         shutil.rmtree(work / "frames")
         (work / "engine.json").unlink()

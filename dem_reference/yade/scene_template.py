@@ -145,7 +145,7 @@ WALL_ORI0 = O.bodies[TURNING].state.rot()[2]   # the box's own orientation at th
 
 
 # --- raw frames: dem_reference.yade turns them into the shared result ----------------------
-def raw_frame(theta, alpha, rate, index):
+def raw_frame(theta, alpha, rate, index, held=0):
     """Bodies and interactions as plain arrays, in lattice order (one file per history angle)."""
     st = [O.bodies[FIRST_DISK + k].state for k in range(N_DISKS)]
     pos = np.array([[s.pos[0], s.pos[1]] for s in st])
@@ -172,20 +172,25 @@ def raw_frame(theta, alpha, rate, index):
                  omega=omega, rot=rot, pairs=np.array(pairs, dtype=np.int64).reshape(-1, 2),
                  f_pair=np.array(f_pair).reshape(-1, 2), wall=np.array(wall, dtype=np.int64),
                  wall_disk=np.array(wall_disk, dtype=np.int64), f_wall=np.array(f_wall).reshape(-1, 2),
-                 wall_overlap=np.array(wall_overlap), unbalanced_engine=utils.unbalancedForce(),
+                 wall_overlap=np.array(wall_overlap), held=held, unbalanced_engine=utils.unbalancedForce(),
                  kinetic_engine=utils.kineticEnergy())
     os.replace(path + ".part", path)
 
 
-def max_coulomb_ratio():
-    """Largest |F_t| / (mu F_n) over disk contacts: the rate control's view of the state."""
-    worst = 0.0
+def coulomb_state():
+    """(largest |F_t| / (mu F_n), contacts within near_limit of the limit but not at it) over
+    disk contacts: the rate control's view of the state (contacts at the limit are sliding)."""
+    worst, near = 0.0, 0
+    lo, at = 1.0 - P["near_limit"], 1.0 - 1e-5
     for I in O.interactions:
         if I.isReal and I.id1 not in WALLS and I.id2 not in WALLS and mu > 0:
             fn = I.phys.normalForce.norm()
             if fn > 0:
-                worst = max(worst, I.phys.shearForce.norm() / (mu * fn))
-    return worst
+                r = I.phys.shearForce.norm() / (mu * fn)
+                worst = max(worst, r)
+                if lo <= r < at:
+                    near += 1
+    return worst, near
 
 
 def check_bounds(where, theta=float("nan")):
@@ -256,38 +261,75 @@ it_rot0 = O.iter
 last_print = time.time()
 
 
-def rate_now(ratio):
-    if P["rate_elastic"] is not None and ratio < P["elastic_ratio"]:
-        return P["rate_elastic"]
-    return P["rate"]
+def rate_now(ratio, near, ub):
+    """The wall rate for the state: rate_elastic until a contact nears its limit; past it the
+    slow rate while a slip event is near (a contact within near_limit of its limit, or the
+    unbalanced force above event_unbalanced), rate_fast between events."""
+    if ratio < P["elastic_ratio"]:
+        return P["rate_elastic"] if P["rate_elastic"] is not None else P["rate"]
+    if P["rate_fast"] is None:
+        return P["rate"]
+    if near > 0 or (P["event_unbalanced"] is not None and ub > P["event_unbalanced"]):
+        return P["rate"]
+    return P["rate_fast"]
 
 
-ratio = 0.0
+def relax(limit, max_iterations, theta):
+    """Hold the wall until the unbalanced force is below limit (at most max_iterations); the
+    decay is logged at doubling hold lengths."""
+    turn.angularVelocity = 0.0
+    held, ub0, trace, next_log = 0, utils.unbalancedForce(), [], 100
+    while held < max_iterations:
+        for _ in range(100):
+            O.step()
+        held += 100
+        ub = utils.unbalancedForce()
+        if held >= next_log:
+            trace.append("%d:%.3g" % (held, ub))
+            next_log *= 2
+        if ub < limit:
+            break
+    log("RELAX theta=%.4f held=%d unbalanced=%.3g->%.3g trace=%s" % (theta, held, ub0, ub, ",".join(trace)))
+    return held
+
+
+EVERY = P["control_every"]
+snap_set = set(round(t, 9) for t in P["snapshots"])
+ratio, near = 0.0, 0
+held_since_frame = 0
+w = rate_now(ratio, near, 0.0)
+iterations = {"elastic": 0, "slow": 0, "fast": 0}   # at each kind of rate (the rest: held)
 for theta_t in events:
     alpha_t = theta_t * RAD_PER_THETA
-    w = rate_now(ratio)
     while alpha < alpha_t * (1 - 1e-13):
+        w = rate_now(ratio, near, utils.unbalancedForce())
         n = int((alpha_t - alpha) / (w * O.dt))
         if n >= 1:
-            n = min(n, 2000)
+            n = min(n, EVERY)
             turn.angularVelocity = SPIN * w
             for _ in range(n):
                 O.step()
             alpha += n * w * O.dt
+            phase = "elastic" if ratio < P["elastic_ratio"] else ("fast" if w == P["rate_fast"] else "slow")
+            iterations[phase] += n
         else:
             # the last partial step lands exactly on the event's theta
             turn.angularVelocity = SPIN * (alpha_t - alpha) / O.dt
             O.step()
             alpha = alpha_t
+        if P["rate_fast"] is not None or P["rate_elastic"] is not None:
+            ratio, near = coulomb_state()
         if time.time() - last_print > 5.0:
             ips = (O.iter - it_rot0) / (time.time() - t_rot)
-            log("PROGRESS theta=%.3f it=%d it/s=%.0f unbalanced=%.3g max_ratio=%.3f"
-                % (alpha / RAD_PER_THETA, O.iter, ips, utils.unbalancedForce(), ratio))
+            log("PROGRESS theta=%.3f it=%d it/s=%.0f unbalanced=%.3g max_ratio=%.3f near=%d rate=%.3g"
+                % (alpha / RAD_PER_THETA, O.iter, ips, utils.unbalancedForce(), ratio, near, w))
             last_print = time.time()
+    if P["relax_unbalanced"] is not None and round(theta_t, 9) in snap_set:
+        held_since_frame += relax(P["relax_unbalanced"], P["relax_max_iterations"], theta_t)
     check_bounds("rotation", theta_t)
-    raw_frame(theta_t, alpha, w, n_frames)
+    raw_frame(theta_t, alpha, w, n_frames, held_since_frame)
+    held_since_frame = 0
     n_frames += 1
-    ratio = max_coulomb_ratio()
 turn.dead = True
 O.bodies[TURNING].state.vel = Vector3(0, 0, 0)
 O.bodies[TURNING].state.angVel = Vector3(0, 0, 0)
@@ -297,6 +339,8 @@ meta = dict(
     status="frames", run_id=RUN_ID, params=P, dt_settle=P["dt_settle"], dt=P["dt_turn"],
     dt_over_t0=P["dt_turn"] / T0, settle_iterations=settle_iter, settle_seconds=settle_seconds,
     rotation_iterations=O.iter - it_rot0, rotation_seconds=time.time() - t_rot,
+    iterations_elastic_rate=iterations["elastic"], iterations_slow_rate=iterations["slow"],
+    iterations_fast_rate=iterations["fast"], iterations_held=O.iter - it_rot0 - sum(iterations.values()),
     total_seconds=time.time() - t_start, frames=n_frames, theta_tracked=alpha / RAD_PER_THETA,
     theta_from_wall_orientation=SPIN * (O.bodies[TURNING].state.rot()[2] - WALL_ORI0) / RAD_PER_THETA,
     yade_version=yade.config.version,
