@@ -10,9 +10,15 @@ KT      ?= 0.1
 ALPHA0  ?= 60
 PHIG    ?= -15
 THETA_END ?= 20
-RATE_FACTOR ?= 0.25
+# empty: each engine's own sliding-phase rate (dem_reference: Engine.comparison_protocol)
+RATE_FACTOR ?=
+OUT     ?= reports/compare
+ENSEMBLE ?= 0
+CACHE   ?= .cache/dem
+# OVERWRITE=1 lets compare write into a folder that already holds a report (docs/results/...)
+OVERWRITE ?=
 
-.PHONY: setup setup-cholmod test validate compare figures bench engines engines-all clean
+.PHONY: setup setup-cholmod test validate validate-paper compare paper-results figures bench bench-dem-cost engines engines-all clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -42,7 +48,18 @@ validate: $(STAMP) engines-all
 	$(VPY) -m pytest -q -m validate -o addopts=''
 
 compare: $(STAMP) engines
-	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) --rate-factor $(RATE_FACTOR) --out reports/compare
+	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) $(if $(RATE_FACTOR),--rate-factor $(RATE_FACTOR)) --ensemble $(ENSEMBLE) --cache $(CACHE) --out $(OUT) $(if $(OVERWRITE),--overwrite)
+
+# The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, into
+# docs/results/ (Fig. 4's scene with the model's round-off ensemble for its chaotic late measures)
+paper-results: $(STAMP) engines-all
+	$(MAKE) compare L=100 MU=0.5 ENGINE=$(ENGINE) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
+	$(MAKE) compare L=100 MU=0.1 ENGINE=$(ENGINE) ENSEMBLE=5 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
+
+# by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts every
+# model-YADE row (pytest marker `paper`)
+validate-paper: $(STAMP) engines
+	PAPER_CACHE=$(abspath $(CACHE)) $(VPY) -m pytest -q -m paper -o addopts=''
 
 figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
@@ -52,6 +69,10 @@ bench: $(STAMP) engines-all
 	$(VPY) benchmarks/bench_dem_rate.py --engine yade --L 30
 	$(VPY) benchmarks/bench_dem_rate.py --engine liggghts --L 30
 	$(VPY) benchmarks/bench_liggghts_noise.py --L 10
+
+# the engines' cost per unit theta against L (10, 30, 100), one at a time: CSV in benchmarks/results
+bench-dem-cost: $(STAMP) engines-all
+	$(VPY) benchmarks/bench_dem_cost.py --out benchmarks/results/dem_cost.csv
 
 clean:
 	rm -rf $(VENV) reports .cache

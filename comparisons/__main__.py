@@ -46,14 +46,14 @@ def main(argv=None) -> int:
     r.add_argument("--np", type=int, default=None, help="MPI processes for LIGGGHTS (default 1)")
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
-                        "(engines that need their own rate keep it)")
+                        "(default: each engine's own choice; engines that need their own rate keep it)")
     a = p.parse_args(argv)
     try:
         engines = engines_from(a.engine)
         scene = scene_from_args(a)
         if not (math.isfinite(a.theta_end) and 1 <= a.theta_end < 1e4):
             raise SceneError(f"theta_end must be in [1, 1e4), got {a.theta_end}")
-        if not (math.isfinite(a.rate_factor) and 0 < a.rate_factor <= 100):
+        if a.rate_factor is not None and not (math.isfinite(a.rate_factor) and 0 < a.rate_factor <= 100):
             raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
         if not 0 <= a.ensemble <= 50:
             raise SceneError(f"ensemble must be in [0, 50] members, got {a.ensemble}")

@@ -27,7 +27,8 @@ from .ensemble import ensemble_spread
 from .report import report_text
 from .sides import dem_side, model_side
 
-SLIDING_RATE_FACTOR = 0.25  # of dem_reference's default rate, for engines that slow down where contacts slide
+# None: each engine's own choice of the sliding-phase rate (``Engine.comparison_protocol``)
+SLIDING_RATE_FACTOR = None
 
 
 def snapshot_thetas(theta_end: float):
@@ -51,7 +52,7 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
     if protocol is not None:
         return {e.name: protocol for e in engines}
     base = dem_reference.default_protocol(scene, theta_end=theta_end, snapshots=tuple(snaps))
-    return {e.name: e.comparison_protocol(base, rate_factor) for e in engines}
+    return {e.name: e.comparison_protocol(base, rate_factor, scene) for e in engines}
 
 
 def start_engines(scene, engines, protocols, options, cache, progress, parallel=True):

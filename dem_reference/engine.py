@@ -86,11 +86,12 @@ class Engine:
         """Turn the raw output in ``work`` into the shared result; the meta to write."""
         raise NotImplementedError
 
-    def comparison_protocol(self, base: Protocol, rate_factor: float) -> Protocol:
-        """The protocol ``make compare`` runs this engine with: ``base`` (dem_reference's default
-        for the scene) with the wall rate where contacts slide set to ``rate_factor`` of its
-        rate. An engine whose accuracy needs otherwise says so by overriding this."""
-        return base.replace(rate=rate_factor * base.rate)
+    def comparison_protocol(self, base: Protocol, rate_factor: float | None, scene: Scene | None = None) -> Protocol:
+        """The protocol ``make compare`` runs this engine with on ``scene``: ``base``
+        (dem_reference's default for the scene) with the wall rate where contacts slide set to
+        ``rate_factor`` of its rate (None: the base rate). An engine whose accuracy needs
+        otherwise says so by overriding this."""
+        return base.replace(rate=(1.0 if rate_factor is None else rate_factor) * base.rate)
 
     def make_options(self, **given):
         """The engine's options from keyword values (None: the default); RequestError for an

@@ -102,7 +102,7 @@ class LiggghtsEngine(Engine):
     def fully_installed(self) -> bool:
         return liggghts_available() and mpirun_available()
 
-    def comparison_protocol(self, base, rate_factor):
+    def comparison_protocol(self, base, rate_factor, scene=None):
         # LIGGGHTS turns at the default rate throughout: slowing it *adds* error. Its kinematic
         # slip reconstruction before the onset (max |dPsi| at theta = 2, L = 10) is 5e-4 at the
         # default rate and 0.038 at a quarter of it (benchmarks/results/liggghts_noise_L10.csv),

@@ -13,9 +13,11 @@ from ..engine import Engine
 from ..frames import FrameError, Frames, RawFrame
 from ..geometry import Geometry
 from ..process import execute
+from ..protocol import RATE_FULL_UP_TO_L
 from .script import SCRIPT, YadeOptions, check, script_text
 
 LAUNCHER = Path(__file__).with_name("launcher.py")
+SMALL_SCENE_SLIDING_FACTOR = 0.25  # of the default rate where contacts slide, up to RATE_FULL_UP_TO_L
 DEBIAN_PYTHON = os.environ.get("DEM_YADE_PYTHON", "/usr/bin/python3")
 STOCK_YADE = os.environ.get("DEM_YADE", "/usr/bin/yade")
 FRAME_KEYS = ("pos", "vel", "omega", "rot", "pairs", "f_pair", "wall", "wall_disk", "f_wall", "wall_overlap")
@@ -33,11 +35,19 @@ class YadeEngine(Engine):
     def available(self) -> bool:
         return Path(STOCK_YADE).exists() and Path(DEBIAN_PYTHON).exists()
 
-    def comparison_protocol(self, base, rate_factor):
+    def comparison_protocol(self, base, rate_factor=None, scene=None):
         # Where contacts slide YADE must turn slower than the default to follow the model's
         # fingers: at L = 30 the slipped-set Jaccard at theta = 14 went 0.896 -> 0.939 -> 0.982
         # for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
         # Until the first contact nears its limit the state is elastic and the default is free.
+        # Above RATE_FULL_UP_TO_L the default rate is already slowed as 50 / L, and at L = 100 it
+        # is quasi-static in both phases (benchmarks/results/yade_rate_L100.csv: halving it moves
+        # every asserted measure by less than a third of its tolerance); a quarter of it where
+        # contacts slide would cost 4x (about an hour on one core).
+        if rate_factor is None:
+            rate_factor = SMALL_SCENE_SLIDING_FACTOR if scene is None or scene.L <= RATE_FULL_UP_TO_L else 1.0
+        if rate_factor == 1.0:
+            return base.replace(rate_elastic=None)
         return base.replace(rate=rate_factor * base.rate, rate_elastic=base.rate)
 
     def check(self, scene, protocol, options):

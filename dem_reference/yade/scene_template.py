@@ -294,6 +294,9 @@ def relax(limit, max_iterations, theta):
 
 
 EVERY = P["control_every"]
+# the state costs a pass over every interaction in Python: read it every chunk only when a rate
+# depends on it, else once per frame
+WATCH = P["rate_fast"] is not None or (P["rate_elastic"] is not None and P["rate_elastic"] != P["rate"])
 snap_set = set(round(t, 9) for t in P["snapshots"])
 ratio, near = 0.0, 0
 held_since_frame = 0
@@ -317,7 +320,7 @@ for theta_t in events:
             turn.angularVelocity = SPIN * (alpha_t - alpha) / O.dt
             O.step()
             alpha = alpha_t
-        if P["rate_fast"] is not None or P["rate_elastic"] is not None:
+        if WATCH:
             ratio, near = coulomb_state()
         if time.time() - last_print > 5.0:
             ips = (O.iter - it_rot0) / (time.time() - t_rot)
@@ -327,6 +330,8 @@ for theta_t in events:
     if P["relax_unbalanced"] is not None and round(theta_t, 9) in snap_set:
         held_since_frame += relax(P["relax_unbalanced"], P["relax_max_iterations"], theta_t)
     check_bounds("rotation", theta_t)
+    if not WATCH:
+        ratio, near = coulomb_state()   # once per frame: for the progress line and the phase count
     raw_frame(theta_t, alpha, w, n_frames, held_since_frame)
     held_since_frame = 0
     n_frames += 1
