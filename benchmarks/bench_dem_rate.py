@@ -49,7 +49,8 @@ def main(argv=None):
     ap.add_argument("--L", type=int, default=30)
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--theta-end", type=float, default=20.0)
-    ap.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR)
+    ap.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
+                    help="of the default rate where contacts slide (default: the engine's own choice)")
     ap.add_argument("--dtheta", type=float, default=1e-4, help="the model's step")
     ap.add_argument("--cache", type=Path, default=Path(".cache/dem"))
     ap.add_argument("--out", type=Path, default=None)
