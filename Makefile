@@ -54,7 +54,7 @@ compare: $(STAMP) engines
 # docs/results/ (Fig. 4's scene with the model's round-off ensemble for its chaotic late measures)
 paper-results: $(STAMP) engines-all
 	$(MAKE) compare L=100 MU=0.5 ENGINE=$(ENGINE) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
-	$(MAKE) compare L=100 MU=0.1 ENGINE=$(ENGINE) ENSEMBLE=5 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
+	$(MAKE) compare L=100 MU=0.1 ENGINE=$(ENGINE) ENSEMBLE=4 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
 
 # by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts every
 # model-YADE row (pytest marker `paper`)

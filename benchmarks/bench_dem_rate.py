@@ -3,7 +3,11 @@ uses and at half of it, every asserted measure of the comparison with the model 
 
 A rate is quasi-static for the comparison when halving it moves every asserted measure's score
 (the number its tolerance is applied to: a relative difference, a Jaccard index, an angle, ...)
-by less than a third of the tolerance's width. Writes ``benchmarks/results/{engine}_rate_L{L}.csv``
+by less than a third of the tolerance's width. Where the model itself is chaotic, two runs that
+differ in anything at all differ by its round-off spread: with ``--ensemble k`` each row also
+gets the standard deviation of its score over the model against k perturbed copies of itself
+(``comparisons.ensemble``), and a move within two of those is reported as chaos, not rate
+(column ``within_chaos``; the strict verdict is still printed). Writes ``benchmarks/results/{engine}_rate_L{L}.csv``
 with one row per asserted measure (model against the run at the rate, and at half of it) plus the
 wall times, and prints the verdict.
 
@@ -19,6 +23,8 @@ import platform
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import dem_reference
 from comparisons.compare import compare_sides
 from comparisons.driver import SLIDING_RATE_FACTOR, engine_protocols, model_sides, snapshot_thetas
@@ -27,7 +33,7 @@ from linmodel import Scene
 
 RESULTS = Path(__file__).with_name("results")
 FIELDS = ["measure", "theta", "score_at_rate", "score_at_half", "movement", "width", "movement_over_width",
-          "quasi_static", "ok_at_rate", "ok_at_half"]
+          "quasi_static", "ok_at_rate", "ok_at_half", "ensemble_std", "within_chaos"]
 
 
 def movements(rows_rate, rows_half):
@@ -54,6 +60,7 @@ def main(argv=None):
     ap.add_argument("--dtheta", type=float, default=1e-4, help="the model's step")
     ap.add_argument("--cache", type=Path, default=Path(".cache/dem"))
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--ensemble", type=int, default=0, help="perturbed model runs for the chaos column")
     a = ap.parse_args(argv)
     scene = Scene(L=a.L, mu=a.mu)
     eng = dem_reference.get_engine(a.engine)
@@ -68,9 +75,20 @@ def main(argv=None):
     rows_rate, _ = compare_sides(m_rigid, sides["rate"])
     rows_half, _ = compare_sides(m_rigid, sides["half"])
     moved = movements(rows_rate, rows_half)
+    chaos = {}
+    if a.ensemble:
+        from comparisons.ensemble import run_members
+
+        scores = {}
+        for mem in run_members(scene, a.theta_end, a.dtheta, snaps, a.ensemble):
+            for r in compare_sides(m_rigid, mem)[0]:
+                if r.score is not None:
+                    scores.setdefault(r.measure, []).append(r.score)
+        chaos = {k: float(np.std(v, ddof=1)) for k, v in scores.items() if len(v) > 1}
     out = a.out or RESULTS / f"{eng.name}_rate_L{a.L}{'' if a.mu == 0.5 else f'_mu{a.mu:g}'}.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
     bad = [r.measure for r, h, mv in moved if not mv < r.width / 3]
+    beyond = [r.measure for r, h, mv in moved if not (mv < r.width / 3 or mv < 2 * chaos.get(r.measure, 0.0))]
     with open(out, "w", newline="") as f:
         f.write(f"# command: python benchmarks/bench_dem_rate.py {' '.join(sys.argv[1:] if argv is None else argv)}\n"
                 f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; machine: {platform.node()}\n"
@@ -78,14 +96,18 @@ def main(argv=None):
                 f"and {half.rate:.4g} / {half.rate_elastic}\n"
                 f"# wall seconds: at rate {sides['rate'].seconds:.1f}, at half {sides['half'].seconds:.1f}\n"
                 f"# quasi-static (every asserted measure moves by < width/3): {not bad}"
-                f"{'; not: ' + ', '.join(bad) if bad else ''}\n")
+                f"{'; not: ' + ', '.join(bad) if bad else ''}\n"
+                + (f"# model round-off ensemble of {a.ensemble} members: moves beyond width/3 and beyond 2 ensemble "
+                   f"std of the score: {', '.join(beyond) if beyond else 'none'}\n" if a.ensemble else ""))
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         for r, h, mv in moved:
             w.writerow(dict(measure=r.measure, theta=r.theta, score_at_rate=f"{r.score:.6g}",
                             score_at_half=f"{h.score:.6g}", movement=f"{mv:.4g}", width=f"{r.width:.4g}",
                             movement_over_width=f"{mv / r.width:.3f}", quasi_static=mv < r.width / 3,
-                            ok_at_rate=r.ok, ok_at_half=h.ok))
+                            ok_at_rate=r.ok, ok_at_half=h.ok,
+                            ensemble_std=f"{chaos[r.measure]:.4g}" if r.measure in chaos else "",
+                            within_chaos=(mv < 2 * chaos[r.measure]) if r.measure in chaos else ""))
     print(out.read_text())
     print(f"{eng.title} L={a.L} mu={a.mu:g}: {'quasi-static' if not bad else 'NOT quasi-static'} "
           f"({len(moved) - len(bad)}/{len(moved)} measures move by less than a third of their tolerance)")

@@ -39,13 +39,20 @@ class Protocol:
     rate_fast       past the onset, the rate between slip events: while no contact is within
                     ``near_limit`` of its Coulomb limit (contacts at it, sliding, excluded) and
                     the unbalanced force is below ``event_unbalanced``; ``None``: ``rate``
-                    throughout the sliding phase
+                    throughout the sliding phase. Off by default: at L = 100 (paper scene,
+                    default rate) every one of the 891 history rows past the onset had 21 to
+                    ~200 contacts within 3% of the limit, and the unbalanced force (median
+                    1.3e-4 against 1.2e-4 before the onset) shows no events to go slow for
     near_limit      the band below the Coulomb limit that makes a contact "near" (slow down)
     event_unbalanced  unbalanced force above which a slip event is under way (slow down)
     control_t0      how often (in elastic times ``sqrt(m/k_n)``) the rate control looks at the state
     relax_unbalanced  at every snapshot angle hold the wall until the unbalanced force is below
-                    this (the snapshot is then the relaxed state, free of the elastic lag of the
-                    driving); ``None``: no hold
+                    this (meant to take the snapshot in the relaxed state, free of the elastic
+                    lag of the driving); ``None``: no hold. Off by default: at L = 100 holds to
+                    2e-5 (about 2,000 iterations each) with twice the default rate between them
+                    moved the onset 4.4% early and the pre-onset T field to 1.2% off (0.95%
+                    without holds at the default rate): stopping and restarting a wall 100 times
+                    stiffer than the disks rings the packing, which light damping keeps
     relax_max_t0    the longest such hold, in elastic times
     kw_rigid        wall stiffness in ``k_n`` used when ``scene.kw`` is None (rigid model walls):
                     100 matched the rigid model's onset to 0.03%

@@ -130,8 +130,9 @@ def test_three_way_small_scene(tmp_path):
 
     s = run_compare(Scene(L=10), engines=("yade", "liggghts"), theta_end=6.0, out=tmp_path / "cmp",
                     cache=tmp_path / "dem", progress=False)
-    assert len(s["comparisons"]) == 5
+    assert len(s["comparisons"]) == 5 and s["engines_side_by_side"]
     assert "All comparisons side by side" in (tmp_path / "cmp" / "report.md").read_text()
+    assert "the engines ran side by side" in (tmp_path / "cmp" / "report.md").read_text()
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]
         assert not failed, (comp["a"], comp["b"], failed)
@@ -160,3 +161,20 @@ def test_ensemble_spread_widens_only_chaotic_rows():
     wide = [r for r in rows if r.widened]
     assert [r.measure for r in wide] == ["total slip, theta=5"]
     assert wide[0].width == pytest.approx(ENSEMBLE_SIGMAS * 0.10) and "ensemble std" in wide[0].tolerance
+
+
+@pytest.mark.dem
+@pytest.mark.skipif(not (HAVE_YADE and shutil.which("liggghts")), reason="needs YADE and LIGGGHTS (apt-get install -y yade liggghts)")
+def test_engines_side_by_side_fail_together(tmp_path):
+    """With two engines the driver runs them at once, each its own process; when one fails the
+    comparison fails with its reason and no engine process is left running."""
+    import dem_reference
+    from comparisons.driver import run_compare
+    from dem_reference import process
+
+    prot = dem_reference.Protocol(theta_end=20.0, snapshots=(), wall_time_limit=3.0)
+    with pytest.raises(dem_reference.DEMError, match="wall-time limit"):
+        run_compare(Scene(L=12), engines=("yade", "liggghts"), theta_end=20.0, out=tmp_path / "cmp",
+                    cache=tmp_path / "dem", progress=False, protocol=prot)
+    assert not process._RUNNING
+    assert not (tmp_path / "cmp" / "report.md").exists()

@@ -15,7 +15,7 @@ pytestmark = [pytest.mark.paper, pytest.mark.dem]
 
 ROOT = Path(__file__).resolve().parent.parent
 # the make target's settings (Makefile: paper-results)
-SCENES = {"compare_L100_mu0.5": dict(mu=0.5, ensemble=0), "compare_L100_mu0.1": dict(mu=0.1, ensemble=5)}
+SCENES = {"compare_L100_mu0.5": dict(mu=0.5, ensemble=0), "compare_L100_mu0.1": dict(mu=0.1, ensemble=4)}
 
 
 def failed_yade_rows(summary):

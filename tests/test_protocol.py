@@ -1,0 +1,49 @@
+"""The protocol's checks and what each engine makes of it (no engine is run here)."""
+from __future__ import annotations
+
+import pytest
+
+import dem_reference
+from comparisons.driver import engine_protocols, snapshot_thetas
+from dem_reference import Protocol, ProtocolError
+from dem_reference.liggghts.deck import DeckError, deck_text
+from dem_reference.yade.script import script_params
+from linmodel import Scene
+
+
+@pytest.mark.parametrize("bad", [dict(rate_fast=0.0), dict(rate_fast=-1e-8), dict(near_limit=0.0),
+                                 dict(near_limit=1.0), dict(relax_unbalanced=-1.0), dict(control_t0=0.0),
+                                 dict(event_unbalanced=float("nan"))])
+def test_state_driven_parameters_are_checked(bad):
+    with pytest.raises(ProtocolError):
+        Protocol(**bad)
+
+
+def test_yade_script_gets_the_control_in_iterations():
+    p = Protocol(rate_fast=2e-8, control_t0=20.0, relax_unbalanced=2e-5, relax_max_t0=100.0)
+    P = script_params(Scene(L=10), p, dem_reference.get_engine("yade").Options())
+    assert P["rate_fast"] == 2e-8 and P["relax_unbalanced"] == 2e-5
+    t0 = p.units.t0
+    assert P["control_every"] == round(20.0 * t0 / P["dt_turn"])
+    assert P["relax_max_iterations"] == round(100.0 * t0 / P["dt_turn"])
+
+
+def test_liggghts_refuses_a_state_driven_wall():
+    for kw in (dict(rate_fast=2e-8), dict(relax_unbalanced=1e-5)):
+        with pytest.raises(DeckError, match=next(iter(kw))):
+            deck_text(Scene(L=6), Protocol(theta_end=1.0, snapshots=(), **kw))
+
+
+def test_comparison_rates_by_scene_size():
+    """YADE slows the sliding phase to a quarter of the default up to L = 50 and keeps the
+    (size-slowed) default above; an explicit factor is honoured; LIGGGHTS keeps one rate."""
+    yade, lig = dem_reference.get_engine("yade"), dem_reference.get_engine("liggghts")
+    for L, factor in ((30, 0.25), (100, 1.0)):
+        sc = Scene(L=L)
+        base = dem_reference.default_protocol(sc)
+        p = engine_protocols(sc, [yade, lig], 20.0, snapshot_thetas(20.0), None)
+        assert p["yade"].rate == pytest.approx(factor * base.rate)
+        assert p["yade"].rate_elastic == (None if factor == 1.0 else base.rate)
+        assert p["liggghts"].rate == base.rate and p["liggghts"].rate_elastic is None
+    p = engine_protocols(Scene(L=100), [yade], 20.0, snapshot_thetas(20.0), 0.5)["yade"]
+    assert p.rate == pytest.approx(0.5 * dem_reference.default_protocol(Scene(L=100)).rate)
