@@ -74,7 +74,8 @@ def headline_table(results) -> str:
                 continue
             tol = r.tolerance
             val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
-            cells.append(val + ("" if r.ok is None else (" pass" if r.ok else " **FAIL**")))
+            cells.append(val + ("" if r.ok is None else (" pass" if r.ok else " **FAIL**"))
+                         + (" (ensemble)" if r.widened else ""))
         out.append(f"| {n} | {tol} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
@@ -90,6 +91,34 @@ def verdict_section(summary) -> list:
                    "The paper's claim of consistency is **not** fully confirmed on this scene: the failing rows "
                    "are listed below, with the reason where it was measured."), ""]
     return lines
+
+
+def ensemble_section(summary) -> list:
+    """What the model's round-off ensemble was and which tolerances it widened."""
+    from .ensemble import ENSEMBLE_SIGMAS
+
+    e = summary.get("ensemble")
+    if not e:
+        return []
+    widened = {}
+    for c in summary["comparisons"]:
+        for r in c["rows"]:
+            if r.get("widened"):
+                widened.setdefault(r["measure"], []).append(f"{c['a']} vs {c['b']}: {r['tolerance']}")
+    slip = e["total_slip"]
+    late = ", ".join(f"theta = {k}: {v:.2%}" for k, v in slip.items() if float(k) in (4, 8, 12, 16, 20))
+    lines = ["## The model's own spread (round-off ensemble)", "",
+             f"The rigid-wall model was run {e['members'] - 1} more times with Psi^0 x (1 + {e['perturbation']:g} xi) "
+             f"(seeds 1 to {e['members'] - 1}; {e['seconds']:.0f} s). Standard deviation over the {e['members']} runs, "
+             f"relative to their mean: total slip {late}; wall torque up to {e['torque_max']:.2%} "
+             f"({', '.join(f'theta = {k}: {v:.2%}' for k, v in e['torque_at'].items())}); mean zone angle "
+             + (f"{e['zone_angle_mean']:.2f} deg." if e["zone_angle_mean"] is not None else "-."),
+             "",
+             f"Total slip, wall torque and the mean zone angle are asserted against max(tolerance, "
+             f"{ENSEMBLE_SIGMAS:g} ensemble std) in every pair; every other row keeps its tolerance. Rows where the "
+             "spread is the larger are marked '(ensemble)':", ""]
+    lines += [f"- {m}: " + "; ".join(v) for m, v in widened.items()] or ["- none: the spread stays below every tolerance."]
+    return lines + [""]
 
 
 def failures_section(results) -> list:
@@ -139,7 +168,9 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
         f"- Slipped set: abs(Psi - Psi0) > {M.SLIPPED_REL:.0%} of mu g_eta / k_t (the slip at the Coulomb limit "
         "of the least loaded eta contact), the same rule on both sides; Jaccard index of the two sets, "
         f">= {TOL['jaccard_early']} to theta = {TOL['jaccard_early_until']:g} and >= {TOL['jaccard_mid']} to "
-        f"{TOL['jaccard_mid_until']:g}. Total slip within {TOL['total_slip_rel']:.0%} and wall torque within "
+        f"{TOL['jaccard_mid_until']:g}. Total slip and the share on eta contacts sum abs(Psi - Psi0) over the "
+        "slipped set (a DEM's slip rebuilt from positions has a noise floor on every contact). Total slip within "
+        f"{TOL['total_slip_rel']:.0%} and wall torque within "
         f"{TOL['torque_rel']:.0%} to theta = {TOL['slip_torque_until']:g}; at least {TOL['eta_share']:.0%} of the "
         f"slip on eta contacts; onset within {TOL['onset_rel']:.0%}.",
         f"- Zone orientation: slip increments over (theta - {TOL['orient_window']:g}, theta], eta contacts with at "
@@ -156,10 +187,17 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
 
 def closing_sections(summary, figs) -> list:
     lines = ["## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
-    lines += ["", "## Run times and versions", "", "| run | seconds |", "|---|---|"]
-    lines += [f"| {k} | {v:.1f} |" for k, v in summary["run_seconds"].items()]
-    lines += ["", "DEM runs are cached by a key of the scene, protocol, options, input files and post-processing "
-              "code; a cached run shows the time it took when it ran.", ""]
+    waited = summary.get("dem_waited_seconds", {})
+    lines += ["", "## Run times and versions", "", "| run | seconds (when it ran) | this request waited |", "|---|---|---|"]
+    for k, v in summary["run_seconds"].items():
+        w = waited.get(k)
+        lines.append(f"| {k} | {v:.1f} | {'-' if w is None else f'{w:.1f}'} |")
+    side = ("the engines ran side by side, one process each" if summary.get("engines_side_by_side")
+            else "one engine" if len(waited) <= 1 else "the engines ran one after another")
+    lines += ["", f"Whole comparison: {summary.get('total_seconds', 0.0):.1f} s of wall time ({side}; the model "
+              "runs while the engines do). DEM runs are cached by a key of the scene, protocol, options, input files "
+              "and post-processing code; a cached run shows the time it took when it ran, and this request's wait "
+              "is then a few seconds.", ""]
     lines += [f"- {k}: {v}" for k, v in summary["engines"].items()]
     lines += ["", "Every row of every pair (measure, theta, both values, difference, tolerance, pass) is in "
               "[rows.csv](rows.csv).", ""]
@@ -171,6 +209,7 @@ def report_text(scene, protocols, dtheta, models, dem, results, figs, summary) -
     lines += verdict_section(summary)
     lines += ["## Headline measures", "", "Difference (or the two values) and the verdict per pair; "
               "`-` where a row is reported only.", "", headline_table(results), ""]
+    lines += ensemble_section(summary)
     lines += failures_section(results)
     lines += what_was_compared(scene, protocols, dtheta, summary, models, dem)
     lines += closing_sections(summary, figs)

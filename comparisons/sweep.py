@@ -180,7 +180,8 @@ def measures_of(row, msides, results) -> list:
     end = max(m.thetas)
     f = m.at(end)
     lat = m.ops.lat
-    own = dict(onset_theta=m.onset, total_slip=M.total_slip(f["dPsi"]), eta_share=M.eta_share(lat, f["dPsi"]),
+    own = dict(onset_theta=m.onset, total_slip=M.total_slip(f["dPsi"], m.scene),
+               eta_share=M.eta_share(lat, f["dPsi"], m.scene),
                n_slipped=int(M.slipped_set(f["dPsi"], m.scene).sum()),
                zone_depth=M.zone_depth(lat, M.slipped_set(f["dPsi"], m.scene)),
                wall_torque=float(m.history["wall_torque"].iloc[-1]))

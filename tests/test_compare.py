@@ -8,7 +8,7 @@ import pytest
 
 from comparisons import measures as M
 from comparisons.compare import TOL
-from linmodel import Scene
+from linmodel import Scene, simulate
 from linmodel.coulomb import onset_from_ratio_history
 from linmodel.lattice import make_lattice
 
@@ -108,8 +108,9 @@ def test_three_way_small_scene(tmp_path):
 
     s = run_compare(Scene(L=10), engines=("yade", "liggghts"), theta_end=6.0, out=tmp_path / "cmp",
                     cache=tmp_path / "dem", progress=False)
-    assert len(s["comparisons"]) == 5
+    assert len(s["comparisons"]) == 5 and s["engines_side_by_side"]
     assert "All comparisons side by side" in (tmp_path / "cmp" / "report.md").read_text()
+    assert "the engines ran side by side" in (tmp_path / "cmp" / "report.md").read_text()
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]
         assert not failed, (comp["a"], comp["b"], failed)
@@ -131,3 +132,45 @@ def test_model_against_yade_with_fixed_walls(tmp_path):
     rows = {r["measure"]: r for r in comp["rows"]}
     assert abs(rows["onset theta"]["diff"]) <= TOL["onset_rel"]
     assert rows["depth of first slip (L-1-i-j)"]["a"] <= 1
+
+
+def test_ensemble_spread_widens_only_chaotic_rows():
+    """A spread below the tolerance changes nothing; one above it makes the bound
+    2 ensemble std for that row only, and the row says so."""
+    from comparisons.compare import compare_sides
+    from comparisons.ensemble import ENSEMBLE_SIGMAS, Spread, run_members, spread_of
+    from comparisons.sides import model_side
+
+    sc = Scene(L=12)
+    snaps = [float(t) for t in range(1, 7)]
+    ref = model_side(simulate(sc, theta_end=6, dtheta=2e-3, snapshots=[0.0] + snaps), "ref")
+    members = run_members(sc, 6, 2e-3, snaps, 2)
+    sp = spread_of(ref, members)
+    assert sp.members == 3 and max(sp.total_slip.values()) < 1e-6  # deterministic this early
+    plain, _ = compare_sides(ref, members[0])
+    with_sp, _ = compare_sides(ref, members[0], spread=sp)
+    assert [r.ok for r in plain] == [r.ok for r in with_sp] and not any(r.widened for r in with_sp)
+    # a made-up spread of 10% at theta = 5: that row's bound becomes 20%, no other row moves
+    big = Spread(total_slip={**sp.total_slip, 5.0: 0.10}, torque=sp.torque, zone_angle_mean=None,
+                 members=3, perturbation=sp.perturbation)
+    rows, _ = compare_sides(ref, members[0], spread=big)
+    wide = [r for r in rows if r.widened]
+    assert [r.measure for r in wide] == ["total slip, theta=5"]
+    assert wide[0].width == pytest.approx(ENSEMBLE_SIGMAS * 0.10) and "ensemble std" in wide[0].tolerance
+
+
+@pytest.mark.dem
+@pytest.mark.skipif(not (HAVE_YADE and shutil.which("liggghts")), reason="needs YADE and LIGGGHTS (apt-get install -y yade liggghts)")
+def test_engines_side_by_side_fail_together(tmp_path):
+    """With two engines the driver runs them at once, each its own process; when one fails the
+    comparison fails with its reason and no engine process is left running."""
+    import dem_reference
+    from comparisons.driver import run_compare
+    from dem_reference import process
+
+    prot = dem_reference.Protocol(theta_end=20.0, snapshots=(), wall_time_limit=3.0)
+    with pytest.raises(dem_reference.DEMError, match="wall-time limit"):
+        run_compare(Scene(L=12), engines=("yade", "liggghts"), theta_end=20.0, out=tmp_path / "cmp",
+                    cache=tmp_path / "dem", progress=False, protocol=prot)
+    assert not process._RUNNING
+    assert not (tmp_path / "cmp" / "report.md").exists()

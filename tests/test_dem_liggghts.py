@@ -101,3 +101,20 @@ def test_var_overrides_the_decks_variable_block(tmp_path):
         assert p.returncode == 0, p.stdout[-2000:]
         scene_line = next(ln for ln in p.stdout.splitlines() if ln.startswith("DEM_SCENE"))
         assert (expect in scene_line) if expect else ("dt=2.5e-06" not in scene_line), scene_line
+
+
+@pytest.mark.skipif(not mpirun_available(), reason="mpirun not installed (apt-get install -y openmpi-bin)")
+def test_mpi_run_listens_on_loopback_only(tmp_path):
+    """Under mpirun (np = 2) Open MPI's runtime must listen (its out-of-band TCP), and binds
+    INADDR_ANY whatever its MCA parameters say: every socket it opens must be unreachable from
+    outside, bound to loopback or in a private network namespace that has only ``lo``."""
+    from netwatch import net_namespace, watch_listeners
+
+    with watch_listeners(str(tmp_path), by="cwd") as (seen, listeners):
+        run(Scene(L=6), Protocol(theta_end=1.0, snapshots=()), tmp_path, np=2, progress=False)
+    assert seen, "mpirun was never observed: the check would be vacuous"
+    assert listeners, "mpirun was not seen listening: the watcher may be blind (positive control)"
+    reachable = [str(x) for x in listeners if x.reachable]
+    assert not reachable, f"reachable listening sockets: {reachable}"
+    assert all(not x.host_namespace and x.namespace != net_namespace() for x in listeners), \
+        [str(x) for x in listeners]

@@ -42,6 +42,14 @@ def test_total_slip_eta_share_depth_and_exceptions_on_a_hand_made_field():
     assert M.total_slip(dpsi) == pytest.approx(5.0)
     assert M.eta_share(lat, dpsi) == pytest.approx(4.0 / 5.0)
     assert M.eta_share(lat, np.zeros(lat.n_contacts)) == 1.0
+    # over the slipped set of a scene: contacts below its threshold (SLIPPED_REL of
+    # mu g_eta / k_t, computed here from the scene) leave the sums
+    sc = Scene(L=L, mu=0.5, kt=0.1)
+    thr = M.SLIPPED_REL * sc.mu * sc.g_eta / sc.kt
+    small = np.where(np.abs(dpsi) > 0, np.sign(dpsi) * 0.5 * thr, 0.0)
+    small[e[(2, 1)]] = -2.0  # the one contact above the threshold
+    assert M.total_slip(small, sc) == pytest.approx(2.0) and M.total_slip(small) > 2.0
+    assert M.eta_share(lat, small, sc) == 1.0 and M.eta_share(lat, small) < 1.0
     # depths L - 1 - i - j: (0,4) -> 1, (2,1) -> 2, (1,1) -> 3, (3,0) -> 2
     mask = dpsi != 0
     assert M.zone_depth(lat, mask) == 3

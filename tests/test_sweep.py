@@ -30,7 +30,7 @@ def _serial(mu):
     r = simulate(Scene(L=10, mu=mu), theta_end=5, dtheta=1e-3, snapshots=[5.0])
     f = r.state(5.0)
     d = f.Psi - r.Psi0
-    return dict(onset_theta=r.onset_theta_exact, total_slip=M.total_slip(d), n_slipped=int(M.slipped_set(d, r.scene).sum()))
+    return dict(onset_theta=r.onset_theta_exact, total_slip=M.total_slip(d, r.scene), n_slipped=int(M.slipped_set(d, r.scene).sum()))
 
 
 def _own(df, row, measure):
