@@ -140,7 +140,7 @@ class Frames:
         Ft = np.hypot(c[checked, 7], c[checked, 8])
         ratio = coulomb_ratio(-Fn, Ft, self.scene.mu, 1.0)
         at_limit = ratio >= 1 - AT_LIMIT
-        is_xi = kind[disk] == ff.KIND["xi"]
+        is_xi = kind[checked] == ff.KIND["xi"]
         t_w, n_w = g.wall_frame(fr.alpha)
         turning = c[:, 2] == ff.KIND[self.scene.rotating + "-wall"]
         f_on_disk = c[turning, 5:7] + c[turning, 7:9]

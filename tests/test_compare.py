@@ -109,7 +109,9 @@ def test_three_way_small_scene(tmp_path):
     s = run_compare(Scene(L=10), engines=("yade", "liggghts"), theta_end=6.0, out=tmp_path / "cmp",
                     cache=tmp_path / "dem", progress=False)
     assert len(s["comparisons"]) == 5 and s["engines_side_by_side"]
-    assert "All comparisons side by side" in (tmp_path / "cmp" / "report.md").read_text()
+    md = (tmp_path / "cmp" / "report.md").read_text()
+    head = md.split("## Headline measures")[1].split("\n| measure | tolerance | ")[1].splitlines()[0]
+    assert head.count(" vs ") == 5  # every pair side by side in the headline table
     assert "the engines ran side by side" in (tmp_path / "cmp" / "report.md").read_text()
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]

@@ -71,9 +71,12 @@ def test_unsupported_requests_refused():
 
 
 @pytest.mark.skipif(not mpirun_available(), reason="mpirun not installed (apt-get install -y openmpi-bin)")
-def test_two_processes_agree_with_serial(cache, run10):
-    r1 = load(run10)
-    r2 = load(run(Scene(L=10), Protocol(**TURN), cache, np=2, progress=False))
+def test_two_processes_agree_with_serial(cache):
+    """Without the dither (whose random stream differs by rank), two MPI processes give the
+    serial run to the round-off of the summation order."""
+    opts = LiggghtsOptions(dither=0.0)
+    r1 = load(dem_reference.run("liggghts", Scene(L=10), Protocol(**TURN), opts, cache, progress=False))
+    r2 = load(dem_reference.run("liggghts", Scene(L=10), Protocol(**TURN), opts.replace(np=2), cache, progress=False))
     assert r2.meta["np"] == 2
     # round-off of the summation order under MPI only (measured: 4e-6 m g at theta = 3);
     # the tolerance is 1e-4 m g, far below the 1% model targets
