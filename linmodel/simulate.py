@@ -55,8 +55,13 @@ class Result:
         if not self.snapshots:
             raise KeyError("this run stored no snapshots (pass snapshots=[...])")
         key = min(self.snapshots, key=lambda t: abs(t - theta))
-        # the uniform grid maps a snapshot to its nearest step; the graded grid lands on it exactly
-        grid_tol = 0.0 if self.summary.get("method") == "graded" else 0.5 * self.summary["dtheta"]
+        # the uniform grid maps a snapshot to its nearest step (one past theta_end's last step maps
+        # to that step); the graded grid lands on it exactly
+        dtheta = self.summary["dtheta"]
+        graded = self.summary.get("method") == "graded"
+        grid_tol = 0.0 if graded else 0.5 * dtheta
+        if not graded and key == max(self.snapshots) and key < theta < key + dtheta:
+            grid_tol = dtheta
         if abs(key - theta) > 1e-9 * max(1.0, abs(theta)) + grid_tol:
             raise KeyError(f"no snapshot at theta = {theta}; stored: {sorted(self.snapshots)}")
         return self.snapshots[key]

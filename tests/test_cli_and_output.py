@@ -113,3 +113,12 @@ def test_a_run_loaded_from_its_folder_is_the_run(tmp_path):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert np.array_equal(back.Psi0, r.Psi0)
     pd.testing.assert_frame_equal(back.history, r.history, check_dtype=False)
+
+
+def test_a_snapshot_at_an_off_grid_theta_end_is_found():
+    """theta_end = 1.0008 with dtheta = 1e-3 ends on the step at 1.0: the snapshot asked for at
+    1.0008 is that last state, and asking for it by its own angle finds it."""
+    r = simulate(Scene(L=6), theta_end=1.0008, dtheta=1e-3, snapshots=[1.0008])
+    assert r.state(1.0008).theta == pytest.approx(1.0) and r.summary["theta_end"] == pytest.approx(1.0)
+    with pytest.raises(KeyError):
+        r.state(1.0025)
