@@ -67,7 +67,7 @@ figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
 
 # the README's verdict table and docs/verdicts.png, from the committed reports
-VERDICT_DIRS ?= $(sort $(wildcard docs/results/compare_*))
+VERDICT_DIRS ?= $(sort $(patsubst %/,%,$(dir $(wildcard docs/results/compare_*/summary.json))))
 verdicts: $(STAMP)
 	$(VPY) -m comparisons verdicts $(VERDICT_DIRS) --out docs/verdicts.png --readme README.md
 

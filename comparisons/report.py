@@ -228,12 +228,11 @@ def summary_label(s: dict) -> str:
 
 def verdict_markdown(summaries: dict) -> str:
     """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown."""
-    out = ["| scene | pair | asserted measures passing | wall time (s) |", "|---|---|---|---|"]
+    out = ["| scene | pair | asserted measures passing | DEM wall time (s) |", "|---|---|---|---|"]
     for label, s in summaries.items():
         for c in s["comparisons"]:
-            eng = c["b"] if not c["b"].startswith("model") else c["a"]
-            secs = s.get("run_seconds", {}).get(eng.lower(), None)
-            t = f"{secs:.0f}" if isinstance(secs, (int, float)) else ""
+            secs = [s.get("run_seconds", {}).get(side.lower()) for side in (c["a"], c["b"])]
+            t = " / ".join(f"{x:.0f}" for x in secs if isinstance(x, (int, float)))
             out.append(f"| {label} | {c['a']} vs {c['b']} | {c['passed']} / {c['asserted']} | {t} |")
     return "\n".join(out)
 

@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def _committed_summaries():
     out = {}
-    for d in sorted((ROOT / "docs" / "results").glob("compare_*")):
-        s = json.loads((d / "summary.json").read_text())
+    for f in sorted((ROOT / "docs" / "results").glob("compare_*/summary.json")):
+        s = json.loads(f.read_text())
         out[summary_label(s)] = s
     return out
 
