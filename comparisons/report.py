@@ -228,7 +228,7 @@ def summary_label(s: dict) -> str:
 
 def verdict_markdown(summaries: dict) -> str:
     """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown."""
-    out = ["| scene | pair | asserted measures passing | DEM wall time (s) |", "|---|---|---|---|"]
+    out = ["| scene | pair | asserted measures passing | run time of each side (s) |", "|---|---|---|---|"]
     for label, s in summaries.items():
         for c in s["comparisons"]:
             secs = [s.get("run_seconds", {}).get(side.lower()) for side in (c["a"], c["b"])]
