@@ -30,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = ("linmodel", "comparisons", "dem_reference")  # where mutations may be planted
 COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", ".cache", ".pytest_cache", "__pycache__", "*.pyc",
-                                     "reports", "runs", "docs", "*.egg-info")
+                                     "reports", "runs", "*.egg-info")
 
 
 @dataclass(frozen=True)
