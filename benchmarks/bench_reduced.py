@@ -34,7 +34,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 # this checkout's packages first, whatever the venv has installed in editable mode
 sys.path[:0] = [str(HERE.parent), str(HERE)]
-from bench_model import header, write_csv  # noqa: E402  (the project's CSV convention)
+from bench_model import write_csv  # noqa: E402  (the project's CSV convention)
 
 SNAP_EVERY = 0.25
 THETA_END = 20.0

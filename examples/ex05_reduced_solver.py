@@ -4,8 +4,6 @@ At fixed mu' = sqrt(2/k_t) mu, the reduced loop (eqs. 24-25) and the full loop a
 same scene to theta = 2 theta_1 (theta_1 = 2 mu g_eta / k_t, the surface onset of eq. 25), and
 their eta slip fields are compared contact by contact. The difference shrinks as k_t -> 0.
 """
-import numpy as np
-
 from linmodel.reduced import beta_c
 from linmodel.reduced_checks import scene_at, slip_field_errors
 

@@ -123,14 +123,12 @@ def slip_line_field(scene: Scene, i0: int, j_tip: int, K: float = 1.0):
 
     Returns per site ``xi = i - i0``, ``eta' = h' (j - j_tip)`` (the tip at the origin) and
     ``E' = -(d_xi v', d_eta' v')`` from central differences of ``v' = dV / sin a0``."""
-    from .equilibrium import initial_state
     from .operators import build_operators
     from .solver import LinearSolver
 
     ops = build_operators(scene)
     lat = ops.lat
     n = lat.n_sites
-    st = initial_state(ops)
     dPsi = np.zeros(lat.n_contacts)
     ci, cj = lat.contact_ij()
     line = lat.is_eta & (ci == i0) & (cj >= j_tip)
