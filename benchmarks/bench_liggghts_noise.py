@@ -6,7 +6,10 @@ For L = 10 (and --L), theta 0..4 (--theta-end), at the default rate times 1, 1/2
 at each snapshot and the relative L2 error of T, for LIGGGHTS and YADE side by side; and, to tell
 a rate lag from other errors, the size of T's difference to the model (``T_diff_norm``) and how
 much of it was already there one snapshot earlier (``T_diff_corr_prev``: a steady lag behind a
-wall turning at a constant rate is the same field at every angle, and halves with the rate).
+wall turning at a constant rate is the same field at every angle, and halves with the rate); the
+lead or lag of the DEM's T against the model's (``T_lead``, in theta) and what no such shift
+explains (``T_shape_relL2``); and a row LIGGGHTS against YADE, the report's engine pair, with the
+cosine between the two engines' differences to the model (1: the same error, 0: independent).
 
     .venv/bin/python benchmarks/bench_liggghts_noise.py --L 10     # about a minute
     .venv/bin/python benchmarks/bench_liggghts_noise.py --L 100 --theta-end 2 --factors 1,0.5
@@ -23,6 +26,7 @@ import numpy as np
 
 import dem_reference
 from comparisons.mapping import dem_fields, model_fields
+from comparisons.measures import relative_l2
 from linmodel import Scene, simulate
 
 RESULTS = Path(__file__).with_name("results")
@@ -33,6 +37,8 @@ def main(argv=None):
     ap.add_argument("--L", type=int, default=10)
     ap.add_argument("--theta-end", type=float, default=4.0, help="before the onset (about 2.4 at mu = 0.5)")
     ap.add_argument("--factors", default="1,0.5,0.25", help="rate factors against the default rate")
+    ap.add_argument("--cache", type=Path, default=None,
+                    help="keep the DEM runs in this cache (a rerun reuses them); default: a temporary one")
     a = ap.parse_args(argv)
     factors = [float(f) for f in a.factors.split(",")]
     sc = Scene(L=a.L)
@@ -40,31 +46,49 @@ def main(argv=None):
     res = simulate(sc, theta_end=a.theta_end, dtheta=1e-4, snapshots=[0.0, *thetas])
     base = dem_reference.default_protocol(sc)
     rows = []
-    with tempfile.TemporaryDirectory() as cache:
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = a.cache or tmp
         for factor in factors:
             prot = base.replace(theta_end=a.theta_end, snapshots=thetas, rate=factor * base.rate, rate_elastic=None)
+            T_of = {}
             for eng in ("liggghts", "yade"):
                 run = dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=cache, progress=False))
                 row = dict(engine=eng, rate_factor=factor, rate=prot.rate, seconds=run.meta.get("wall_seconds"))
                 prev = None
                 for th in thetas:
                     f, m = dem_fields(run, th, res.ops), model_fields(res, th)
+                    T_of[eng, th] = f["T"]
                     d = f["T"] - m["T"]
                     row[f"max_dPsi_err_theta{th:g}"] = float(np.abs(f["dPsi"] - m["dPsi"]).max())
-                    row[f"T_relL2_theta{th:g}"] = float(np.linalg.norm(d) / np.linalg.norm(m["T"]))
+                    row[f"T_relL2_theta{th:g}"] = relative_l2(f["T"], m["T"])
                     row[f"T_diff_norm_theta{th:g}"] = float(np.linalg.norm(d))
                     if prev is not None:
                         row[f"T_diff_corr_prev_theta{th:g}"] = float(np.corrcoef(prev, d)[0, 1])
                     prev = d
+                    # Before the onset the model's T grows in proportion to theta, so the part of
+                    # the DEM's T along the model's is the model at a shifted angle: the DEM leads
+                    # (> 0) or lags the wall by T_lead; T_shape is what no shift explains.
+                    c = float(f["T"] @ m["T"] / (m["T"] @ m["T"]))
+                    row[f"T_lead_theta{th:g}"] = (c - 1.0) * th
+                    row[f"T_shape_relL2_theta{th:g}"] = relative_l2(f["T"], c * m["T"])
                 rows.append(row)
                 print(row, flush=True)
+            # the report's engine-against-engine row: LIGGGHTS against YADE as the reference
+            row = dict(engine="liggghts vs yade", rate_factor=factor, rate=prot.rate)
+            for th in thetas:
+                row[f"T_relL2_theta{th:g}"] = relative_l2(T_of["liggghts", th], T_of["yade", th])
+                dy, dl = (T_of[e, th] - model_fields(res, th)["T"] for e in ("yade", "liggghts"))
+                row[f"T_diff_cosine_theta{th:g}"] = float(dy @ dl / (np.linalg.norm(dy) * np.linalg.norm(dl)))
+            rows.append(row)
+            print(row, flush=True)
     out = RESULTS / f"liggghts_noise_L{a.L}.csv"
     out.parent.mkdir(exist_ok=True)
     with open(out, "w", newline="") as fh:
         fh.write(f"# command: python benchmarks/bench_liggghts_noise.py --L {a.L} --theta-end {a.theta_end:g}"
                  f" --factors {a.factors}\n"
                  f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}\n")
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        fields = list(dict.fromkeys(k for r in rows for k in r))
+        w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
     print(f"wrote {out}")
