@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import datetime
 import platform
 import sys
@@ -61,17 +62,30 @@ def main(argv=None):
     ap.add_argument("--cache", type=Path, default=dem_reference.DEFAULT_CACHE)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--ensemble", type=int, default=0, help="perturbed model runs for the chaos column")
+    ap.add_argument("--half-result", type=Path, default=None,
+                    help="use this finished result for the half rate instead of running it (e.g. a run "
+                         "stopped early and finished up to its last frame with dem_reference.engine.finish); "
+                         "both runs are then compared up to where it ends")
     a = ap.parse_args(argv)
     scene = Scene(L=a.L, mu=a.mu)
     eng = dem_reference.get_engine(a.engine)
     snaps = snapshot_thetas(a.theta_end)
     prot = engine_protocols(scene, [eng], a.theta_end, snaps, a.rate_factor)[eng.name]
     half = prot.replace(rate=0.5 * prot.rate, rate_elastic=None if prot.rate_elastic is None else 0.5 * prot.rate_elastic)
-    m_rigid, _ = model_sides(scene, prot.kw_for(scene), a.theta_end, a.dtheta, snaps, progress=False)
-    sides = {}
-    for label, p in (("rate", prot), ("half", half)):
-        run = dem_reference.load(dem_reference.run(eng, scene, p, cache_dir=a.cache))
-        sides[label] = dem_side(run, m_rigid.ops, f"{eng.title} at {label}", eng.name)
+    runs = {"rate": dem_reference.load(dem_reference.run(eng, scene, prot, cache_dir=a.cache))}
+    if a.half_result is not None:
+        runs["half"] = dem_reference.load(a.half_result)
+        req = a.half_result / "request.json"
+        got = json.loads(req.read_text())["protocol"] if req.exists() else {}
+        if got and (got.get("rate") != half.rate or got.get("rate_elastic") != half.rate_elastic):
+            raise SystemExit(f"{a.half_result} was not run at half the rate ({got.get('rate')} != {half.rate})")
+    else:
+        runs["half"] = dem_reference.load(dem_reference.run(eng, scene, half, cache_dir=a.cache))
+    # compare both runs over the range both have (a --half-result may end early)
+    upto = min(float(r.history()["theta"].iloc[-1]) for r in runs.values())
+    snaps = [t for t in snaps if t <= upto + 1e-9]
+    m_rigid, _ = model_sides(scene, prot.kw_for(scene), upto, a.dtheta, snaps, progress=False)
+    sides = {label: dem_side(run, m_rigid.ops, f"{eng.title} at {label}", eng.name) for label, run in runs.items()}
     rows_rate, _ = compare_sides(m_rigid, sides["rate"])
     rows_half, _ = compare_sides(m_rigid, sides["half"])
     moved = movements(rows_rate, rows_half)
@@ -80,7 +94,7 @@ def main(argv=None):
         from comparisons.ensemble import run_members
 
         scores = {}
-        for mem in run_members(scene, a.theta_end, a.dtheta, snaps, a.ensemble):
+        for mem in run_members(scene, upto, a.dtheta, snaps, a.ensemble):
             for r in compare_sides(m_rigid, mem)[0]:
                 if r.score is not None:
                     scores.setdefault(r.measure, []).append(r.score)
@@ -94,7 +108,8 @@ def main(argv=None):
                 f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; machine: {platform.node()}\n"
                 f"# rates (rad per time unit, where contacts slide / elastic): {prot.rate:.4g} / {prot.rate_elastic} "
                 f"and {half.rate:.4g} / {half.rate_elastic}\n"
-                f"# wall seconds: at rate {sides['rate'].seconds:.1f}, at half {sides['half'].seconds:.1f}\n"
+                f"# wall seconds: at rate {sides['rate'].seconds:.1f}, at half {sides['half'].seconds:.1f}"
+                f"{'' if upto >= a.theta_end - 1e-9 else f'; compared up to theta = {upto:g} (the half-rate run ends there)'}\n"
                 f"# quasi-static (every asserted measure moves by < width/3): {not bad}"
                 f"{'; not: ' + ', '.join(bad) if bad else ''}\n"
                 + (f"# model round-off ensemble of {a.ensemble} members: moves beyond width/3 and beyond 2 ensemble "
