@@ -32,9 +32,9 @@ class Protocol:
 
     settle_tol      stop settling once the engine's unbalanced force is below this
     rate            wall angular rate (rad per time unit) where contacts slide
-    rate_elastic    the rate while every contact is below ``elastic_ratio`` of its Coulomb
-                    limit (the state is then linear: faster where its lag costs no accuracy,
-                    slower where the lag of a large system shows); ``None``: ``rate`` throughout
+    rate_elastic    faster rate used while every contact is below ``elastic_ratio`` of its
+                    Coulomb limit (the state is then linear, so speed costs no accuracy);
+                    ``None``: ``rate`` throughout
     elastic_ratio   max ``|F_t|/(mu F_n)`` below which ``rate_elastic`` applies
     rate_fast       past the onset, the rate between slip events: while no contact is within
                     ``near_limit`` of its Coulomb limit (contacts at it, sliding, excluded) and

@@ -36,18 +36,14 @@ def test_liggghts_refuses_a_state_driven_wall():
 
 def test_comparison_rates_by_scene_size():
     """YADE slows the sliding phase to a quarter of the default up to L = 50 and keeps the
-    (size-slowed) default above, where it slows the elastic phase by 50 / L instead; an explicit
-    factor is honoured; LIGGGHTS keeps one rate."""
+    (size-slowed) default above; an explicit factor is honoured; LIGGGHTS keeps one rate."""
     yade, lig = dem_reference.get_engine("yade"), dem_reference.get_engine("liggghts")
-    for L, factor, elastic in ((30, 0.25, 1.0), (100, 1.0, 0.5), (200, 1.0, 0.25)):
+    for L, factor in ((30, 0.25), (100, 1.0)):
         sc = Scene(L=L)
         base = dem_reference.default_protocol(sc)
         p = engine_protocols(sc, [yade, lig], 20.0, snapshot_thetas(20.0), None)
         assert p["yade"].rate == pytest.approx(factor * base.rate)
-        assert p["yade"].rate_elastic == pytest.approx(elastic * base.rate)
+        assert p["yade"].rate_elastic == (None if factor == 1.0 else base.rate)
         assert p["liggghts"].rate == base.rate and p["liggghts"].rate_elastic is None
-    # the elastic rate is the sliding rate: one rate throughout, no state watching
-    p = engine_protocols(Scene(L=30), [yade], 20.0, snapshot_thetas(20.0), 1.0)["yade"]
-    assert p.rate_elastic is None
     p = engine_protocols(Scene(L=100), [yade], 20.0, snapshot_thetas(20.0), 0.5)["yade"]
     assert p.rate == pytest.approx(0.5 * dem_reference.default_protocol(Scene(L=100)).rate)

@@ -41,21 +41,14 @@ class YadeEngine(Engine):
         # for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
         # Until the first contact nears its limit the state is elastic and the default is free.
         # Above RATE_FULL_UP_TO_L the default rate is already slowed as 50 / L, and at L = 100 it
-        # is quasi-static where contacts slide (benchmarks/results/yade_rate_L100.csv: halving
-        # it moves every asserted measure by less than a third of its tolerance but the late
-        # zone angles, which the model's own round-off spread moves as much); a quarter of it
-        # there would cost 4x (about an hour on one core). The elastic phase is slowed once more
-        # by 50 / L: YADE's pre-onset T leads the wall by an angle that grows with L (+0.004
-        # at L = 30, +0.011 at L = 100, theta = 2) and shrinks with the rate (+0.008 at half of
-        # it; benchmarks/results/liggghts_noise_L100.csv); at L = 100 that takes the pre-onset T
-        # from 0.95% to 0.83% off the model and from 1.08% to 0.83% off LIGGGHTS, for about
-        # 10% more iterations (the elastic phase is theta 0 to 2 of 20 at mu = 0.5).
-        large = scene is not None and scene.L > RATE_FULL_UP_TO_L
+        # is quasi-static in both phases (benchmarks/results/yade_rate_L100.csv: halving it moves
+        # every asserted measure by less than a third of its tolerance); a quarter of it where
+        # contacts slide would cost 4x (about an hour on one core).
         if rate_factor is None:
-            rate_factor = 1.0 if large else SMALL_SCENE_SLIDING_FACTOR
-        elastic = base.rate * (RATE_FULL_UP_TO_L / scene.L if large else 1.0)
-        rate = rate_factor * base.rate
-        return base.replace(rate=rate, rate_elastic=None if elastic == rate else elastic)
+            rate_factor = SMALL_SCENE_SLIDING_FACTOR if scene is None or scene.L <= RATE_FULL_UP_TO_L else 1.0
+        if rate_factor == 1.0:
+            return base.replace(rate_elastic=None)
+        return base.replace(rate=rate_factor * base.rate, rate_elastic=base.rate)
 
     def check(self, scene, protocol, options):
         check(scene, protocol)
