@@ -15,14 +15,29 @@ from .compare import TOL, _fmt
 ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "score",
               "tolerance", "pass"]
 
-# Measured reasons for rows that fail, by engine and a pattern of the measure's name: each names
-# the benchmark or report that measured it. Only rows matching are annotated.
-KNOWN_REASONS: list[tuple[str, str, str]] = []
+# Measured reasons for rows that fail: (pair, L, pattern of the measure's name, why), the pair
+# as "model vs yade" or "yade vs liggghts" (engine names; "model" for either model side), L the
+# scene size it was measured at. Each names the benchmark or report that measured it; only rows
+# matching all three are annotated, everything else is "not established".
+KNOWN_REASONS: list[tuple[str, int, str, str]] = [
+    ("yade vs liggghts", 100, r"^pre-onset T at theta=",
+     "measured: each engine's pre-onset T is within 1% of the model's, but off in different "
+     "directions (YADE's leads the wall, LIGGGHTS' lags it; the two differences to the model are "
+     "far from parallel: benchmarks/results/liggghts_noise_L100.csv), so the engines differ by "
+     "more than either differs from the model; slowing YADE's elastic phase brings the pair under "
+     "1% but moves the late slipped sets of the model-YADE pairs out of tolerance "
+     "(benchmarks/results/yade_elastic_rate_L100.csv)"),
+]
 
 
-def reason_for(engine: str, measure: str) -> str | None:
-    for eng, pattern, why in KNOWN_REASONS:
-        if eng == engine and re.search(pattern, measure):
+def side_key(side) -> str:
+    """A side's name in KNOWN_REASONS: its engine, or "model"."""
+    return side.info.get("engine") or "model"
+
+
+def reason_for(pair: str, L: int, measure: str) -> str | None:
+    for p, size, pattern, why in KNOWN_REASONS:
+        if p == pair and size == L and re.search(pattern, measure):
             return why
     return None
 
@@ -127,8 +142,7 @@ def failures_section(results) -> list:
         return []
     lines = ["## Failing rows", "", "| pair | measure | value | tolerance | reason |", "|---|---|---|---|---|"]
     for a, b, r in bad:
-        engine = b.info.get("engine", "")
-        why = reason_for(engine, r.measure) or "not established"
+        why = reason_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, r.measure) or "not established"
         val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
         lines.append(f"| {a.name} vs {b.name} | {r.measure} | {val} | {r.tolerance} | {why} |")
     return lines + [""]
