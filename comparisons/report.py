@@ -15,18 +15,30 @@ from .compare import TOL, _fmt
 ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "score",
               "tolerance", "pass"]
 
-# Measured reasons for rows that fail: (pair, L, pattern of the measure's name, why), the pair
-# as "model vs yade" or "yade vs liggghts" (engine names; "model" for either model side), L the
-# scene size it was measured at. Each names the benchmark or report that measured it; only rows
-# matching all three are annotated, everything else is "not established".
-KNOWN_REASONS: list[tuple[str, int, str, str]] = [
-    ("yade vs liggghts", 100, r"^pre-onset T at theta=",
+# Measured reasons for rows that fail: (pair, L, mu, pattern of the measure's name, why), the pair
+# as "model vs yade" or "yade vs liggghts" (engine names; "model" for either model side), L and
+# mu the scene it was measured on. Each names what measured it; only rows matching all four are
+# annotated, everything else is "not established".
+_ZONES_MU01 = ("measured: at mu = 0.1 the late zone angle is not determined by the model itself: its two "
+               "wall variants (rigid, and k_w = 100 k_n: onsets equal to 1e-4, total slip to 0.3%) differ by "
+               "up to 44 degrees in a window and by 19 degrees in the mean (value_a of their rows in rows.csv), "
+               "beyond the tolerance, while the round-off ensemble's spread is zero here and widens nothing")
+KNOWN_REASONS: list[tuple[str, int, float, str, str]] = [
+    ("yade vs liggghts", 100, 0.5, r"^pre-onset T at theta=",
      "measured: each engine's pre-onset T is within 1% of the model's, but off in different "
      "directions (YADE's leads the wall, LIGGGHTS' lags it; the two differences to the model are "
      "far from parallel: benchmarks/results/liggghts_noise_L100.csv), so the engines differ by "
      "more than either differs from the model; slowing YADE's elastic phase brings the pair under "
      "1% but moves the late slipped sets of the model-YADE pairs out of tolerance "
      "(benchmarks/results/yade_elastic_rate_L100.csv)"),
+    ("yade vs liggghts", 100, 0.1, r"^onset theta$",
+     "measured: both engines' largest Coulomb ratio is below 1 at theta = 0.52 and at 1 at 0.54 "
+     "(histories.png): they cross within one history interval, 3.7% of the onset here, and the "
+     "crossing is extrapolated as if the ratio grew linearly, which at mu = 0.1 it does not "
+     "(LIGGGHTS' rose by 0.005, 0.040, 0.020 in its last three intervals, YADE's by 0.026, 0.032, 0.037)"),
+    ("model vs yade", 100, 0.1, r"zone angle", _ZONES_MU01),
+    ("model vs liggghts", 100, 0.1, r"zone angle", _ZONES_MU01),
+    ("yade vs liggghts", 100, 0.1, r"zone angle", _ZONES_MU01),
 ]
 
 
@@ -35,9 +47,9 @@ def side_key(side) -> str:
     return side.info.get("engine") or "model"
 
 
-def reason_for(pair: str, L: int, measure: str) -> str | None:
-    for p, size, pattern, why in KNOWN_REASONS:
-        if p == pair and size == L and re.search(pattern, measure):
+def reason_for(pair: str, L: int, mu: float, measure: str) -> str | None:
+    for p, size, friction, pattern, why in KNOWN_REASONS:
+        if p == pair and size == L and abs(friction - mu) < 1e-12 and re.search(pattern, measure):
             return why
     return None
 
@@ -142,7 +154,7 @@ def failures_section(results) -> list:
         return []
     lines = ["## Failing rows", "", "| pair | measure | value | tolerance | reason |", "|---|---|---|---|---|"]
     for a, b, r in bad:
-        why = reason_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, r.measure) or "not established"
+        why = reason_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, b.scene.mu, r.measure) or "not established"
         val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
         lines.append(f"| {a.name} vs {b.name} | {r.measure} | {val} | {r.tolerance} | {why} |")
     return lines + [""]

@@ -34,7 +34,7 @@ def unexplained_failures(summary):
         assert c["asserted"] >= 50, (c["a"], c["b"], c["asserted"])
         pair = " vs ".join("model" if n.startswith("model") else n.lower() for n in (c["a"], c["b"]))
         bad += [(c["a"], c["b"], r["measure"], r["diff"], r["tolerance"]) for r in c["rows"]
-                if r["ok"] is False and reason_for(pair, summary["scene"]["L"], r["measure"]) is None]
+                if r["ok"] is False and reason_for(pair, summary["scene"]["L"], summary["scene"]["mu"], r["measure"]) is None]
     return bad
 
 

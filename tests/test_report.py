@@ -93,9 +93,10 @@ def test_failing_rows_are_listed_with_a_reason_when_one_is_known(pair, monkeypat
     bad = next(r for r in rows if r.ok is not None)
     rows = [type(bad)(**{**bad.__dict__, "ok": False}) if r is bad else r for r in rows]
     pair_name = f"{R.side_key(a)} vs {R.side_key(b)}"
-    monkeypatch.setattr(R, "KNOWN_REASONS", [(pair_name, 12, "^onset theta$", "measured: a stand-in reason"),
-                                             (pair_name, 30, ".", "measured at another size: not this one"),
-                                             ("yade vs liggghts", 12, ".", "another pair: not this one")])
+    monkeypatch.setattr(R, "KNOWN_REASONS", [(pair_name, 12, 0.5, "^onset theta$", "measured: a stand-in reason"),
+                                             (pair_name, 30, 0.5, ".", "measured at another size: not this one"),
+                                             (pair_name, 12, 0.1, ".", "measured at another mu: not this one"),
+                                             ("yade vs liggghts", 12, 0.5, ".", "another pair: not this one")])
     md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
                        summary)
     fail = [t for t in _tables(md) if t[0][-1] == "reason"]
