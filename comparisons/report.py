@@ -149,14 +149,25 @@ def ensemble_section(summary) -> list:
 
 
 def failures_section(results) -> list:
+    """The failing rows, each with its measured reason: a reason shared by several rows is
+    written once below the table and referred to by its number."""
     bad = [(a, b, r) for a, b, rows, _ in results for r in rows if r.ok is False]
     if not bad:
         return []
     lines = ["## Failing rows", "", "| pair | measure | value | tolerance | reason |", "|---|---|---|---|---|"]
+    reasons: list[str] = []
     for a, b, r in bad:
-        why = reason_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, b.scene.mu, r.measure) or "not established"
+        why = reason_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, b.scene.mu, r.measure)
+        if why is None:
+            cell = "not established"
+        else:
+            if why not in reasons:
+                reasons.append(why)
+            cell = f"[{reasons.index(why) + 1}]"
         val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
-        lines.append(f"| {a.name} vs {b.name} | {r.measure} | {val} | {r.tolerance} | {why} |")
+        lines.append(f"| {a.name} vs {b.name} | {r.measure} | {val} | {r.tolerance} | {cell} |")
+    if reasons:
+        lines += ["", "Reasons:", ""] + [f"{k}. {why}" for k, why in enumerate(reasons, 1)]
     return lines + [""]
 
 

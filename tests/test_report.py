@@ -101,4 +101,22 @@ def test_failing_rows_are_listed_with_a_reason_when_one_is_known(pair, monkeypat
                        summary)
     fail = [t for t in _tables(md) if t[0][-1] == "reason"]
     assert fail and fail[0][1][1] == bad.measure
-    assert fail[0][1][-1] == ("measured: a stand-in reason" if bad.measure == "onset theta" else "not established")
+    if bad.measure == "onset theta":
+        assert fail[0][1][-1] == "[1]" and "\n1. measured: a stand-in reason" in md
+    else:
+        assert fail[0][1][-1] == "not established" and "Reasons:" not in md
+
+
+def test_a_reason_shared_by_failing_rows_is_written_once(pair, monkeypatch):
+    a, b, rows, det, summary = pair
+    asserted = [r for r in rows if r.ok is not None][:3]
+    rows = [type(r)(**{**r.__dict__, "ok": False}) if r in asserted else r for r in rows]
+    pair_name = f"{R.side_key(a)} vs {R.side_key(b)}"
+    why = "measured: one reason for every row"
+    monkeypatch.setattr(R, "KNOWN_REASONS", [(pair_name, 12, 0.5, ".", why)])
+    md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
+                       summary)
+    fail = next(t for t in _tables(md) if t[0][-1] == "reason")
+    assert [row[1] for row in fail[1:]] == [r.measure for r in asserted]
+    assert all(row[-1] == "[1]" for row in fail[1:])
+    assert md.count(why) == 1 and f"1. {why}" in md
