@@ -28,7 +28,7 @@ import numpy as np
 
 import dem_reference
 from comparisons.compare import compare_sides
-from comparisons.driver import SLIDING_RATE_FACTOR, engine_protocols, model_sides, snapshot_thetas
+from comparisons.driver import SLIDING_RATE_FACTOR, engine_protocols, model_run, model_variants, snapshot_thetas
 from comparisons.sides import dem_side
 from linmodel import Scene
 
@@ -84,7 +84,7 @@ def main(argv=None):
     # compare both runs over the range both have (a --half-result may end early)
     upto = min(float(r.history()["theta"].iloc[-1]) for r in runs.values())
     snaps = [t for t in snaps if t <= upto + 1e-9]
-    m_rigid, _ = model_sides(scene, prot.kw_for(scene), upto, a.dtheta, snaps, progress=False)
+    m_rigid = model_run(*model_variants(scene, prot.kw_for(scene))[0], upto, a.dtheta, snaps)  # the rigid walls only
     sides = {label: dem_side(run, m_rigid.ops, f"{eng.title} at {label}", eng.name) for label, run in runs.items()}
     rows_rate, _ = compare_sides(m_rigid, sides["rate"])
     rows_half, _ = compare_sides(m_rigid, sides["half"])

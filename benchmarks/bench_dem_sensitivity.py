@@ -21,7 +21,7 @@ from pathlib import Path
 import dem_reference
 from bench_dem_rate import movements
 from comparisons.compare import compare_sides
-from comparisons.driver import model_sides, snapshot_thetas
+from comparisons.driver import model_run, model_variants, snapshot_thetas
 from comparisons.sides import dem_side
 
 FIELDS = ["measure", "theta", "score_a", "score_b", "movement", "width", "movement_over_width",
@@ -43,7 +43,7 @@ def main(argv=None):
     engine = dem_reference.get_engine(runs[0].meta.get("engine", "yade"))
     upto = min(float(r.history()["theta"].iloc[-1]) for r in runs)
     snaps = snapshot_thetas(upto)
-    m_rigid, _ = model_sides(scene, runs[0].kw, upto, args.dtheta, snaps, progress=False)
+    m_rigid = model_run(*model_variants(scene, runs[0].kw)[0], upto, args.dtheta, snaps)  # the rigid walls only
     rows = [compare_sides(m_rigid, dem_side(r, m_rigid.ops, f"{engine.title} {k}", engine.name))[0]
             for k, r in zip("ab", runs)]
     moved = movements(*rows)

@@ -45,6 +45,7 @@ def main(argv=None):
     thetas = (a.theta_end / 2, a.theta_end)
     res = simulate(sc, theta_end=a.theta_end, dtheta=1e-4, snapshots=[0.0, *thetas])
     base = dem_reference.default_protocol(sc)
+    model = {th: model_fields(res, th) for th in thetas}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         cache = a.cache or tmp
@@ -56,7 +57,7 @@ def main(argv=None):
                 row = dict(engine=eng, rate_factor=factor, rate=prot.rate, seconds=run.meta.get("wall_seconds"))
                 prev = None
                 for th in thetas:
-                    f, m = dem_fields(run, th, res.ops), model_fields(res, th)
+                    f, m = dem_fields(run, th, res.ops), model[th]
                     T_of[eng, th] = f["T"]
                     d = f["T"] - m["T"]
                     row[f"max_dPsi_err_theta{th:g}"] = float(np.abs(f["dPsi"] - m["dPsi"]).max())
@@ -77,7 +78,7 @@ def main(argv=None):
             row = dict(engine="liggghts vs yade", rate_factor=factor, rate=prot.rate)
             for th in thetas:
                 row[f"T_relL2_theta{th:g}"] = relative_l2(T_of["liggghts", th], T_of["yade", th])
-                dy, dl = (T_of[e, th] - model_fields(res, th)["T"] for e in ("yade", "liggghts"))
+                dy, dl = (T_of[e, th] - model[th]["T"] for e in ("yade", "liggghts"))
                 row[f"T_diff_cosine_theta{th:g}"] = float(dy @ dl / (np.linalg.norm(dy) * np.linalg.norm(dl)))
             rows.append(row)
             print(row, flush=True)

@@ -44,14 +44,16 @@ def model_variants(scene, kw):
     return variants
 
 
+def model_run(label, scene, theta_end, dtheta, snaps, progress=False):
+    """One model variant (a ``model_variants`` entry) run and made a comparison side."""
+    if progress:
+        print(f"[compare] {label}: L = {scene.L}, theta 0..{theta_end}, dtheta = {dtheta}", flush=True)
+    res = linmodel.simulate(scene, theta_end=theta_end, dtheta=dtheta, snapshots=[0.0] + list(snaps), progress=progress)
+    return model_side(res, label)
+
+
 def model_sides(scene, kw, theta_end, dtheta, snaps, progress):
-    sides = []
-    for label, sc in model_variants(scene, kw):
-        if progress:
-            print(f"[compare] {label}: L = {sc.L}, theta 0..{theta_end}, dtheta = {dtheta}", flush=True)
-        res = linmodel.simulate(sc, theta_end=theta_end, dtheta=dtheta, snapshots=[0.0] + snaps, progress=progress)
-        sides.append(model_side(res, label))
-    return sides
+    return [model_run(label, sc, theta_end, dtheta, snaps, progress) for label, sc in model_variants(scene, kw)]
 
 
 def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=None):

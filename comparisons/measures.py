@@ -61,17 +61,22 @@ def slipped_slip(dPsi, scene) -> np.ndarray:
     return np.where(slipped_set(d, scene), d, 0.0)
 
 
+def _counted_slip(dPsi, scene) -> np.ndarray:
+    """``|Psi - Psi0|`` where the slip measures count it: the slipped set of ``scene``, or every
+    contact when no scene is given."""
+    return np.abs(np.asarray(dPsi, float)) if scene is None else slipped_slip(dPsi, scene)
+
+
 def total_slip(dPsi, scene=None) -> float:
     """``sum |Psi - Psi0|`` over the slipped set of ``scene`` (``slipped_slip``: what the
     comparison uses), or over every contact when no scene is given."""
-    d = np.abs(np.asarray(dPsi, float)) if scene is None else slipped_slip(dPsi, scene)
-    return float(d.sum())
+    return float(_counted_slip(dPsi, scene).sum())
 
 
 def eta_share(lat, dPsi, scene=None) -> float:
     """Share of the total slip carried by eta contacts (1 when nothing slipped), over the
     slipped set of ``scene`` or over every contact when no scene is given."""
-    d = np.abs(np.asarray(dPsi, float)) if scene is None else slipped_slip(dPsi, scene)
+    d = _counted_slip(dPsi, scene)
     tot = d.sum()
     return 1.0 if tot == 0 else float(d[lat.is_eta].sum() / tot)
 
