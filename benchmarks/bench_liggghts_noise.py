@@ -37,9 +37,13 @@ def main(argv=None):
     ap.add_argument("--L", type=int, default=10)
     ap.add_argument("--theta-end", type=float, default=4.0, help="before the onset (about 2.4 at mu = 0.5)")
     ap.add_argument("--factors", default="1,0.5,0.25", help="rate factors against the default rate")
+    ap.add_argument("--yade-damping-elastic", default="",
+                    help="comma-separated local dampings of YADE in the elastic phase (default: YADE's own)")
     ap.add_argument("--cache", type=Path, default=None,
                     help="keep the DEM runs in this cache (a rerun reuses them); default: a temporary one")
+    ap.add_argument("--out", type=Path, default=None, help="default: results/liggghts_noise_L{L}.csv")
     a = ap.parse_args(argv)
+    dampings = [float(x) for x in a.yade_damping_elastic.split(",") if x.strip()] or [None]
     factors = [float(f) for f in a.factors.split(",")]
     sc = Scene(L=a.L)
     thetas = (a.theta_end / 2, a.theta_end)
@@ -52,13 +56,16 @@ def main(argv=None):
         for factor in factors:
             prot = base.replace(theta_end=a.theta_end, snapshots=thetas, rate=factor * base.rate, rate_elastic=None)
             T_of = {}
-            for eng in ("liggghts", "yade"):
-                run = dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=cache, progress=False))
-                row = dict(engine=eng, rate_factor=factor, rate=prot.rate, seconds=run.meta.get("wall_seconds"))
+            sides = [("liggghts", None)] + [("yade", d) for d in dampings]
+            for eng, damping in sides:
+                opts = None if damping is None else dem_reference.get_engine(eng).make_options(damping_elastic=damping)
+                run = dem_reference.load(dem_reference.run(eng, sc, prot, opts, cache_dir=cache, progress=False))
+                row = dict(engine=eng, rate_factor=factor, rate=prot.rate, seconds=run.meta.get("wall_seconds"),
+                           yade_damping_elastic="" if damping is None else damping)
                 prev = None
                 for th in thetas:
                     f, m = dem_fields(run, th, res.ops), model[th]
-                    T_of[eng, th] = f["T"]
+                    T_of[eng, damping, th] = f["T"]
                     d = f["T"] - m["T"]
                     row[f"max_dPsi_err_theta{th:g}"] = float(np.abs(f["dPsi"] - m["dPsi"]).max())
                     row[f"T_relL2_theta{th:g}"] = relative_l2(f["T"], m["T"])
@@ -75,18 +82,21 @@ def main(argv=None):
                 rows.append(row)
                 print(row, flush=True)
             # the report's engine-against-engine row: LIGGGHTS against YADE as the reference
-            row = dict(engine="liggghts vs yade", rate_factor=factor, rate=prot.rate)
-            for th in thetas:
-                row[f"T_relL2_theta{th:g}"] = relative_l2(T_of["liggghts", th], T_of["yade", th])
-                dy, dl = (T_of[e, th] - model[th]["T"] for e in ("yade", "liggghts"))
-                row[f"T_diff_cosine_theta{th:g}"] = float(dy @ dl / (np.linalg.norm(dy) * np.linalg.norm(dl)))
-            rows.append(row)
-            print(row, flush=True)
-    out = RESULTS / f"liggghts_noise_L{a.L}.csv"
+            for damping in dampings:
+                row = dict(engine="liggghts vs yade", rate_factor=factor, rate=prot.rate,
+                           yade_damping_elastic="" if damping is None else damping)
+                for th in thetas:
+                    row[f"T_relL2_theta{th:g}"] = relative_l2(T_of["liggghts", None, th], T_of["yade", damping, th])
+                    dy, dl = (T_of[e, dd, th] - model[th]["T"] for e, dd in (("yade", damping), ("liggghts", None)))
+                    row[f"T_diff_cosine_theta{th:g}"] = float(dy @ dl / (np.linalg.norm(dy) * np.linalg.norm(dl)))
+                rows.append(row)
+                print(row, flush=True)
+    out = a.out or RESULTS / f"liggghts_noise_L{a.L}.csv"
     out.parent.mkdir(exist_ok=True)
     with open(out, "w", newline="") as fh:
         fh.write(f"# command: python benchmarks/bench_liggghts_noise.py --L {a.L} --theta-end {a.theta_end:g}"
-                 f" --factors {a.factors}\n"
+                 f" --factors {a.factors}" + (f" --yade-damping-elastic {a.yade_damping_elastic}" if a.yade_damping_elastic else "")
+                 + (f" --out {a.out}" if a.out else "") + "\n"
                  f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}\n")
         fields = list(dict.fromkeys(k for r in rows for k in r))
         w = csv.DictWriter(fh, fieldnames=fields)

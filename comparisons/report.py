@@ -22,20 +22,19 @@ ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_
 _ZONES_MU01 = ("measured: at mu = 0.1 the late zone angle is not determined by the model itself: its two "
                "wall variants (rigid, and k_w = 100 k_n: onsets equal to 1e-4, total slip to 0.3%) differ by "
                "up to 44 degrees in a window and by 19 degrees in the mean (value_a of their rows in rows.csv), "
-               "beyond the tolerance, while the round-off ensemble's spread is zero here and widens nothing")
+               "beyond the tolerance, while the round-off ensemble's spread (a standard deviation of 7e-6 degrees) widens nothing")
+_ONSET_MU01 = ("measured: at mu = 0.1 the model's first slip is a whole row along the free surface (10 contacts "
+               "break within 0.5% of its onset), so a DEM's onset is the earliest of ten contacts, each off the "
+               "model's by its own T error before the onset (at theta = 0.4: -5% to +4% at the default rate, "
+               "-0.1% to +3% at half of it; benchmarks/results/dem_first_slip_L100_mu0.1.csv). Over changes that "
+               "leave a quasi-static onset where it is (history every 0.02 or 0.002, the rate or half of it, "
+               "YADE's elastic damping 0.1 or 0.3) YADE's onset ranges from -3.1% to -0.9% of the model's and "
+               "LIGGGHTS' from -2.0% to +0.9%, in 11 of 12 runs early (benchmarks/results/dem_onset_L100_mu0.1.csv): "
+               "neither engine determines this onset to 1%")
 KNOWN_REASONS: list[tuple[str, int, float, str, str]] = [
-    ("yade vs liggghts", 100, 0.5, r"^pre-onset T at theta=",
-     "measured: each engine's pre-onset T is within 1% of the model's, but off in different "
-     "directions (YADE's leads the wall, LIGGGHTS' lags it; the two differences to the model are "
-     "far from parallel: benchmarks/results/liggghts_noise_L100.csv), so the engines differ by "
-     "more than either differs from the model; slowing YADE's elastic phase brings the pair under "
-     "1% but moves the late slipped sets of the model-YADE pairs out of tolerance "
-     "(benchmarks/results/yade_elastic_rate_L100.csv)"),
-    ("yade vs liggghts", 100, 0.1, r"^onset theta$",
-     "measured: both engines' largest Coulomb ratio is below 1 at theta = 0.52 and at 1 at 0.54 "
-     "(histories.png): they cross within one history interval, 3.7% of the onset here, and the "
-     "crossing is extrapolated as if the ratio grew linearly, which at mu = 0.1 it does not "
-     "(LIGGGHTS' rose by 0.005, 0.040, 0.020 in its last three intervals, YADE's by 0.026, 0.032, 0.037)"),
+    ("model vs yade", 100, 0.1, r"^onset theta$", _ONSET_MU01),
+    ("model vs liggghts", 100, 0.1, r"^onset theta$", _ONSET_MU01),
+    ("yade vs liggghts", 100, 0.1, r"^onset theta$", _ONSET_MU01),
     ("model vs yade", 100, 0.1, r"zone angle", _ZONES_MU01),
     ("model vs liggghts", 100, 0.1, r"zone angle", _ZONES_MU01),
     ("yade vs liggghts", 100, 0.1, r"zone angle", _ZONES_MU01),

@@ -99,6 +99,18 @@ def test_two_rates(cache):
     assert abs(r.onset() - exact) / exact < 0.01
 
 
+def test_damping_switches_when_the_first_contact_nears_its_limit(cache):
+    """damping_elastic until the largest Coulomb ratio reaches elastic_ratio, damping from then on:
+    the script's switch (its own reading of the state, once per history row) falls on the first
+    row whose ratio, as the project reads the raw frames, is at elastic_ratio or above."""
+    prot = Protocol(theta_end=3.0, snapshots=())
+    r = load(run(Scene(L=8), prot, cache, progress=False))
+    h = r.history()
+    first = h["theta"][h["max_ratio"] >= prot.elastic_ratio].iloc[0]
+    assert 0 < first < r.onset()
+    assert r.meta["theta_sliding_damping"] == pytest.approx(first, abs=1e-9)
+
+
 def test_yade_batch_table_drives_the_script(tmp_path):
     """A yade-batch parameter table (YADE_BATCH=TABLE:LINE, columns named as the script's
     parameters) overrides the script's own numbers, as yade-batch users expect."""

@@ -29,7 +29,7 @@ class YadeEngine(Engine):
     packages = ("yade",)
     write_command = "write-script"
     Options = YadeOptions
-    progress_prefixes = ("PROGRESS", "SETTLED", "RELAX", "DONE")
+    progress_prefixes = ("PROGRESS", "SETTLED", "RELAX", "DAMPING", "DONE")
     markers = {"settled": "SETTLED"}
 
     def available(self) -> bool:
@@ -40,10 +40,13 @@ class YadeEngine(Engine):
         # fingers: at L = 30 the slipped-set Jaccard at theta = 14 went 0.896 -> 0.939 -> 0.982
         # for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
         # Until the first contact nears its limit the state is elastic and the default is free.
-        # Above RATE_FULL_UP_TO_L the default rate is already slowed as 50 / L, and at L = 100 it
-        # is quasi-static in both phases (benchmarks/results/yade_rate_L100.csv: halving it moves
-        # every asserted measure by less than a third of its tolerance); a quarter of it where
-        # contacts slide would cost 4x (about an hour on one core).
+        # Above RATE_FULL_UP_TO_L the default rate is already slowed as 50 / L. At L = 100
+        # halving it moves 42 of the 44 measures the rate benchmark compares (up to theta = 14.6)
+        # by less than a third of their tolerance; the zone angle of the window (12, 14] moves by
+        # 18 deg (and the mean over windows with it), beyond twice the model's round-off spread
+        # there (4.1 deg): that measure is not rate-converged at this rate
+        # (benchmarks/results/yade_rate_L100.csv). A quarter of it where contacts slide would
+        # cost 4x (about an hour on one core).
         if rate_factor is None:
             rate_factor = SMALL_SCENE_SLIDING_FACTOR if scene is None or scene.L <= RATE_FULL_UP_TO_L else 1.0
         if rate_factor == 1.0:

@@ -292,7 +292,7 @@ for I in O.interactions:
         I.phys.tangensOfFrictionAngle = mu
         I.phys.shearForce = Vector3(0, 0, 0)
 O.materials[disk_mat].frictionAngle = math.atan(mu)   # contacts made later (walls stay at 0)
-O.engines[-1].damping = P["damping"]
+O.engines[-1].damping = P["damping_elastic"]
 O.dt = P["dt_turn"]
 
 n_frames = 0
@@ -357,6 +357,20 @@ def relax(limit, max_iterations, theta):
     return held
 
 
+theta_sliding_damping = None
+
+
+def sliding_damping(ratio):
+    """From the first contact at elastic_ratio of its limit on, the sliding phase's damping
+    (once switched, it stays)."""
+    global theta_sliding_damping
+    newton = O.engines[-1]
+    if ratio >= P["elastic_ratio"] and theta_sliding_damping is None:
+        newton.damping = P["damping"]
+        theta_sliding_damping = alpha / RAD_PER_THETA
+        log("DAMPING theta=%.4f max_ratio=%.3f damping=%g" % (alpha / RAD_PER_THETA, ratio, P["damping"]))
+
+
 EVERY = P["control_every"]
 # the state costs a pass over every interaction in Python: read it every chunk only when a rate
 # depends on it, else once per frame
@@ -388,6 +402,7 @@ for theta_t in events:
             alpha = alpha_t
         if WATCH:
             ratio, near = coulomb_state()
+            sliding_damping(ratio)
         if time.time() - last_print > 5.0:
             ips = (O.iter - it_rot0) / (time.time() - t_rot)
             log("PROGRESS theta=%.3f it=%d it/s=%.0f unbalanced=%.3g max_ratio=%.3f near=%d rate=%.3g"
@@ -398,6 +413,7 @@ for theta_t in events:
     check_bounds("rotation", theta_t)
     if not WATCH:
         ratio, near = coulomb_state()   # once per frame: for the progress line and the phase count
+        sliding_damping(ratio)
     raw_frame(theta_t, alpha, w, n_frames, held_since_frame)
     held_since_frame = 0
     n_frames += 1
@@ -415,7 +431,7 @@ meta = dict(
     rotation_iterations=O.iter - it_rot0, rotation_seconds=time.time() - t_rot,
     iterations_elastic_rate=iterations["elastic"], iterations_slow_rate=iterations["slow"],
     iterations_fast_rate=iterations["fast"], iterations_held=O.iter - it_rot0 - sum(iterations.values()),
-    total_seconds=time.time() - t_start, frames=n_frames, theta_tracked=alpha / RAD_PER_THETA,
+    total_seconds=time.time() - t_start, frames=n_frames, theta_sliding_damping=theta_sliding_damping, theta_tracked=alpha / RAD_PER_THETA,
     theta_from_wall_orientation=SPIN * (O.bodies[TURNING].state.rot()[2] - WALL_ORI0) / RAD_PER_THETA,
     yade_version=yade.config.version,
 )

@@ -28,9 +28,16 @@ class YadeOptions:
     """What the YADE side chooses for itself (LIGGGHTS has no Cundall local damping).
 
     settle_damping  Cundall local damping while settling (frictionless, so it cannot bias T)
-    damping         local damping while the wall turns. It lags the elastic response: at
-                    L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field is off the
-                    model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the rate)
+    damping         local damping while the wall turns, from the first contact at
+                    ``elastic_ratio`` of its Coulomb limit on (the sliding phase). It lags the
+                    elastic response: at L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field
+                    is off the model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the
+                    rate); 0.1 where contacts slide lets a zone at L = 30 turn 27.6 deg from eta
+                    in the window (12, 14] (the comparison asks < 25)
+    damping_elastic local damping while every contact is below ``elastic_ratio`` of its limit.
+                    Cundall's damping makes the packing lead the wall there: at theta = 2 YADE's
+                    T field is the model's at theta + 0.0115 (L = 100) and + 0.0037 (L = 30) at
+                    0.3, + 0.0033 and - 0.0007 at 0.1 (benchmarks/results/yade_damping_L*.csv)
     vtk_every       also write YADE's own VTK files (yade.export.VTKExporter: the disks and the
                     interactions) every this many history intervals, under vtk/ in the result;
                     0: none
@@ -38,10 +45,11 @@ class YadeOptions:
 
     settle_damping: float = 0.7
     damping: float = 0.3
+    damping_elastic: float = 0.1
     vtk_every: int = 0
 
     def __post_init__(self):
-        for name in ("settle_damping", "damping"):
+        for name in ("settle_damping", "damping", "damping_elastic"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v < 1.0):
                 raise RequestError(f"{name} (local damping) must be in [0, 1), got {v!r}")
@@ -56,13 +64,14 @@ class YadeOptions:
 
 
 def time_steps(g: Geometry, options: YadeOptions):
-    """(settling, turning) time steps: the Gershgorin bound lowered by ``sqrt(1 + damping)``:
+    """(settling, turning) time steps: the Gershgorin bound lowered by ``sqrt(1 + damping)``
+    (the larger of the two turning dampings: one step for both phases):
     Cundall's local damping multiplies the force by (1 + damping) whenever it decelerates a
     particle, which raises the effective stiffness by that factor (without it, stiff walls at
     damping 0.7 ring intermittently)."""
     w, safety = g.omega_max(), g.protocol.dt_safety
     return (safety * 2.0 / (w * math.sqrt(1.0 + options.settle_damping)),
-            safety * 2.0 / (w * math.sqrt(1.0 + options.damping)))
+            safety * 2.0 / (w * math.sqrt(1.0 + max(options.damping, options.damping_elastic))))
 
 
 def check(scene: Scene, protocol: Protocol):
@@ -81,7 +90,7 @@ def script_params(scene: Scene, protocol: Protocol, options: YadeOptions) -> dic
         rotating=scene.rotating, walls=scene.walls, kw=g.kw, kw_from_scene=scene.kw is not None,
         diameter=u.diameter, m=u.m, g=u.g, kn=u.kn,
         settle_tol=protocol.settle_tol, settle_damping=options.settle_damping,
-        damping=options.damping, rate=protocol.rate, rate_elastic=protocol.rate_elastic,
+        damping=options.damping, damping_elastic=options.damping_elastic, rate=protocol.rate, rate_elastic=protocol.rate_elastic,
         elastic_ratio=protocol.elastic_ratio, include_diagonal=protocol.include_diagonal,
         rate_fast=protocol.rate_fast, near_limit=protocol.near_limit, event_unbalanced=protocol.event_unbalanced,
         control_every=max(1, int(round(protocol.control_t0 * u.t0 / dt_turn))),

@@ -1,0 +1,98 @@
+"""Where each DEM engine reaches its first Coulomb limit, resolved finely: is a difference of
+onsets the history's resolution or the engines themselves?
+
+Runs each engine on the scene from theta = 0 to --theta-end (past the onset) with a history
+row every theta of --spacings (the comparison's and a finer one), at the default rate times each
+of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic), and writes one row per run:
+the onset from its history, the onset from the same history thinned to the comparison's spacing
+(--coarse), the model's onset, each relative to the model's, and how far the largest Coulomb
+ratio falls back between consecutive rows before the onset (a quasi-static, linear state never
+falls back: this is the size of the packing's motion about the driven path). None of these
+changes should move a quasi-static onset: the spread of an engine's rows is how well that
+engine determines the onset at this scene.
+
+    .venv/bin/python benchmarks/bench_dem_onset.py --L 100 --mu 0.1 --out benchmarks/results/dem_onset_L100_mu0.1.csv
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import dem_reference
+from linmodel import Scene, simulate
+from linmodel.coulomb import onset_from_ratio_history
+
+FIELDS = ["engine", "rate_factor", "rate", "yade_damping_elastic", "history_dtheta", "onset_fine", "onset_coarse",
+          "onset_model", "fine_rel", "coarse_rel", "largest_fallback", "wall_seconds"]
+
+
+def thinned(theta, ratio, spacing):
+    """The rows of a history that fall on multiples of ``spacing``."""
+    k = np.flatnonzero(np.abs(theta / spacing - np.round(theta / spacing)) < 1e-6)
+    return theta[k], ratio[k]
+
+
+def largest_fallback(ratio, onset_index):
+    """The largest drop of the ratio from one row to the next before the onset."""
+    d = np.diff(ratio[: max(onset_index, 1)])
+    return float(max(0.0, -d.min())) if d.size else 0.0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--L", type=int, default=100)
+    ap.add_argument("--mu", type=float, default=0.1)
+    ap.add_argument("--theta-end", type=float, default=0.6, help="a little past the onset (0.52 at L = 100, mu = 0.1)")
+    ap.add_argument("--spacings", default="0.02,0.002", help="history spacings of these runs")
+    ap.add_argument("--coarse", type=float, default=None, help="the comparison's spacing (default: the protocol's)")
+    ap.add_argument("--engines", default="yade,liggghts")
+    ap.add_argument("--factors", default="1,0.5", help="rate factors against the default rate")
+    ap.add_argument("--yade-damping-elastic", default="", help="comma-separated local dampings (default: YADE's own)")
+    ap.add_argument("--cache", type=Path, default=None, help="keep the DEM runs here (a rerun reuses them)")
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args(argv)
+    sc = Scene(L=a.L, mu=a.mu)
+    base = dem_reference.default_protocol(sc)
+    coarse = a.coarse or base.history_dtheta
+    model = simulate(sc, theta_end=a.theta_end, dtheta=1e-4, snapshots=[0.0])
+    onset_model = float(model.onset_theta_exact)
+    dampings = [float(x) for x in a.yade_damping_elastic.split(",") if x.strip()] or [None]
+    rows = []
+    plans = [(float(f), float(h)) for f in a.factors.split(",") for h in a.spacings.split(",")]
+    for factor, spacing in plans:
+        prot = base.replace(theta_end=a.theta_end, snapshots=(), history_dtheta=spacing, rate=factor * base.rate,
+                            rate_elastic=None)
+        for eng in a.engines.split(","):
+            for damping in (dampings if eng == "yade" else [None]):
+                options = dem_reference.get_engine(eng).make_options(damping_elastic=damping) if damping is not None else None
+                run = dem_reference.load(dem_reference.run(eng, sc, prot, options, cache_dir=a.cache, progress=False))
+                h = run.history()
+                th, r = h["theta"].to_numpy(float), h["max_ratio"].to_numpy(float)
+                fine = onset_from_ratio_history(th, r)
+                coarse_onset = onset_from_ratio_history(*thinned(th, r, coarse))
+                hit = np.flatnonzero(th >= (fine if fine is not None else np.inf))
+                row = dict(engine=eng, rate_factor=factor, rate=prot.rate, yade_damping_elastic="" if damping is None else damping,
+                           history_dtheta=spacing, onset_fine=fine, onset_coarse=coarse_onset, onset_model=onset_model,
+                           fine_rel=None if fine is None else fine / onset_model - 1,
+                           coarse_rel=None if coarse_onset is None else coarse_onset / onset_model - 1,
+                           largest_fallback=largest_fallback(r, hit[0] if hit.size else len(r)),
+                           wall_seconds=run.meta.get("wall_seconds"))
+                rows.append(row)
+                print(row, flush=True)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    with open(a.out, "w", newline="") as f:
+        f.write(f"# command: python benchmarks/bench_dem_onset.py {' '.join(sys.argv[1:] if argv is None else argv)}\n"
+                f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; scene: L = {a.L}, mu = {a.mu:g}; "
+                f"coarse spacing {coarse:g} (the comparison's)\n")
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
