@@ -13,14 +13,12 @@ of many noisy values, and comes out early by about the spread of its T.
 from __future__ import annotations
 
 import argparse
-import csv
-import datetime
-import sys
 from pathlib import Path
 
 import numpy as np
 
 import dem_reference
+from bench_dem_onset import write_table
 from comparisons.mapping import dem_fields, model_fields
 from linmodel import Scene, simulate
 from linmodel.coulomb import onset_per_contact
@@ -73,14 +71,8 @@ def main(argv=None):
                     engine_min_rel=od.min() / om.min() - 1))
             print(eng, factor, f"model onset {om.min():.4f} ({n_close} contacts within 0.5%), engine's earliest "
                   f"{od.min():.4f} on contact {first}", flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(a.out, "w", newline="") as f:
-        f.write(f"# command: python benchmarks/bench_dem_first_slip.py {' '.join(sys.argv[1:] if argv is None else argv)}\n"
-                f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; scene: L = {a.L}, mu = {a.mu:g}; "
-                f"snapshot at theta = {a.theta:g}; N, T in the model's units at that snapshot\n")
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
+    write_table(a.out, "bench_dem_first_slip.py", argv, f"scene: L = {a.L}, mu = {a.mu:g}; snapshot at theta = "
+                f"{a.theta:g}; N, T in the model's units at that snapshot", FIELDS, rows)
 
 
 if __name__ == "__main__":

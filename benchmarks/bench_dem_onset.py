@@ -31,6 +31,17 @@ FIELDS = ["engine", "rate_factor", "rate", "yade_damping_elastic", "history_dthe
           "onset_model", "fine_rel", "coarse_rel", "largest_fallback", "wall_seconds"]
 
 
+def write_table(path: Path, script: str, argv, about: str, fields, rows):
+    """The benchmark's CSV: the command that made it, the date and what it is about, then the rows."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        f.write(f"# command: python benchmarks/{script} {' '.join(sys.argv[1:] if argv is None else argv)}\n"
+                f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; {about}\n")
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+
+
 def thinned(theta, ratio, spacing):
     """The rows of a history that fall on multiples of ``spacing``."""
     k = np.flatnonzero(np.abs(theta / spacing - np.round(theta / spacing)) < 1e-6)
@@ -84,14 +95,8 @@ def main(argv=None):
                            wall_seconds=run.meta.get("wall_seconds"))
                 rows.append(row)
                 print(row, flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(a.out, "w", newline="") as f:
-        f.write(f"# command: python benchmarks/bench_dem_onset.py {' '.join(sys.argv[1:] if argv is None else argv)}\n"
-                f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; scene: L = {a.L}, mu = {a.mu:g}; "
-                f"coarse spacing {coarse:g} (the comparison's)\n")
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
+    write_table(a.out, "bench_dem_onset.py", argv, f"scene: L = {a.L}, mu = {a.mu:g}; coarse spacing {coarse:g} "
+                "(the comparison's)", FIELDS, rows)
 
 
 if __name__ == "__main__":
