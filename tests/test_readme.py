@@ -33,3 +33,21 @@ def test_readme_links_resolve():
     for target in re.findall(r"\]\(([^)#]+)\)", text):
         if not target.startswith("http"):
             assert (ROOT / target).exists(), target
+
+
+def _failing_measures(summary):
+    return {r["measure"] for c in summary["comparisons"] for r in c["rows"] if r["ok"] is False}
+
+
+def test_readme_summary_of_the_verdicts_is_the_committed_reports():
+    """The sentence under the verdict table: all pass at L = 30 and on Fig. 3's scene; on Fig. 4's
+    only the onset and the late zone angles fail."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    assert "Every asserted measure passes on every pair at L = 30 and on Fig. 3's scene" in text
+    assert "On Fig. 4's scene (mu = 0.1) the onset and the late zone angles fail" in text
+    results = ROOT / "docs" / "results"
+    for name in ("compare_L30", "compare_L100_mu0.5"):
+        assert not _failing_measures(json.loads((results / name / "summary.json").read_text())), name
+    fails = _failing_measures(json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text()))
+    assert "onset theta" in fails and any("zone angle" in m for m in fails)
+    assert all(m == "onset theta" or "zone angle" in m for m in fails), fails
