@@ -60,7 +60,7 @@ paper-results: $(STAMP) engines-all
 
 # by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts every
 # model-YADE row (pytest marker `paper`)
-validate-paper: $(STAMP) engines
+validate-paper: $(STAMP) engines-all
 	PAPER_CACHE=$(abspath $(CACHE)) $(VPY) -m pytest -q -m paper -o addopts=''
 
 figures: $(STAMP)
