@@ -58,8 +58,8 @@ paper-results: $(STAMP) engines-all
 	$(MAKE) compare L=100 MU=0.5 ENGINE=$(ENGINE) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
 	$(MAKE) compare L=100 MU=0.1 ENGINE=$(ENGINE) ENSEMBLE=4 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
 
-# by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts every
-# model-YADE row (pytest marker `paper`)
+# by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts that every
+# row of every pair passes or fails with a measured reason (pytest marker `paper`)
 validate-paper: $(STAMP) engines-all
 	PAPER_CACHE=$(abspath $(CACHE)) $(VPY) -m pytest -q -m paper -o addopts=''
 

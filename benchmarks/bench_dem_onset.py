@@ -3,15 +3,15 @@ onsets the history's resolution or the engines themselves?
 
 Runs each engine on the scene from theta = 0 to --theta-end (past the onset) with a history
 row every theta of --spacings (the comparison's and a finer one), at the default rate times each
-of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic), and writes one row per run:
-the onset from its history, the onset from the same history thinned to the comparison's spacing
-(--coarse), the model's onset, each relative to the model's, and how far the largest Coulomb
-ratio falls back between consecutive rows before the onset (a quasi-static, linear state never
-falls back: this is the size of the packing's motion about the driven path). None of these
+of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic), and
+writes one row per run: the onset from its history, the onset from the same history thinned to
+the comparison's spacing (--coarse), the model's onset, each relative to the model's, and how far
+the largest Coulomb ratio falls back between consecutive rows before the onset (a quasi-static,
+linear state never falls back: this is the size of the packing's motion about the driven path). None of these
 changes should move a quasi-static onset: the spread of an engine's rows is how well that
 engine determines the onset at this scene.
 
-    .venv/bin/python benchmarks/bench_dem_onset.py --L 100 --mu 0.1 --out benchmarks/results/dem_onset_L100_mu0.1.csv
+    .venv/bin/python benchmarks/bench_dem_onset.py --L 100 --mu 0.1 --yade-damping-elastic 0.1,0.3 --out benchmarks/results/dem_onset_L100_mu0.1.csv
 """
 from __future__ import annotations
 

@@ -96,6 +96,10 @@ def main(argv=None) -> int:
     r.add_argument("--serial", action="store_true",
                    help="run the engines one after another (default: side by side, one process each)")
     r.add_argument("--np", type=int, default=None, help="MPI processes for LIGGGHTS (default 1)")
+    r.add_argument("--yade-damping", type=float, default=None,
+                   help="YADE's local damping once a contact nears its Coulomb limit (default: YadeOptions')")
+    r.add_argument("--yade-damping-elastic", type=float, default=None,
+                   help="YADE's local damping before that (default: YadeOptions')")
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
                         "(default: each engine's own choice; engines that need their own rate keep it)")
@@ -124,10 +128,12 @@ def main(argv=None) -> int:
             raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
         if not 0 <= a.ensemble <= 50:
             raise SceneError(f"ensemble must be in [0, 50] members, got {a.ensemble}")
-        if a.np is not None and "liggghts" not in engines:
-            raise SceneError("--np (MPI processes) is an option of LIGGGHTS, which is not among the engines")
-        options = {n: dem_reference.get_engine(n).make_options(np=a.np if n == "liggghts" else None)
-                   for n in engines}
+        given = {"liggghts": dict(np=a.np), "yade": dict(damping=a.yade_damping, damping_elastic=a.yade_damping_elastic)}
+        for name, opts in given.items():
+            if name not in engines and any(v is not None for v in opts.values()):
+                raise SceneError(f"{', '.join(k for k, v in opts.items() if v is not None)}: an option of "
+                                 f"{dem_reference.get_engine(name).title}, which is not among the engines")
+        options = {n: dem_reference.get_engine(n).make_options(**given.get(n, {})) for n in engines}
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))

@@ -200,6 +200,17 @@ def test_comparisons_bad_rate_factor_is_one_line(tmp_path, factor):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("args,needle", [
+    (["--yade-damping", "1.5"], "damping (local damping) must be in [0, 1)"),
+    (["--yade-damping-elastic", "nan"], "damping_elastic (local damping) must be in [0, 1)"),
+    (["--engine", "liggghts", "--yade-damping", "0.2"], "damping: an option of YADE, which is not among the engines"),
+])
+def test_comparisons_bad_engine_options_are_one_line(tmp_path, args, needle):
+    out = tmp_path / "cmp"
+    one_line_error(cli("comparisons", "run", "--L", "6", *args, "--out", str(out)), needle)
+    assert not out.exists()
+
+
 def test_a_missing_engine_is_reported_before_any_model_run(tmp_path):
     out = tmp_path / "cmp"
     t = time.time()

@@ -33,7 +33,8 @@ class YadeOptions:
                     elastic response: at L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field
                     is off the model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the
                     rate); 0.1 where contacts slide lets a zone at L = 30 turn 27.6 deg from eta
-                    in the window (12, 14] (the comparison asks < 25)
+                    in the window (12, 14] (the comparison asks < 25; python -m comparisons run
+                    --L 30 --engine yade --yade-damping 0.1)
     damping_elastic local damping while every contact is below ``elastic_ratio`` of its limit.
                     Cundall's damping makes the packing lead the wall there: at theta = 2 YADE's
                     T field is the model's at theta + 0.0115 (L = 100) and + 0.0037 (L = 30) at
