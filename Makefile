@@ -20,12 +20,16 @@ export DEM_CACHE ?= $(CACHE)
 # OVERWRITE=1 lets compare write into a folder that already holds a report (docs/results/...)
 OVERWRITE ?=
 
-.PHONY: setup setup-cholmod test validate validate-paper compare paper-results figures verdicts sweep bench bench-dem-cost engines engines-all clean
+.PHONY: setup setup-cholmod test test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-dem-cost engines engines-all clean
 
-$(STAMP): pyproject.toml
+# Every install takes the exact versions of the lock (pip's constraints, build backend included);
+# only `make upgrade` moves them.
+LOCK    := requirements-lock.txt
+EXTRAS  ?= test,kernel
+$(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
-	$(VPY) -m pip install --quiet --upgrade pip
-	$(VPY) -m pip install --quiet -e '.[test]'
+	$(VPY) -m pip install --quiet -c $(LOCK) --upgrade pip
+	$(VPY) -m pip install --quiet -c $(LOCK) --build-constraint $(LOCK) -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -87,5 +91,24 @@ bench: $(STAMP) engines-all
 bench-dem-cost: $(STAMP) engines-all
 	$(VPY) benchmarks/bench_dem_cost.py --out benchmarks/results/dem_cost.csv
 
+# Drift: the suite with the newest versions the registry serves (not the lock), in a venv of its
+# own; says which versions moved. By hand or scheduled, beside CI's locked run.
+LATEST  := .venv-latest
+test-latest: engines-all
+	rm -rf $(LATEST)
+	$(PY) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LATEST)/bin/python -m pip install --quiet -e '.[$(EXTRAS)]'
+	$(LATEST)/bin/python -m pip freeze --exclude-editable > $(LATEST)/freeze.txt
+	$(VPY) tools/lockfile.py diff $(LOCK) $(LATEST)/freeze.txt
+	$(LATEST)/bin/python -m pytest -q -p no:cacheprovider
+
+# Refresh the lock: the newest versions must pass the suite and leave the deterministic part of
+# the paper-scene regression (tools/regression.py) where it was; then they become the lock.
+upgrade: test-latest
+	$(LATEST)/bin/python tools/regression.py --check
+	$(VPY) tools/lockfile.py write $(LOCK) $(LATEST)/freeze.txt
+	rm -f $(STAMP)
+
 clean:
-	rm -rf $(VENV) reports .cache
+	rm -rf $(VENV) $(LATEST) reports .cache

@@ -89,7 +89,9 @@ def first_slip_depth(side) -> int | None:
     for th in side.thetas:
         f = side.at(th)
         if M.slipped_set(f["dPsi"], side.scene).any():
-            return int(side.ops.lat.depth()[int(np.argmax(np.abs(f["dPsi"])))])
+            # a contact a DEM lost has no slip (NaN): never the most slipped, whatever argmax does with NaN
+            d = np.abs(np.asarray(f["dPsi"], float))
+            return int(side.ops.lat.depth()[int(np.argmax(np.where(np.isfinite(d), d, -np.inf)))])
     return None
 
 
@@ -177,7 +179,9 @@ def torque_rows(a, b, tol, spread=None):
         return
     ta = np.interp(th, a.history["theta"].to_numpy(), a.history["wall_torque"].to_numpy())
     tb = np.interp(th, b.history["theta"].to_numpy(), b.history["wall_torque"].to_numpy())
-    rel = np.abs(tb / ta - 1)
+    # a zero model torque is no scale: infinitely off unless the other is zero too (never a 0/0 NaN)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(ta != 0, np.abs(tb / np.where(ta != 0, ta, 1.0) - 1), np.where(tb == 0, 0.0, np.inf))
     sd = spread.torque_at(th) if spread is not None else None
     bounds = np.full(th.shape, tol["torque_rel"]) if sd is None else np.maximum(tol["torque_rel"], ENSEMBLE_SIGMAS * sd)
     k = int(np.argmax(rel / bounds))

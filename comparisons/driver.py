@@ -20,6 +20,7 @@ import linmodel
 from dem_reference.process import kill_running
 from linmodel import io
 from linmodel.outdir import OutputFolder
+from linmodel.provenance import environment
 
 from . import figures as F
 from .compare import compare_sides, verdict
@@ -194,4 +195,5 @@ def _summary(scene, protocols, options, dtheta, theta_end, models, dem, results,
         onset={s.info.get("engine", s.name): s.onset for s in sides},
         comparisons=comps, figures=figs, total_seconds=seconds,
         machine=dict(python=platform.python_version(), node=platform.node(), cpu=platform.processor()),
+        environment=environment(),
     )

@@ -9,6 +9,8 @@ import csv
 import io as _io
 import re
 
+from linmodel.provenance import describe
+
 from . import measures as M
 from .compare import TOL, _fmt
 
@@ -235,6 +237,7 @@ def closing_sections(summary, figs) -> list:
               "and post-processing code; a cached run shows the time it took when it ran, and this request's wait "
               "is then a few seconds.", ""]
     lines += [f"- {k}: {v}" for k, v in summary["engines"].items()]
+    lines += [f"- Python packages: {describe(summary.get('environment'))} (the lock: `requirements-lock.txt`)"]
     lines += ["", "Every row of every pair (measure, theta, both values, difference, tolerance, pass) is in "
               "[rows.csv](rows.csv).", ""]
     return lines

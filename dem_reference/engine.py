@@ -17,6 +17,7 @@ import sys
 import uuid
 from pathlib import Path
 
+from linmodel.provenance import environment
 from linmodel.scene import Scene
 
 from . import fileformat as ff
@@ -182,7 +183,7 @@ def finish(engine: Engine, work: Path, scene: Scene, protocol: Protocol, options
         meta = engine.collect(Path(work), scene, protocol, options, info)
         meta.setdefault("run_id", uuid.uuid4().hex)
         meta.update(status="done", engine=engine.name, wall_seconds=info.get("seconds"),
-                    options=options.to_dict(), engine_version=engine.version())
+                    options=options.to_dict(), engine_version=engine.version(), environment=environment())
         ff.write_json(Path(work) / ff.META, meta)
         ff.check_result(work, protocol.snapshot_thetas(), protocol.theta_end)
     except (FrameError, ff.ResultError, OSError, KeyError, ValueError) as e:

@@ -25,9 +25,10 @@ from .observables import contact_table, site_table
 from .outdir import OutputFolder
 from .operators import build_operators
 from .progress import Progress
+from .provenance import environment
 from .record import Recorder, Snapshot
 from .scene import Scene, SceneError, _finite
-from .solver import LinearSolver
+from .solver import LinearSolver, SolverError
 from .stepping import FastStepper, StepContext, step_at
 
 METHODS = ("fast", "direct", "cg", "graded")
@@ -140,6 +141,8 @@ def _setup(scene, method, solver, psi0_perturbation, seed) -> _Setup:
     q1 = linear_response(ops, lin.solve)
     N1, T1 = ops.BN @ q1, ops.BT @ q1
     th_c = onset_per_contact(st.N0, N1, T1, scene.mu, scene.kt, loadable=ops.loadable)
+    if np.isnan(th_c).any():  # argmin would pick a NaN as the first contact to break
+        raise SolverError("the linear response has NaN entries: the equilibrium solve failed")
     c_on = int(np.argmin(th_c))
     return _Setup(ops, st.q0, st.N0, Psi0, lin, q1, N1, T1, float(th_c[c_on]), c_on)
 
@@ -351,6 +354,7 @@ def _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta, theta_end,
         max_equilibrium_residual=max(su.lin.max_residual, ctx.solver.max_residual),
         max_coulomb_violation=rec.coulomb,
         wall_seconds=seconds,
+        environment=environment(),
         snapshots=sorted(rec.snapshots),
     )
 

@@ -85,7 +85,7 @@ def pattern_shift(a, b, i, j, L, max_shift=8):
     """Shift ``s`` (columns, sub-column) that best maps pattern ``a`` onto ``b``: ``b(i) ~ a(i - s)``,
     from the cross-correlation summed over rows. NaN when either is empty."""
     A, B = _image(a, i, j, L), _image(b, i, j, L)
-    if A.sum() <= 0 or B.sum() <= 0:
+    if not (A.sum() > 0 and B.sum() > 0):  # empty, or NaN in a field: no shift to find
         return np.nan
     shifts = np.arange(-max_shift, max_shift + 1)
     c = np.empty(shifts.size)

@@ -158,9 +158,14 @@ def test_certificate_rejects_an_interval_where_slips_push_an_unwatched_contact_p
     push_N, push_T = F_end[:nc] - F[:nc], F_end[nc:] - F[nc:]
     bound = (mu * np.abs(M[:nc, A]) + kt * np.abs(M[nc:, A])) * slip[A]
     push = mu * push_N + kt * np.abs(push_T)  # margin lost by a contact whose T grows with it
-    push[A] = -np.inf
-    B = int(np.argmax(push / bound))
-    assert push[B] > 0.6 * bound[B]
+    # B among the contacts A's slip reaches at all: a zero response (bound 0, push 0) has no ratio,
+    # and a 0/0 left in the division would be NaN, which argmax picks first
+    reached = bound > 1e-9 * bound.max()
+    reached[A] = False
+    ratio = np.full(nc, -np.inf)
+    ratio[reached] = push[reached] / bound[reached]
+    B = int(np.argmax(ratio))
+    assert reached[B] and push[B] > 0.6 * bound[B]
     F[nc + B] = np.sign(push_T[B]) * 1e-3  # T_B grows under the push
     F[B] = -(0.5 * (push[B] + 0.5 * bound[B]) + kt * 1e-3) / mu  # margin between half bound and push
     events, _, _ = _reference_interval(F, F1, M, ops.sgn, mu, kt, ctx.dtheta, steps)
@@ -172,3 +177,68 @@ def test_certificate_rejects_an_interval_where_slips_push_an_unwatched_contact_p
     st.run(0, steps - 1, zero.copy(), lambda k, info: log.__setitem__(k, tuple(sorted(int(c) for c in info["broken"]))))
     assert st.n_rollbacks >= 1
     assert [log[k] for k in range(steps)] == events
+
+
+def _hand_system(mu, kt, M, sgn):
+    """A three-contact stand-in for a scene whose response columns are the hand-chosen ``M``
+    (``M[:, c]`` = d[N; T]/dPsi_c, the direct ``sgn Psi`` term of T included), so that what the
+    fast stepper does can be followed on paper. The response cache solves ``I x = e_c`` through
+    identity operators and gets ``M[:, c]`` back (less the direct term, which it adds itself)."""
+    import types
+
+    import scipy.sparse as sp
+
+    nc = sgn.size
+    Mq = M.copy()
+    Mq[nc + np.arange(nc), np.arange(nc)] -= sgn
+    eye = sp.identity(nc, format="csr")
+    zero = sp.csr_matrix((nc, nc))
+    lat = types.SimpleNamespace(n_contacts=nc, contact_ij=lambda: (np.arange(nc), np.zeros(nc, np.int64)))
+    ops = types.SimpleNamespace(lat=lat, scene=types.SimpleNamespace(mu=mu, kt=kt), sgn=sgn,
+                                Bpsi=eye.tocsc(), P=sp.identity(2 * nc, format="csr"),
+                                BN=sp.hstack([eye, zero]).tocsr(), BT=sp.hstack([zero, eye]).tocsr())
+    solver = types.SimpleNamespace(solve_many=lambda B: Mq @ B)
+    return ops, solver
+
+
+def test_certificate_catches_a_large_push_and_the_slips_are_those_computed_by_hand():
+    """Contacts A, B, C with mu = k_t = 1/2 (so the limit is -N) and dtheta = 2^-10, in binary
+    fractions so that every sum below is exact. A starts on its limit (T = 1, N = -1) and is the
+    only contact driven (dT_A/dtheta = 1); a slip of A gives back exactly what it took
+    (dT_A/dPsi_A = 1) and raises T_B by 2 per unit |slip| (dT_B/dPsi_A = -2). By hand: A slips
+    -2^-10 at every step from step 1 on, so T_B = (k - 1) 2^-9 at step k; with N_B = -25.5 2^-9,
+    B first breaks at step 27 (26 2^-9 > 25.5 2^-9, slip -0.5 2^-9) and then every step (-2^-9).
+    Over 40 steps the push on B's margin, k_t 2 x 38 2^-10 = 0.037, is 1.5 times the margin it
+    started with, 0.0249, and B is not watched at first (nothing drives it): only the certificate
+    can find it. C (N = -1, untouched) must never be watched into a slip."""
+    from linmodel.stepping import StepContext
+
+    mu = kt = 0.5
+    dtheta, steps = 2.0 ** -10, 40
+    A, B, C = 0, 1, 2
+    sgn = np.ones(3)
+    M = np.zeros((6, 3))
+    M[3 + A, A] = 1.0
+    M[3 + B, A] = -2.0
+    M[3 + B, B] = 1.0
+    M[3 + C, C] = 1.0
+    ops, solver = _hand_system(mu, kt, M, sgn)
+    N = np.array([-1.0, -25.5 * 2.0 ** -9, -1.0])
+    T = np.array([1.0, 0.0, 0.0])
+    F1 = np.array([0.0, 0, 0, 1.0, 0, 0])
+
+    expected = [()] + [(A,)] * 26 + [(A, B)] * 13
+    Psi_expected = np.array([-39 * dtheta, -(0.5 + 12) * 2.0 ** -9, 0.0])
+    margin_B = -N[B] * kt  # k_t (lim - |T|) with T_B = 0
+    push_B = kt * 2 * 38 * dtheta
+    assert push_B > 1.4 * margin_B  # the case is what the docstring says
+
+    ctx = StepContext(ops, solver, dtheta)
+    ctx.solve_state = lambda theta, Psi: (np.zeros(1), N.copy(), T.copy())
+    st = FastStepper(ctx, F1, sync_every=steps)
+    log = {}
+    Psi = st.run(0, steps - 1, np.zeros(3),
+                 lambda k, info: log.__setitem__(k, tuple(sorted(int(c) for c in info["broken"]))))
+    assert st.n_rollbacks >= 1
+    assert [log[k] for k in range(steps)] == expected
+    assert np.array_equal(Psi, Psi_expected)
