@@ -1,11 +1,13 @@
-"""``python -m comparisons run --engine yade --L 30 ... --out reports/compare``: the model against
+"""``python -m comparisons run --engine NAME --L 30 ... --out reports/compare``: the model against
 DEM engines on one scene, with a report. Bad input gets one line and exit status 2 before any
 model or engine runs; a missing engine is reported the same way."""
+import json
 import math
 import sys
 
 import dem_reference
-from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, bad_input,
+from dem_reference.options import add_option_args, options_from_args
+from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_run_args, add_scene_args, add_version, bad_input,
                               scene_from_args)
 from linmodel.scene import SceneError
 
@@ -66,11 +68,11 @@ def verdicts(folders, out, readme=None) -> int:
     verdict_figure(summaries, Path(out))
     print(out)
     if readme:
-        from linmodel import io
+        from linmodel import infra
 
         from .report import replace_readme_block, verdict_markdown
 
-        io.write_text(readme, replace_readme_block(Path(readme).read_text(), verdict_markdown(summaries)))
+        infra.write_text(readme, replace_readme_block(Path(readme).read_text(), verdict_markdown(summaries)))
         print(readme)
     return 0
 
@@ -80,10 +82,10 @@ def main(argv=None) -> int:
     add_version(p)
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
     r = sub.add_parser("run", help="model against DEM on one scene, with a report")
-    add_scene_args(r, L=30)
-    r.add_argument("--engine", default="yade", help=f"'all' or a comma-separated list of {sorted(dem_reference.ENGINES)}")
-    r.add_argument("--theta-end", type=float, default=20.0, help="last wall angle, in [1, 1e4)")
-    r.add_argument("--dtheta", type=float, default=1e-4, help="the model's wall-angle step")
+    add_scene_args(r)
+    r.add_argument("--engine", default=dem_reference.DEFAULT_ENGINE,
+                   help=f"'all' or a comma-separated list of {sorted(dem_reference.ENGINES)}")
+    add_run_args(r)
     r.add_argument("--out", default="reports/compare", help="folder for report.md, summary.json, figures")
     r.add_argument("--overwrite", action="store_true",
                    help="write into a folder that holds other files (only the project's own files are replaced)")
@@ -95,16 +97,16 @@ def main(argv=None) -> int:
                         "are asserted against max(tolerance, 2 ensemble std)")
     r.add_argument("--serial", action="store_true",
                    help="run the engines one after another (default: side by side, one process each)")
-    r.add_argument("--np", type=int, default=None, help="MPI processes for LIGGGHTS (default 1)")
-    r.add_argument("--yade-damping", type=float, default=None,
-                   help="YADE's local damping once a contact nears its Coulomb limit (default: YadeOptions')")
-    r.add_argument("--yade-damping-elastic", type=float, default=None,
-                   help="YADE's local damping before that (default: YadeOptions')")
+    r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
+    add_option_args(r, dem_reference.ENGINES)
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
                         "(default: each engine's own choice; engines that need their own rate keep it)")
-    w = sub.add_parser("sweep", help="a table of scenes (CSV or yade-batch table) as Dask tasks, one results table")
-    w.add_argument("table", help="one row per scene; columns named as the options: L, mu, kt, alpha0, phig, walls, rotating, kw, theta_end, dtheta, method, engines (none, yade, liggghts, yade+liggghts)")
+    w = sub.add_parser("sweep", help="a table of scenes (CSV or whitespace table) as Dask tasks, one results table")
+    names = sorted(dem_reference.ENGINES)
+    w.add_argument("table", help="one row per scene; columns named as the options: L, mu, kt, alpha0, phig, walls, "
+                                 "rotating, kw, theta_end, dtheta, method, engines (none, "
+                                 f"{', '.join(names)}, or names joined by +)")
     w.add_argument("--out", required=True, help="folder for results.csv, summary.md, the figures and scenes/")
     w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
     w.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
@@ -128,12 +130,7 @@ def main(argv=None) -> int:
             raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
         if not 0 <= a.ensemble <= 50:
             raise SceneError(f"ensemble must be in [0, 50] members, got {a.ensemble}")
-        given = {"liggghts": dict(np=a.np), "yade": dict(damping=a.yade_damping, damping_elastic=a.yade_damping_elastic)}
-        for name, opts in given.items():
-            if name not in engines and any(v is not None for v in opts.values()):
-                raise SceneError(f"{', '.join(k for k, v in opts.items() if v is not None)}: an option of "
-                                 f"{dem_reference.get_engine(name).title}, which is not among the engines")
-        options = {n: dem_reference.get_engine(n).make_options(**given.get(n, {})) for n in engines}
+        options = options_from_args(a, dem_reference.ENGINES, engines)
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))
@@ -145,6 +142,10 @@ def main(argv=None) -> int:
         OutputFolder(a.out, "comparisons run", overwrite=a.overwrite)  # checks the place, writes nothing
     except (SceneError, dem_reference.ProtocolError) as e:
         return bad_input(PROG, e)
+    if a.dry_run:
+        print(json.dumps(dict(scene=scene.to_dict(), engines=engines, theta_end=a.theta_end, dtheta=a.dtheta,
+                              options={n: o.to_dict() for n, o in options.items()}, out=a.out), indent=1))
+        return 0
     from .driver import run_compare
 
     try:

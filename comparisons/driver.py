@@ -18,9 +18,10 @@ import numpy as np
 import dem_reference
 import linmodel
 from dem_reference.process import kill_running
-from linmodel import io
+from linmodel import infra
 from linmodel.outdir import OutputFolder
 from linmodel.provenance import environment
+from linmodel.scene import RUN
 
 from . import figures as F
 from .compare import compare_sides, verdict
@@ -144,15 +145,16 @@ def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, mode
     summary = _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs,
                        time.perf_counter() - t0)
     summary.update(extra or {}, ensemble=spread.to_dict() if spread is not None else None)
-    io.write_text(folder.record("rows.csv"), rows_csv(results))
+    infra.write_text(folder.record("rows.csv"), rows_csv(results))
     if dem:
-        io.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
+        infra.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
                                                                summary))
-    io.write_json(folder.record("summary.json"), summary)
+    infra.write_json(folder.record("summary.json"), summary)
     return summary, results
 
 
-def run_compare(scene, engines=("yade",), theta_end=20.0, dtheta=1e-4, out="reports/compare",
+def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.theta_end, dtheta=RUN.dtheta,
+                out="reports/compare",
                 cache=None, progress=True, protocol=None, options=None, rate_factor=SLIDING_RATE_FACTOR,
                 overwrite=False, parallel=True, ensemble=0):
     """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv`` and the

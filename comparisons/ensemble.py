@@ -119,7 +119,7 @@ def ensemble_spread(reference, theta_end, dtheta, snaps, members, cache=None, pe
     import time
     from pathlib import Path
 
-    from linmodel import io
+    from linmodel import infra
 
     path = None
     if cache is not None:
@@ -139,7 +139,7 @@ def ensemble_spread(reference, theta_end, dtheta, snaps, members, cache=None, pe
     sp.seconds = time.perf_counter() - t0
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        io.write_json(path, dict(total_slip={f"{k!r}": v for k, v in sp.total_slip.items()},
+        infra.write_json(path, dict(total_slip={f"{k!r}": v for k, v in sp.total_slip.items()},
                                  torque_theta=sp.torque[0].tolist(), torque_std=sp.torque[1].tolist(),
                                  zone_angle_mean=sp.zone_angle_mean, members=sp.members,
                                  perturbation=sp.perturbation, seconds=sp.seconds))

@@ -7,7 +7,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from linmodel import io  # noqa: E402
+from linmodel import infra  # noqa: E402
 from linmodel.lattice import contact_midpoints  # noqa: E402
 
 from . import measures as M  # noqa: E402
@@ -74,7 +74,7 @@ def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, di
             fig.colorbar(sc, ax=axes[len(sides):, c].tolist(), fraction=0.04, pad=0.02).set_label(
                 "difference, " + label, fontsize=7)
     fig.suptitle(suptitle, fontsize=10)
-    io.save_figure(fig, path, dpi=120)
+    infra.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -115,7 +115,7 @@ def histories(sides, path):
         ax.set_xlabel(r"$\theta = 2a k_n (\alpha - \alpha_0) / m g$")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    io.save_figure(fig, path, dpi=110)
+    infra.save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -132,7 +132,7 @@ def orientation(per_side, path, names):
     ax.set_ylabel("zone angle to the eta axis (deg)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    io.save_figure(fig, path, dpi=110)
+    infra.save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -188,5 +188,5 @@ def verdict_figure(summaries: dict, path):
     ax.axhline(1.0, color="0.4", lw=0.6, ls=":")
     ax.legend(fontsize=6, loc="upper center", ncol=2, frameon=False)
     ax.set_title("model against DEM: every asserted measure, by scene and pair", fontsize=9)
-    io.save_figure(fig, path, dpi=150)
+    infra.save_figure(fig, path, dpi=150)
     plt.close(fig)

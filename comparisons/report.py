@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import csv
 import io as _io
+import json
 import re
+from pathlib import Path
 
 from linmodel.provenance import describe
 
@@ -17,30 +19,12 @@ from .compare import TOL, _fmt
 ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "score",
               "tolerance", "pass"]
 
-# Measured reasons for rows that fail: (pair, L, mu, pattern of the measure's name, why), the pair
-# as "model vs yade" or "yade vs liggghts" (engine names; "model" for either model side), L and
-# mu the scene it was measured on. Each names what measured it; only rows matching all four are
-# annotated, everything else is "not established".
-_ZONES_MU01 = ("measured: at mu = 0.1 the late zone angle is not determined by the model itself: its two "
-               "wall variants (rigid, and k_w = 100 k_n: onsets equal to 1e-4, total slip to 0.3%) differ by "
-               "up to 44 degrees in a window and by 19 degrees in the mean (value_a of their rows in rows.csv), "
-               "beyond the tolerance, while the round-off ensemble's spread (a standard deviation of 7e-6 degrees) widens nothing")
-_ONSET_MU01 = ("measured: at mu = 0.1 the model's first slip is a whole row along the free surface (10 contacts "
-               "break within 0.5% of its onset), so a DEM's onset is the earliest of ten contacts, each off the "
-               "model's by its own T error before the onset (at theta = 0.4: -5% to +4% at the default rate, "
-               "-0.1% to +3% at half of it; benchmarks/results/dem_first_slip_L100_mu0.1.csv). Over changes that "
-               "leave a quasi-static onset where it is (history every 0.02 or 0.002, the rate or half of it, "
-               "YADE's elastic damping 0.1 or 0.3) YADE's onset ranges from -3.1% to -0.9% of the model's and "
-               "LIGGGHTS' from -2.0% to +0.9%, in 11 of 12 runs early (benchmarks/results/dem_onset_L100_mu0.1.csv): "
-               "neither engine determines this onset to 1%")
+# Measured reasons for rows that fail, as data (explanations.json): which pairs, the scene (L, mu)
+# they were measured on, a pattern of the measure's name, and the text citing the measurement
+EXPLANATIONS = Path(__file__).with_name("explanations.json")
 KNOWN_REASONS: list[tuple[str, int, float, str, str]] = [
-    ("model vs yade", 100, 0.1, r"^onset theta$", _ONSET_MU01),
-    ("model vs liggghts", 100, 0.1, r"^onset theta$", _ONSET_MU01),
-    ("yade vs liggghts", 100, 0.1, r"^onset theta$", _ONSET_MU01),
-    ("model vs yade", 100, 0.1, r"zone angle", _ZONES_MU01),
-    ("model vs liggghts", 100, 0.1, r"zone angle", _ZONES_MU01),
-    ("yade vs liggghts", 100, 0.1, r"zone angle", _ZONES_MU01),
-]
+    (pair, e["L"], e["mu"], e["measure"], e["text"])
+    for e in json.loads(EXPLANATIONS.read_text())["explanations"] for pair in e["pairs"]]
 
 
 def side_key(side) -> str:

@@ -28,19 +28,18 @@ import pandas as pd
 
 import dem_reference
 import linmodel
-from linmodel import io
+from linmodel import infra
 from linmodel.cliargs import version
 from linmodel.outdir import OutputFolder
 from linmodel.scene import Scene, SceneError
+from linmodel.scene import RUN
 from linmodel.simulate import check_run
 
 from . import driver
 
 SCENE_COLUMNS = ("L", "mu", "kt", "alpha0", "phig", "walls", "rotating", "kw")
-RUN_DEFAULTS = dict(theta_end=20.0, dtheta=1e-4, method="fast", engines="none")
+RUN_DEFAULTS = dict(theta_end=RUN.theta_end, dtheta=RUN.dtheta, method="fast", engines="none")
 COLUMNS = SCENE_COLUMNS + tuple(RUN_DEFAULTS)
-# the BLAS of every worker runs one thread: one task is one core
-SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
 # --- the table ----------------------------------------------------------------------------------
@@ -198,7 +197,7 @@ def local_client(workers: int | None = None):
     """A LocalCluster of single-threaded worker processes, everything on the loopback interface."""
     from distributed import Client, LocalCluster
 
-    os.environ.update(SINGLE_THREAD)  # inherited by the worker processes
+    os.environ.update(infra.thread_env(1))  # inherited by the workers: one task is one core
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=40)
     return Client(cluster)
@@ -258,9 +257,9 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
                 cluster.close()
         done.sort(key=lambda d: d["row"]["index"])
         table_df = results_frame(done)
-        io.write_csv(folder.record("results.csv"), table_df)
+        infra.write_csv(folder.record("results.csv"), table_df)
         figs = trend_figures(folder, table_df, [d["row"] for d in done if not d["error"]])
-        io.write_text(folder.record("summary.md"), summary_text(done, figs, table_df))
+        infra.write_text(folder.record("summary.md"), summary_text(done, figs, table_df))
     return table_df
 
 
@@ -335,7 +334,7 @@ def trend_figures(folder, df, rows) -> dict:
         axes[2].set_ylabel("share of asserted measures passing")
         fig.suptitle(f"trends against {p}", fontsize=10)
         name = f"trend_{p}.png"
-        io.save_figure(fig, folder.record(name), dpi=120)
+        infra.save_figure(fig, folder.record(name), dpi=120)
         plt.close(fig)
         figs[p] = name
     return figs

@@ -24,6 +24,8 @@ from .yade import ENGINE as _YADE
 # name -> engine: what the comparison driver, the CLIs, the Makefile's ENGINE= and the tests
 # iterate over. A new engine is one more line here (see README, "Adding an engine").
 ENGINES: dict[str, Engine] = {e.name: e for e in (_YADE, _LIGGGHTS)}
+# what a command runs when no engine is named: the first registered one
+DEFAULT_ENGINE = next(iter(ENGINES))
 
 
 def get_engine(name) -> Engine:
@@ -38,10 +40,10 @@ def get_engine(name) -> Engine:
 
 def run(engine, scene, protocol: Protocol | None = None, options=None, cache_dir=None, *, progress: bool = True,
         force: bool = False):
-    """Run (or reuse from the cache) ``engine`` ('yade', 'liggghts') on ``scene``; the result directory."""
+    """Run (or reuse from the cache) ``engine`` (a name in ``ENGINES``) on ``scene``; the result directory."""
     return _run(get_engine(engine), scene, protocol, options, cache_dir, progress=progress, force=force)
 
 
-__all__ = ["ENGINES", "get_engine", "run", "load", "DemRun", "Protocol", "ProtocolError", "default_protocol",
+__all__ = ["ENGINES", "DEFAULT_ENGINE", "get_engine", "run", "load", "DemRun", "Protocol", "ProtocolError", "default_protocol",
            "DEMError", "RequestError", "Engine", "Units", "DEFAULT_UNITS", "DEFAULT_CACHE", "cached_result",
            "result_dir", "finish"]

@@ -1,8 +1,7 @@
 """Command line of dem_reference: run a DEM engine on a scene, or write its input files.
 
-    python -m dem_reference run --engine yade --L 10 --theta-end 3 --out DIR
-    python -m dem_reference write-script --L 10 --out DIR      (YADE scene script)
-    python -m dem_reference write-deck --L 10 --out DIR        (LIGGGHTS deck, data file, meshes)
+    python -m dem_reference run --engine NAME --L 10 --theta-end 3 --out DIR
+    python -m dem_reference write-script --L 10 --out DIR      (one subcommand per engine: its input files)
     python -m dem_reference engines                            (which engines are installed)
 
 Bad input gets one line naming the parameter, exit status 2, before any engine starts.
@@ -19,7 +18,8 @@ from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_v
 from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
 
-from . import ENGINES, DEFAULT_CACHE, DEMError, Protocol, ProtocolError, default_protocol, get_engine, load, run
+from . import DEFAULT_CACHE, DEFAULT_ENGINE, ENGINES, DEMError, Protocol, ProtocolError, default_protocol, get_engine, load, run
+from .options import add_option_args, options_from_args
 from .fileformat import ResultError
 
 PROG = "python -m dem_reference"
@@ -33,13 +33,11 @@ def _protocol_args(p):
     p.add_argument("--rate", type=float, default=None,
                    help="wall rate where contacts slide, rad per time unit (default: the protocol's for this L)")
     p.add_argument("--rate-elastic", type=float, default=None,
-                   help="faster wall rate while every contact is far from its Coulomb limit (YADE)")
+                   help="faster wall rate while every contact is far from its Coulomb limit (engines with a "
+                        "state-driven wall)")
     p.add_argument("--history-dtheta", type=float, default=d.history_dtheta, help="theta between history rows")
     p.add_argument("--include-diagonal", action="store_true", help="keep the (i+1,j)-(i,j+1) contacts")
     p.add_argument("--wall-time-limit", type=float, default=d.wall_time_limit, help="seconds before the engine is killed")
-    p.add_argument("--np", type=int, default=None, help="MPI processes (LIGGGHTS; default 1)")
-    p.add_argument("--native-vtk-every", type=int, default=None,
-                   help="also write the engine's own VTK files every this many history intervals (default: none)")
 
 
 def _parser():
@@ -47,9 +45,11 @@ def _parser():
     add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
     r = sub.add_parser("run", help="run an engine on a scene (cached) and print a summary")
-    r.add_argument("--engine", choices=sorted(ENGINES), default="yade", help="which DEM engine")
+    r.add_argument("--engine", choices=sorted(ENGINES), default=DEFAULT_ENGINE, help="which DEM engine")
     add_scene_args(r)
     _protocol_args(r)
+    r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
+    add_option_args(r, ENGINES)
     r.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache of DEM results (env DEM_CACHE)")
     r.add_argument("--force", action="store_true", help="rerun even if cached")
     r.add_argument("--out", type=Path, default=None, help="also copy the result here (a new or empty folder)")
@@ -59,6 +59,7 @@ def _parser():
         w.set_defaults(engine=eng.name)
         add_scene_args(w)
         _protocol_args(w)
+        add_option_args(w, ENGINES, only=eng.name)
         w.add_argument("--out", type=Path, required=True, help="folder for the input files")
         w.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
     pv = sub.add_parser("paraview", help="a finished run (a result folder) as a ParaView series (.pvd + .vtu)")
@@ -103,7 +104,7 @@ def _request(a):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
     engine = get_engine(a.engine)
-    options = engine.make_options(np=a.np, vtk_every=a.native_vtk_every)
+    options = options_from_args(a, ENGINES, [engine.name])[engine.name]
     protocol = default_protocol(scene, **kw)
     engine.check(scene, protocol, options)
     return engine, scene, protocol, options
@@ -143,6 +144,11 @@ def main(argv=None) -> int:
                 for name in engine.inputs(scene, protocol, options):
                     folder.record(name)
                 print(engine.write_inputs(scene, protocol, options, folder.path))
+            return 0
+        if a.dry_run:
+            print(json.dumps(dict(engine=engine.name, scene=scene.to_dict(), protocol=protocol.to_dict(),
+                                  options=options.to_dict(), inputs=list(engine.inputs(scene, protocol, options))),
+                             indent=1))
             return 0
         if not engine.available():
             raise ProtocolError(engine.missing())

@@ -17,30 +17,17 @@ import sys
 import uuid
 from pathlib import Path
 
+from linmodel import infra
 from linmodel.provenance import environment
 from linmodel.scene import Scene
 
 from . import fileformat as ff
 from .frames import FrameError
+from .options import EngineOptions, RequestError, make_options
 from .process import DEMError, execute
 from .protocol import Protocol, ProtocolError
 
 DEFAULT_CACHE = Path(os.environ.get("DEM_CACHE", Path.home() / ".cache" / "kitsunezaki-dem"))
-
-
-class RequestError(ProtocolError):
-    """A scene, protocol or option this engine cannot run (found before any work)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class NoOptions:
-    """An engine with nothing of its own to choose."""
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def replace(self, **kw):
-        return dataclasses.replace(self, **kw)
 
 
 class Engine:
@@ -50,7 +37,7 @@ class Engine:
     title = ""           # in reports, e.g. "YADE"
     packages = ()        # Debian packages that provide it
     write_command = ""   # the CLI subcommand that writes its inputs, e.g. "write-script"
-    Options = NoOptions  # the engine's own options (a frozen dataclass with to_dict/replace)
+    Options = EngineOptions  # the engine's own options (a subclass, dem_reference.options)
     progress_prefixes = ()
     error_prefixes = ()
     markers = {}         # name -> line prefix, timed by ``process.execute``
@@ -97,12 +84,7 @@ class Engine:
     def make_options(self, **given):
         """The engine's options from keyword values (None: the default); RequestError for an
         option this engine does not have."""
-        fields = {f.name for f in dataclasses.fields(self.Options)}
-        extra = sorted(k for k, v in given.items() if k not in fields and v is not None)
-        if extra:
-            raise RequestError(f"{', '.join(extra)}: not an option of {self.title} (its options: "
-                               f"{', '.join(sorted(fields)) or 'none'})")
-        return self.Options(**{k: v for k, v in given.items() if k in fields and v is not None})
+        return make_options(self, **given)
 
     def version(self) -> str:
         import subprocess
@@ -122,10 +104,7 @@ class Engine:
         d.mkdir(parents=True, exist_ok=True)
         files = self.inputs(scene, protocol, options)
         for name, text in files.items():
-            tmp = d / (name + ".part")
-            tmp.parent.mkdir(parents=True, exist_ok=True)
-            tmp.write_text(text)
-            tmp.replace(d / name)
+            infra.write_text(d / name, text)
         return d / next(iter(files))
 
 

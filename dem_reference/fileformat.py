@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
+
+from linmodel import infra
 
 KIND = {"xi": 0, "eta": 1, "diag": 2, "xi-wall": 3, "eta-wall": 4, "other": 5}
 WALL_BODY = {"xi": 0, "eta": 1}
@@ -42,30 +43,21 @@ def snapshot_name(index: int) -> str:
     return "snap_%03d.npz" % index
 
 
-def _replace_into(path: Path, write):
-    tmp = Path(str(path) + ".part")
-    with open(tmp, "wb") as fh:
-        write(fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def write_json(path, obj):
-    _replace_into(Path(path), lambda fh: fh.write(json.dumps(obj, indent=1, sort_keys=True).encode()))
+    infra.write_json(path, obj, indent=1, fsync=True)
 
 
 def write_snapshot(path, **arrays):
     missing = [k for k in SNAPSHOT_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"snapshot lacks {missing}")
-    _replace_into(Path(path), lambda fh: np.savez(fh, **arrays))
+    infra.atomic_write(path, lambda fh: np.savez(fh, **arrays), fsync=True)
 
 
 def write_history(path, rows):
     arr = np.array([[r[k] for k in HIST_KEYS] for r in rows], dtype=float).reshape(-1, len(HIST_KEYS))
-    _replace_into(Path(path), lambda fh: np.savetxt(fh, arr, delimiter=",", header=",".join(HIST_KEYS),
-                                                     comments="", fmt="%.10g"))
+    infra.atomic_write(path, lambda fh: np.savetxt(fh, arr, delimiter=",", header=",".join(HIST_KEYS),
+                                                   comments="", fmt="%.10g"), fsync=True)
 
 
 def _digest(path: Path) -> str:

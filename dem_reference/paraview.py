@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linmodel import io, paraview
+from linmodel import infra, paraview
 from linmodel.lattice import site_positions
 from linmodel.operators import build_operators
 from linmodel.outdir import OutputFolder
@@ -47,5 +47,5 @@ def write_series(run, out, overwrite: bool = False) -> Path:
                 paraview.write_snapshot(d, dem_meshes(run, theta, ops, b0))
             written.append((theta, name))
         pvd = folder.record("run.pvd")
-        io.write_text(pvd, paraview.pvd_text(paraview.series_entries(written)))
+        infra.write_text(pvd, paraview.pvd_text(paraview.series_entries(written)))
     return pvd

@@ -12,6 +12,8 @@ import threading
 import time
 from pathlib import Path
 
+from linmodel import infra
+
 TAIL_LINES = 40
 # Engines started by ``execute`` and still running (several at once when runs go side by side
 # in threads): ``kill_running`` ends exactly these, e.g. when the caller is interrupted.
@@ -43,7 +45,8 @@ def execute(cmd, cwd: Path, *, label: str, wall_time_limit: float, env: dict | N
     of ``error_prefixes``) or a timeout, with the last output lines. Returns ``seconds``,
     ``errors`` and, per ``markers`` (name -> prefix), the time the line was first seen
     (``{name}_seconds``) and its ``key=value`` fields (``{name}_fields``)."""
-    full_env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    full_env = infra.thread_env(1)
+    full_env["PYTHONUNBUFFERED"] = "1"
     full_env.update(env or {})
     full_env.pop("DISPLAY", None)
     tail = collections.deque(maxlen=TAIL_LINES)

@@ -10,20 +10,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
-from .units import Units, DEFAULT_UNITS
+from linmodel.infra import InputError, is_real
+
+from .units import DEFAULT_UNITS, Units
 
 RATE_T0 = 1e-3  # theta per sqrt(m/kn): see benchmarks/bench_yade_rate.py
 
 
-class ProtocolError(ValueError):
+class ProtocolError(InputError):
     """A protocol parameter outside its allowed range."""
-
-
-def _real(v) -> bool:
-    """A finite real number (numpy scalars included, bools and strings not)."""
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +102,7 @@ class Protocol:
 
         def positive(name):
             v = getattr(self, name)
-            if not (_real(v) and v > 0):
+            if not (is_real(v) and v > 0):
                 raise ProtocolError(f"{name} must be a finite number > 0, got {v!r}")
 
         for name in ("settle_tol", "rate", "kw_rigid", "history_dtheta", "dt_safety",
@@ -116,13 +112,13 @@ class Protocol:
         for name in ("rate_elastic", "rate_fast", "event_unbalanced", "relax_unbalanced"):
             if getattr(self, name) is not None:
                 positive(name)
-        if not (_real(self.near_limit) and 0.0 < self.near_limit < 1.0):
+        if not (is_real(self.near_limit) and 0.0 < self.near_limit < 1.0):
             raise ProtocolError(f"near_limit must be in (0, 1), got {self.near_limit!r}")
         if self.settle_start not in ("lattice", "model"):
             raise ProtocolError(f"settle_start must be 'lattice' or 'model', got {self.settle_start!r}")
-        if not (_real(self.elastic_ratio) and 0.0 < self.elastic_ratio < 1.0):
+        if not (is_real(self.elastic_ratio) and 0.0 < self.elastic_ratio < 1.0):
             raise ProtocolError(f"elastic_ratio must be in (0, 1), got {self.elastic_ratio}")
-        if not (_real(self.theta_end) and self.theta_end >= 0):
+        if not (is_real(self.theta_end) and self.theta_end >= 0):
             raise ProtocolError(f"theta_end must be >= 0, got {self.theta_end}")
         bad = [t for t in snaps if not (math.isfinite(t) and 0 <= t <= self.theta_end)]
         if bad:

@@ -9,9 +9,9 @@ import json
 import sys
 from pathlib import Path
 
-from .cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, bad_input, float_list,
-                      scene_from_args)
-from .scene import SceneError
+from .cliargs import (EXIT_FAILED, ArgumentParser, add_run_args, add_scene_args, add_version, bad_input,
+                      float_list, scene_from_args)
+from .scene import RUN, SceneError
 from .simulate import METHODS, SOLVERS
 from .solver import SolverError
 
@@ -21,15 +21,14 @@ def main(argv=None) -> int:
     add_version(p)
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
     r = sub.add_parser("run", help="rotate the wall and write snapshots")
-    add_scene_args(r, L=100)
-    r.add_argument("--dtheta", type=float, default=1e-4, help="wall-angle step (the paper's: 1e-4)")
-    r.add_argument("--theta-end", type=float, default=20.0, help="last wall angle theta")
+    add_scene_args(r, L=RUN.paper_L)
+    add_run_args(r)
     r.add_argument("--snapshots", type=float_list, default=[], help="comma-separated thetas with full fields")
     r.add_argument("--method", choices=METHODS, default="fast",
                    help="fast: certified incremental loop; direct: one solve per step; cg: the paper's CG; "
                         "graded: coarse steps, refined toward the snapshots")
     r.add_argument("--grading", type=float, default=0.05, help="graded: step / distance to the next output")
-    r.add_argument("--dtheta-min", type=float, default=1e-4, help="graded: smallest step")
+    r.add_argument("--dtheta-min", type=float, default=RUN.dtheta, help="graded: smallest step")
     r.add_argument("--solver", choices=SOLVERS, default="splu", help="sparse direct solver (cholmod is optional)")
     r.add_argument("--no-stress", action="store_true", help="skip the stress tensor and phi_c")
     r.add_argument("--out", required=True, help="output folder (new, empty, or an earlier run's)")
@@ -40,9 +39,9 @@ def main(argv=None) -> int:
     f = sub.add_parser("figures", help="Figs. 3(a-c) and 4 of the paper as PNG")
     f.add_argument("--out", required=True, help="output folder for the PNG files")
     f.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
-    f.add_argument("--L", type=int, default=100, help="particles along a wall")
-    f.add_argument("--dtheta", type=float, default=1e-4, help="wall-angle step")
-    f.add_argument("--theta", type=float, default=20.0, help="wall angle of the snapshots")
+    f.add_argument("--L", type=int, default=RUN.paper_L, help="particles along a wall")
+    f.add_argument("--dtheta", type=float, default=RUN.dtheta, help="wall-angle step")
+    f.add_argument("--theta", type=float, default=RUN.theta_end, help="wall angle of the snapshots")
     from .reduced_cli import add_reduced_command
 
     add_reduced_command(sub)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .scene import ROTATING, WALL_BCS, Scene
+from .scene import ROTATING, RUN, WALL_BCS, Scene
 
 EXIT_BAD_INPUT = 2  # argparse's own convention, used for every parameter check
 EXIT_FAILED = 1  # a run that started and failed (engine error, numerical limit)
@@ -64,6 +64,12 @@ def add_scene_args(p, L: int = 30):
                    help="which wall turns: xi (clockwise, the paper's) or eta")
     p.add_argument("--kw", type=float, default=None,
                    help="elastic wall stiffness / k_n; not given: the paper's rigid walls")
+
+
+def add_run_args(p, dtheta: float = RUN.dtheta):
+    """The wall's run: its step and last angle (``linmodel.scene.RUN``)."""
+    p.add_argument("--dtheta", type=float, default=dtheta, help="wall-angle step (the paper's: %g)" % RUN.dtheta)
+    p.add_argument("--theta-end", type=float, default=RUN.theta_end, help="last wall angle theta")
 
 
 def scene_from_args(a) -> Scene:

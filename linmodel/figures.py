@@ -12,9 +12,9 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PatchCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-from . import io  # noqa: E402
+from . import infra  # noqa: E402
 from .observables import friction_angle, particle_stress, project_null_mode  # noqa: E402
-from .scene import paper_scene  # noqa: E402
+from .scene import RUN, paper_scene  # noqa: E402
 
 
 def lattice_image(lat, values_at, ij):
@@ -132,7 +132,7 @@ def fig_slip(ax, res, theta, tag="(c)"):
              label=r"$\Psi_\eta - \Psi_\eta^0$")
 
 
-def make_figures(out: Path, L: int = 100, dtheta: float = 1e-4, theta: float = 20.0, progress=True,
+def make_figures(out: Path, L: int = RUN.paper_L, dtheta: float = RUN.dtheta, theta: float = RUN.theta_end, progress=True,
                  overwrite: bool = False):
     """Run the paper scenes (mu = 0.5 and 0.1) and write fig3a/b/c.png and fig4.png."""
     from .outdir import OutputFolder
@@ -154,7 +154,7 @@ def _make_figures(folder, scenes, dtheta, theta, progress, simulate):
         fn(ax, r5, theta)
         fig.tight_layout()
         p = folder.record(f"{name}.png")
-        io.save_figure(fig, p, dpi=170 if big else 130)
+        infra.save_figure(fig, p, dpi=170 if big else 130)
         plt.close(fig)
         paths.append(p)
     r1 = simulate(scenes[1], theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
@@ -162,7 +162,7 @@ def _make_figures(folder, scenes, dtheta, theta, progress, simulate):
     fig_slip(ax, r1, theta, tag="Fig. 4:")
     fig.tight_layout()
     p = folder.record("fig4_slip_mu0.1.png")
-    io.save_figure(fig, p, dpi=130)
+    infra.save_figure(fig, p, dpi=130)
     plt.close(fig)
     paths.append(p)
     return paths

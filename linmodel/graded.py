@@ -16,12 +16,13 @@ import math
 
 import numpy as np
 
-from .scene import Scene, SceneError, _finite
+from .infra import finite
+from .scene import Scene, SceneError
 
 
 def check_grading(dtheta: float, grading: float, dtheta_min: float):
     """The graded grid's parameters as floats, or a SceneError naming the one out of range."""
-    dtheta, grading, dtheta_min = (_finite(n, v) for n, v in
+    dtheta, grading, dtheta_min = (finite(n, v) for n, v in
                                    (("dtheta", dtheta), ("grading", grading), ("dtheta_min", dtheta_min)))
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")

@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import json
 
-from .scene import SceneError
+from .cliargs import add_run_args, add_scene_args, float_list
+from .scene import RUN, SceneError
 
 
 def add_reduced_command(subparsers):
     """Register the ``reduced`` subcommand on an argparse subparsers object."""
-    from .cliargs import add_scene_args, float_list
-
     r = subparsers.add_parser("reduced", help="the reduced equations of Sec. 4 with the paper's loop")
-    add_scene_args(r, L=100)
-    r.add_argument("--dtheta", type=float, default=1e-3, help="wall-angle step")
-    r.add_argument("--theta-end", type=float, default=20.0, help="last wall angle theta")
+    add_scene_args(r, L=RUN.paper_L)
+    add_run_args(r, dtheta=RUN.reduced_dtheta)
     r.add_argument("--snapshots", type=float_list, default=[], help="comma-separated thetas with full fields")
     r.add_argument("--refine", type=int, default=1, help="eta' steps per lattice step (odd, >= 1)")
     r.add_argument("--form", choices=("eq24", "eq27"), default="eq24",
@@ -30,7 +28,7 @@ def add_reduced_command(subparsers):
 
 def run_reduced(args) -> int:
     """Run the reduced loop for parsed ``args``; 0 on success, 2 on bad input (one line)."""
-    from . import io
+    from . import infra
     from .cliargs import bad_input, scene_from_args
     from .outdir import OutputFolder
     from .reduced_solver import simulate_reduced
@@ -44,13 +42,13 @@ def run_reduced(args) -> int:
     except SceneError as e:
         return bad_input("python -m linmodel reduced", e)
     with folder:
-        io.write_csv(folder.record("history.csv"), res.history)
+        infra.write_csv(folder.record("history.csv"), res.history)
         for th in sorted(res.snapshots):
             contacts, sites = res.snapshot(th)
             with folder.folder(snapshot_name(th)) as d:
-                io.write_csv(d / "contacts.csv", contacts)
-                io.write_csv(d / "sites.csv", sites)
-        io.write_json(folder.record("summary.json"), res.summary)
+                infra.write_csv(d / "contacts.csv", contacts)
+                infra.write_csv(d / "sites.csv", sites)
+        infra.write_json(folder.record("summary.json"), res.summary)
     s = res.summary
     print(json.dumps({k: s[k] for k in ("mu_prime", "onset_theta", "onset_theta_exact", "solves", "wall_seconds")}))
     return 0

@@ -72,7 +72,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .scene import Scene, SceneError, _finite
+from .infra import finite
+from .scene import RUN, Scene, SceneError
 
 FORMS = ("eq24", "eq27")
 N0_SOURCES = ("full", "paper")
@@ -115,23 +116,6 @@ def d_im_d_ip(n: int, periodic: bool = False) -> sp.csr_matrix:
     if periodic and n > 2:
         M[0, n - 1] = M[n - 1, 0] = 1.0
     return M.tocsr()
-
-
-def eq22_phi(v_prime: np.ndarray, psi_node: np.ndarray) -> np.ndarray:
-    """Eq. 22 solved for phi on a block of complete rows (axis 0 = i): ``phi = I_i^{-1} (d_i v' - psi) / 2``.
-    Only valid away from the i-boundaries (where the lattice truncates I_i differently)."""
-    n = v_prime.shape[0]
-    return 0.5 * I_i_inv(d_i(n) @ v_prime - psi_node, axis=0)
-
-
-def eq24_residual(v_prime: np.ndarray, psi_node: np.ndarray, d: float) -> np.ndarray:
-    """Eq. 24 on a block (axis 0 = i, axis 1 = eta' nodes with spacing d), interior points only:
-    ``(d_eta'^2 I_i + d_{i-} d_{i+}) v' + d_i psi``."""
-    n = v_prime.shape[0]
-    Iv = I_i(n) @ v_prime
-    lap_eta = (Iv[:, 2:] - 2 * Iv[:, 1:-1] + Iv[:, :-2]) / d**2
-    r = lap_eta + (d_im_d_ip(n) @ v_prime)[:, 1:-1] + (d_i(n) @ psi_node)[:, 1:-1]
-    return r[1:-1]
 
 
 # ---------------------------------------------------------------------------- the grid
@@ -469,12 +453,12 @@ def reduced_onset(ro: ReducedOperators):
 
 def simulate_reduced(scene: Scene, theta_end: float, dtheta: float, snapshots=(), refine: int = 1,
                      form: str = "eq24", N0: str = "full",
-                     history_dtheta: float = 0.05) -> ReducedResult:
+                     history_dtheta: float = RUN.history_dtheta) -> ReducedResult:
     """The paper's loop on the reduced equations, mu' its only material parameter: (1)
     equilibrium (eq. 24, or 27), (2) Coulomb check and update (eq. 25, or 27), (3) theta += dtheta.
     Nothing slips before the exact onset, so the loop starts two steps below it."""
     t0 = time.perf_counter()
-    theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
+    theta_end, dtheta = finite("theta_end", theta_end), finite("dtheta", dtheta)
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
     if theta_end < 0:

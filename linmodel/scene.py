@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
-import numpy as np
+from .infra import InputError, finite, integer
 
 WALL_BCS = ("sliding", "fixed")
 ROTATING = ("xi", "eta")
@@ -26,26 +25,9 @@ KT_MAX = 100.0
 KW_MAX = 1e6
 
 
-class SceneError(ValueError):
-    """A scene or run parameter outside its allowed range (message names it and the range)."""
-
-
-def _finite(name, value):
-    """``value`` as a finite float: numbers (numpy scalars included), not strings or bools."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise SceneError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise SceneError(f"{name} must be finite, got {value!r}")
-    return v
-
-
-def _integer(name, value, low):
-    """``value`` as an int >= low: integers and integral floats (numpy ones included)."""
-    ok = isinstance(value, numbers.Integral) or (isinstance(value, numbers.Real) and float(value).is_integer())
-    if isinstance(value, (bool, np.bool_)) or not ok or int(value) < low:
-        raise SceneError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
+# A scene or run parameter outside its allowed range (the message names it and the range): the
+# project's one kind of bad input, raised by the shared validators of linmodel.infra
+SceneError = InputError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,9 +57,9 @@ class Scene:
     kw: float | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "L", _integer("L", self.L, 2))
+        object.__setattr__(self, "L", integer("L", self.L, 2))
         for name in ("mu", "kt", "alpha0", "phig"):
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            object.__setattr__(self, name, finite(name, getattr(self, name)))
         if self.mu < 0:
             raise SceneError(f"mu must be >= 0, got {self.mu}")
         if not 0 < self.kt <= KT_MAX:
@@ -99,7 +81,7 @@ class Scene:
         if self.rotating not in ROTATING:
             raise SceneError(f"rotating must be one of {ROTATING}, got {self.rotating!r}")
         if self.kw is not None:
-            kw = _finite("kw", self.kw)
+            kw = finite("kw", self.kw)
             if not 0 < kw <= KW_MAX:
                 raise SceneError(f"kw must be in (0, {KW_MAX:g}] (in units of k_n) or None for rigid walls, got {kw}")
             if self.walls != "sliding":
@@ -160,6 +142,21 @@ class Scene:
         return dataclasses.asdict(self)
 
 
-def paper_scene(mu: float = 0.5, L: int = 100) -> Scene:
+@dataclasses.dataclass(frozen=True)
+class RunDefaults:
+    """What a run does when nothing else is asked: the one home of these numbers, read by every
+    CLI, the driver, the sweep and the figures (the paper's step and last angle, Sec. 3)."""
+
+    theta_end: float = 20.0  # the paper's snapshots of Figs. 3 and 4
+    dtheta: float = 1e-4  # the paper's step
+    history_dtheta: float = 0.05  # theta between history rows
+    reduced_dtheta: float = 1e-3  # Sec. 4's reduced loop (docs/reduced_model.md: its step convergence)
+    paper_L: int = 100  # the paper's scene size: the model CLI's and the figures' default
+
+
+RUN = RunDefaults()
+
+
+def paper_scene(mu: float = 0.5, L: int = RUN.paper_L) -> Scene:
     """The scene of Figs. 3 (mu = 0.5) and 4 (mu = 0.1): L = 100, k_t = 0.1, alpha0 = 60, phi_g = -15."""
     return Scene(L=L, mu=mu, kt=0.1, alpha0=60.0, phig=-15.0)

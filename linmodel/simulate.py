@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import io, paraview
+from . import infra, paraview
 from .coulomb import onset_per_contact
 from .equilibrium import initial_state, linear_response
 from .graded import check_grading, graded_grid
@@ -27,7 +27,8 @@ from .operators import build_operators
 from .progress import Progress
 from .provenance import environment
 from .record import Recorder, Snapshot
-from .scene import Scene, SceneError, _finite
+from .infra import finite
+from .scene import RUN, Scene, SceneError
 from .solver import LinearSolver, SolverError
 from .stepping import FastStepper, StepContext, step_at
 
@@ -80,14 +81,14 @@ class Result:
 def _snapshot_list(snapshots):
     if isinstance(snapshots, (str, bytes)) or not hasattr(snapshots, "__iter__"):
         raise SceneError(f"snapshots must be a list of numbers, got {snapshots!r}")
-    return sorted(_finite("snapshots", s) for s in snapshots)
+    return sorted(finite("snapshots", s) for s in snapshots)
 
 
 def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4,
-              history_dtheta=0.05, psi0_perturbation=0.0, seed=0):
+              history_dtheta=RUN.history_dtheta, psi0_perturbation=0.0, seed=0):
     """The run parameters as numbers ``(theta_end, dtheta, snapshots)``, or a SceneError naming
     the one out of its range. The CLI and ``simulate`` check the same way, before any work."""
-    theta_end, dtheta = _finite("theta_end", theta_end), _finite("dtheta", dtheta)
+    theta_end, dtheta = finite("theta_end", theta_end), finite("dtheta", dtheta)
     snapshots = _snapshot_list(snapshots)
     if dtheta <= 0:
         raise SceneError(f"dtheta must be > 0, got {dtheta}")
@@ -106,9 +107,9 @@ def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta
             raise SceneError(f"snapshots must lie in [0, theta_end = {theta_end}], got {s}")
     if solver not in SOLVERS:
         raise SceneError(f"solver must be one of {SOLVERS}, got {solver!r}")
-    if _finite("history_dtheta", history_dtheta) <= 0:
+    if finite("history_dtheta", history_dtheta) <= 0:
         raise SceneError(f"history_dtheta must be > 0, got {history_dtheta}")
-    if _finite("psi0_perturbation", psi0_perturbation) < 0:
+    if finite("psi0_perturbation", psi0_perturbation) < 0:
         raise SceneError(f"psi0_perturbation must be >= 0, got {psi0_perturbation}")
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise SceneError(f"seed must be an integer >= 0, got {seed!r}")
@@ -245,11 +246,11 @@ def _run_graded(su, rec, ctx, theta_end, dtheta, snapshots, history_dtheta, grad
     return grid.size
 
 
-def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapshots=(),
+def simulate(scene: Scene, theta_end: float = RUN.theta_end, dtheta: float = RUN.dtheta, snapshots=(),
              method: str = "fast", solver: str = "splu", out=None, progress: bool | None = False,
-             history_dtheta: float = 0.05, skip_to_onset: bool = True, stress: bool = True,
+             history_dtheta: float = RUN.history_dtheta, skip_to_onset: bool = True, stress: bool = True,
              psi0_perturbation: float = 0.0, seed: int = 0, grading: float = 0.05,
-             dtheta_min: float = 1e-4, overwrite: bool = False, force: bool = False,
+             dtheta_min: float = RUN.dtheta, overwrite: bool = False, force: bool = False,
              paraview: bool = True) -> Result:
     """Rotate the wall from 0 to ``theta_end`` in steps of ``dtheta`` (the paper's loop).
 
@@ -271,7 +272,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     theta_end, dtheta, snapshots = check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min,
                                              history_dtheta, psi0_perturbation, seed)
     if method == "graded":
-        grading, dtheta_min = _finite("grading", grading), _finite("dtheta_min", dtheta_min)
+        grading, dtheta_min = finite("grading", grading), finite("dtheta_min", dtheta_min)
     history_dtheta = float(history_dtheta)
     check_memory(scene, force=force)
     t_start = time.perf_counter()
@@ -293,9 +294,9 @@ def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progr
     def write_snapshot(s, rows):
         _write_snapshot(folder, ops, s, su.Psi0, stress, vtk)
         written.append((s.theta, snapshot_name(s.theta)))
-        io.write_csv(folder.record("history.csv"), pd.DataFrame(rows))
+        infra.write_csv(folder.record("history.csv"), pd.DataFrame(rows))
         if vtk:
-            io.write_text(folder.record("run.pvd"), paraview.pvd_text(paraview.series_entries(written)))
+            infra.write_text(folder.record("run.pvd"), paraview.pvd_text(paraview.series_entries(written)))
 
     prog = Progress(theta_end, enabled=progress)
     rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if folder is not None else None, progress=prog)
@@ -328,8 +329,8 @@ def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progr
     res = Result(scene=scene, ops=ops, Psi0=su.Psi0, onset_theta=summary["onset_theta"],
                  onset_theta_exact=su.onset_exact, summary=summary, history=hist, snapshots=rec.snapshots)
     if folder is not None:
-        io.write_csv(folder.record("history.csv"), hist)
-        io.write_json(folder.record("summary.json"), summary)  # last: it names the snapshots on disk
+        infra.write_csv(folder.record("history.csv"), hist)
+        infra.write_json(folder.record("summary.json"), summary)  # last: it names the snapshots on disk
     return res
 
 
@@ -385,9 +386,9 @@ def _write_snapshot(folder: OutputFolder, ops, s: Snapshot, Psi0, stress: bool, 
     contacts = contact_table(ops, s.N, s.T, s.Psi, Psi0, s.slipped)
     sites = site_table(ops, s.q, s.N, s.T, s.theta, stress=stress)
     with folder.folder(snapshot_name(s.theta)) as d:  # the snapshot appears whole or not at all
-        io.write_csv(d / "contacts.csv", contacts)
-        io.write_csv(d / "sites.csv", sites)
-        io.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped,
+        infra.write_csv(d / "contacts.csv", contacts)
+        infra.write_csv(d / "sites.csv", sites)
+        infra.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped,
                      Psi_eq=s.Psi_eq)
         if vtk:
             paraview.write_snapshot(d, paraview.model_meshes(ops, s.q, s.N, s.T, s.Psi, Psi0, s.slipped))

@@ -11,7 +11,8 @@ from linmodel import Scene
 import dem_reference
 from dem_reference import DEMError, Protocol, load
 from dem_reference.liggghts import ENGINE as LIGGGHTS, mpirun_available
-from dem_reference.liggghts.deck import DeckError, LiggghtsOptions, deck_text
+from dem_reference.liggghts.options import DeckError, LiggghtsOptions
+from engine_helpers import deck_text
 from dem_reference.process import execute
 
 pytestmark = [

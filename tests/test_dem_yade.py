@@ -11,7 +11,8 @@ from linmodel import Scene, simulate
 import dem_reference
 from dem_reference import DEMError, Protocol, engine as E, load
 from dem_reference.process import execute
-from dem_reference.yade import ENGINE as YADE, run_stock_yade
+from dem_reference.yade import ENGINE as YADE
+from engine_helpers import run_stock_yade
 
 pytestmark = [
     pytest.mark.dem,

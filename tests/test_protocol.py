@@ -6,7 +6,8 @@ import pytest
 import dem_reference
 from comparisons.driver import engine_protocols, snapshot_thetas
 from dem_reference import Protocol, ProtocolError
-from dem_reference.liggghts.deck import DeckError, deck_text
+from dem_reference.liggghts.options import DeckError
+from engine_helpers import deck_text
 from dem_reference.yade.script import script_params
 from linmodel import Scene
 

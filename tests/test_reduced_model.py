@@ -13,11 +13,28 @@ from linmodel.reduced_checks import (critical_state_growth, critical_state_thres
                                      onset_by_depth, power_law_exponent, reduced_slip_line_field, scene_at,
                                      screening,
                                      slip_field_errors, slip_line_field)
-from linmodel.reduced_solver import (I_i, I_i_inv, eq22_phi, eq24_residual, reduced_grid, reduced_onset,
+from linmodel.reduced_solver import (I_i, I_i_inv, d_i, d_im_d_ip, reduced_grid, reduced_onset,
                                      project_null_phi, reduced_operators, simulate_reduced)
 from linmodel.zones import zone_measures
 
 MUP = 2.236  # the paper's Fig. 3: mu = 0.5, k_t = 0.1
+
+
+def eq22_phi(v_prime: np.ndarray, psi_node: np.ndarray) -> np.ndarray:
+    """Eq. 22 solved for phi on a block of complete rows (axis 0 = i): ``phi = I_i^{-1} (d_i v' - psi) / 2``.
+    Only valid away from the i-boundaries (where the lattice truncates I_i differently)."""
+    n = v_prime.shape[0]
+    return 0.5 * I_i_inv(d_i(n) @ v_prime - psi_node, axis=0)
+
+
+def eq24_residual(v_prime: np.ndarray, psi_node: np.ndarray, d: float) -> np.ndarray:
+    """Eq. 24 on a block (axis 0 = i, axis 1 = eta' nodes with spacing d), interior points only:
+    ``(d_eta'^2 I_i + d_{i-} d_{i+}) v' + d_i psi``."""
+    n = v_prime.shape[0]
+    Iv = I_i(n) @ v_prime
+    lap_eta = (Iv[:, 2:] - 2 * Iv[:, 1:-1] + Iv[:, :-2]) / d**2
+    r = lap_eta + (d_im_d_ip(n) @ v_prime)[:, 1:-1] + (d_i(n) @ psi_node)[:, 1:-1]
+    return r[1:-1]
 
 
 def _bulk_block(g, y, psi, i_rng, m_rng):

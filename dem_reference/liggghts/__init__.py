@@ -13,7 +13,9 @@ import numpy as np
 from ..engine import Engine
 from ..frames import FrameError, Frames, RawFrame
 from ..geometry import Geometry
-from .deck import DATA, DECK, DUMP_DIR, DeckError, DeckGeometry, LiggghtsOptions, check, input_texts
+from .deck import DATA, DECK, DUMP_DIR, check, input_texts
+from .layout import DeckGeometry
+from .options import DeckError, LiggghtsOptions
 
 LIGGGHTS = os.environ.get("DEM_LIGGGHTS", "liggghts")
 MPIRUN = os.environ.get("DEM_MPIRUN", "mpirun")

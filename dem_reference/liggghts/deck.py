@@ -1,7 +1,7 @@
 """From a (Scene, Protocol) pair, a readable LIGGGHTS 3.8 input deck with its data file and
-wall meshes: the same DEM experiment as ``yade_script`` on a second engine.
+wall meshes: the same DEM experiment as the YADE scene script, on a second engine.
 
-Files written into one directory (``write_deck``): ``in.deck`` (the input script),
+Files (``input_texts``, written by ``Engine.write_inputs``): ``in.deck`` (the input script),
 ``lattice.data`` (the disks, ``read_data``), ``xi_wall.stl`` and ``eta_wall.stl`` (the
 walls). The deck writes its raw output (LIGGGHTS dumps, one file per frame, and the
 ``DEM_*`` marker lines on stdout) under ``dump/``; ``dem_reference.liggghts`` turns it into the
@@ -41,170 +41,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from types import SimpleNamespace
 
 import numpy as np
 
 from linmodel.scene import Scene
 
-from ..engine import RequestError
-from ..geometry import Geometry, rotation
+from ..geometry import Geometry
 from ..protocol import Protocol
+from .layout import DeckGeometry
+from .options import DeckError, LiggghtsOptions
 
 DECK = "in.deck"
 DATA = "lattice.data"
 MESH = {"xi": "xi_wall.stl", "eta": "eta_wall.stl"}
 DUMP_DIR = "dump"
-
-
-class DeckError(RequestError):
-    """A scene or protocol the LIGGGHTS deck cannot represent."""
-
-
-@dataclasses.dataclass(frozen=True)
-class LiggghtsOptions:
-    """What the LIGGGHTS side chooses where YADE uses local damping (see the module doc).
-
-    zeta            normal dashpot damping as a fraction of critical, per contact (walls
-                    too), all the time
-    zeta_t          tangential dashpot, same units. Default 0: LIGGGHTS adds it only while a
-                    contact sticks, and ``compute pair/gran/local`` re-evaluates the law at the
-                    end of the step, so with it a sliding contact can be reported at
-                    ``|F_t| = mu F_n (1 + 1e-2)`` and a frictionless one with ``F_t != 0``
-    viscous_settle  global drag while settling, in units of ``sqrt(k_n / m)`` (per mass)
-    viscous_turn    global drag while the wall turns, same units
-    settle_chunk    steps between checks of the settling criterion
-    check_every     history intervals between stability checks while turning
-    skin            neighbour skin in units of 2a
-    np              MPI processes (1: a serial run, an isolated MPI singleton)
-    dither          a random force per disk and step while the wall turns, this many ulps of the
-                    largest coordinate (times m / dt^2): without it, at slow rates the rounding of
-                    x += v dt is systematic and positions drift from what the shear springs
-                    integrate (L = 30 at a quarter of the default rate: T off the model by 0.57%,
-                    YADE's 0.19%; with 0.25: 0.19%); 0: none
-    vtk_every       also write LIGGGHTS' own VTK files (dump custom/vtk of the disks, mesh/vtk of
-                    the walls) every this many history intervals, under dump/vtk/ in the result
-                    (the contacts are in dem_reference's own .vtu files); 0: none
-    """
-
-    zeta: float = 0.3
-    zeta_t: float = 0.0
-    viscous_settle: float = 0.02
-    viscous_turn: float = 0.002
-    settle_chunk: int = 2000
-    check_every: int = 10
-    skin: float = 0.2
-    np: int = 1
-    vtk_every: int = 0
-    dither: float = 0.25
-
-    def __post_init__(self):
-        for name in ("zeta", "zeta_t"):
-            if not 0.0 <= getattr(self, name) < 1.0:
-                raise DeckError(f"{name} (dashpot fraction of critical) must be in [0, 1), got {getattr(self, name)}")
-        for name in ("viscous_settle", "viscous_turn"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise DeckError(f"{name} must be >= 0, got {v}")
-        if not (isinstance(self.dither, (int, float)) and math.isfinite(self.dither) and 0 <= self.dither <= 4):
-            raise DeckError(f"dither must be in [0, 4] ulps, got {self.dither!r}")
-        if isinstance(self.vtk_every, bool) or int(self.vtk_every) != self.vtk_every or self.vtk_every < 0:
-            raise DeckError(f"vtk_every must be an integer >= 0 (history intervals), got {self.vtk_every!r}")
-        if isinstance(self.np, bool) or int(self.np) != self.np or self.np < 1:
-            raise DeckError(f"np (MPI processes) must be an integer >= 1, got {self.np!r}")
-        for name in ("settle_chunk", "check_every"):
-            if int(getattr(self, name)) < 1:
-                raise DeckError(f"{name} must be >= 1")
-        if not 0.0 < self.skin < 0.5:
-            raise DeckError(f"skin must be in (0, 0.5) diameters, got {self.skin}")
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def replace(self, **kw) -> "LiggghtsOptions":
-        return dataclasses.replace(self, **kw)
-
-
-@dataclasses.dataclass(frozen=True)
-class Frame:
-    """Engine frame: ``p_lig = R (p_model - pivot)``; vectors ``v_lig = R v_model``."""
-
-    R: np.ndarray
-    pivot: np.ndarray
-
-    def to_lig(self, p):
-        return (np.asarray(p, float) - self.pivot) @ self.R.T
-
-    def to_model(self, p):
-        return np.asarray(p, float) @ self.R + self.pivot
-
-    def vec_to_model(self, v):
-        return np.asarray(v, float) @ self.R
-
-
-@dataclasses.dataclass(frozen=True)
-class DeckGeometry:
-    """The shared geometry seen by LIGGGHTS: its frame, dashpots, time step and turning plan."""
-
-    g: Geometry
-    options: LiggghtsOptions
-
-    @property
-    def frame(self) -> Frame:
-        ang = 0.0 if self.g.scene.rotating == "xi" else -self.g.scene.a0
-        return Frame(R=rotation(ang), pivot=self.g.pivot)
-
-    def dashpots(self):
-        """(c_disk_disk, c_disk_wall) normal dashpot coefficients, force per velocity."""
-        u, z = self.g.units, self.options.zeta
-        return 2 * z * math.sqrt(u.kn * 0.5 * u.m), 2 * z * math.sqrt(self.g.kw * u.kn * u.m)
-
-    def dt(self):
-        """Stable step of the damped oscillator at the bound: ``2/w (sqrt(1+z^2) - z)``, with
-        ``z = c / (2 m w)`` from a Gershgorin bound ``c`` of the dashpots (same counting)."""
-        g = self.g
-        w = g.omega_max()
-        c_dd, c_dw = self.dashpots()
-        cd = c_dd * (1.0 + self.options.zeta_t / max(self.options.zeta, 1e-300) * math.sqrt(g.scene.kt))
-        c0 = abs(math.cos(g.scene.a0))
-        c = max(2 * 4 * cd, 2 * 3 * cd + c_dw, 2 * 2 * cd + c_dw * (1 + c0)) / g.units.m
-        z = 0.5 * c / w
-        return g.protocol.dt_safety * 2.0 / w * (math.sqrt(1.0 + z * z) - z)
-
-    def turning_plan(self):
-        """(steps per history interval, omega, number of intervals, snapshot interval indices)."""
-        p = self.g.protocol
-        h = p.history_dtheta
-        n_int = p.theta_end / h
-        if abs(n_int - round(n_int)) > 1e-9:
-            raise DeckError(f"theta_end = {p.theta_end} must be a multiple of history_dtheta = {h} "
-                            "(the deck turns the wall an exact number of steps per history interval)")
-        n_int = int(round(n_int))
-        snaps = {}
-        for t in p.snapshots:
-            k = t / h
-            if abs(k - round(k)) > 1e-9:
-                raise DeckError(f"snapshot theta {t} is not a multiple of history_dtheta = {h}")
-            snaps[int(round(k))] = t
-        dt = self.dt()
-        dalpha = h * self.g.rad_per_theta
-        n_h = max(1, math.ceil(dalpha / (p.rate * dt) - 1e-9))
-        omega = dalpha / (n_h * dt)
-        return n_h, omega, n_int, snaps
-
-    def dither_sigma(self) -> float:
-        """``dither`` ulps of the largest disk coordinate in the engine frame, as a force."""
-        if not self.options.dither:
-            return 0.0
-        x = np.abs(self.frame.to_lig(self.g.start_positions())).max() * 1.05
-        return self.options.dither * math.ulp(x) * self.g.units.m / self.dt() ** 2
-
-    def wall_nodes(self, wall):
-        """Mesh nodes along a wall (model frame): squares of side 2a with edges at s = k + 1/4
-        (contacts at integer s stay well inside one triangle)."""
-        t, n, foot = self.g.wall_dirs(wall)
-        s = np.arange(-1.75, self.g.scene.L + 0.25 + 1e-9, 1.0) * self.g.D
-        return foot + s[:, None] * t
 
 
 def check(scene: Scene, protocol: Protocol, options: LiggghtsOptions):
@@ -327,43 +177,77 @@ dump            d_vtk_walls all mesh/vtk ${{n_vtk}} {DUMP_DIR}/vtk/walls_*.vtk i
 """
 
 
-def deck_text(scene: Scene, protocol: Protocol | None = None, options: LiggghtsOptions | None = None) -> str:
-    """The input script alone (``input_texts`` gives it with the data file and meshes)."""
-    protocol = protocol or Protocol()
-    options = options or LiggghtsOptions()
-    check(scene, protocol, options)
-    return _deck_text(DeckGeometry(Geometry(scene, protocol), options))
+@dataclasses.dataclass(frozen=True)
+class DeckContext:
+    """Every number the deck's sections use, computed once from the geometry and the options."""
+
+    g: Geometry
+    options: LiggghtsOptions
+    variables: str  # the block of index variables
+    dt: float
+    omega: float
+    n_h: int  # steps per history interval
+    n_int: int  # history intervals
+    n_chunks: int  # chunks of check_every intervals
+    rest: int  # intervals after the last whole chunk
+    meanf: float  # the model's mean contact force (unbalanced-force scale)
+    grav: np.ndarray  # gravity in the engine frame
+    R: np.ndarray  # the engine frame's rotation
+    max_settle_chunks: int
+    ke_bound: float  # kinetic energy per particle that means unstable
+    axis: str  # the turning wall's rotation axis
+    excl: str  # the neighbour exclusion that removes the diagonal pairs
+    walls: str  # how the model's walls are represented, for the header
+    atom_fmt: str
+
+    @property
+    def scene(self) -> Scene:
+        return self.g.scene
+
+    @property
+    def protocol(self) -> Protocol:
+        return self.g.protocol
+
+    @property
+    def u(self):
+        return self.g.protocol.units
+
+    @property
+    def n(self) -> int:
+        return self.g.scene.n_sites
+
+    @property
+    def t0(self) -> float:
+        return self.u.t0
+
+    @property
+    def chunk(self) -> int:
+        return self.options.check_every
 
 
-def _deck_context(dg: DeckGeometry):
-    """Every number the deck's sections use, computed once."""
+def deck_context(dg: DeckGeometry) -> DeckContext:
     g, options = dg.g, dg.options
     scene, protocol = g.scene, g.protocol
     u = protocol.units
     V = deck_variables(dg)
-    dt, omega, n_h = V["dt"][0], V["omega"][0], V["n_h"][0]
+    dt = V["dt"][0]
     _, _, n_int, _ = dg.turning_plan()
-    meanf = g.mean_contact_force()
-    n = scene.n_sites
-    grav = np.array(scene.gravity) @ dg.frame.R.T
-    t0 = u.t0
-    max_settle_chunks = max(1, math.ceil(protocol.settle_max_t0 * t0 / dt / options.settle_chunk))
-    ke_bound = protocol.max_kinetic * u.m * u.g * u.diameter
-    axis = "0 0 -1" if g.spin < 0 else "0 0 1"
-    excl = "" if protocol.include_diagonal else " exclude type 1 1 exclude type 2 2"
-    walls = ("rigid model walls, proxied by" if scene.kw is None else "elastic model walls,") + f" kw = {g.kw:g} kn"
-    chunk = options.check_every
-    n_chunks, rest = divmod(n_int, chunk)
-    R = dg.frame.R
-    atom_fmt = "%d %d " + " ".join(["%.17g"] * 10)
     width = max(len(k) for k in V)
     variables = "\n".join(f"variable        {k:<{width}} index {_fmt(v) if isinstance(v, float) else v}   # {c}"
-                           for k, (v, c) in V.items())
+                          for k, (v, c) in V.items())
+    n_chunks, rest = divmod(n_int, options.check_every)
+    return DeckContext(
+        g=g, options=options, variables=variables, dt=dt, omega=V["omega"][0], n_h=V["n_h"][0], n_int=n_int,
+        n_chunks=n_chunks, rest=rest, meanf=g.mean_contact_force(), grav=np.array(scene.gravity) @ dg.frame.R.T, R=dg.frame.R,
+        max_settle_chunks=max(1, math.ceil(protocol.settle_max_t0 * u.t0 / dt / options.settle_chunk)),
+        ke_bound=protocol.max_kinetic * u.m * u.g * u.diameter, axis="0 0 -1" if g.spin < 0 else "0 0 1",
+        excl="" if protocol.include_diagonal else " exclude type 1 1 exclude type 2 2",
+        walls=("rigid model walls, proxied by" if scene.kw is None else "elastic model walls,") + f" kw = {g.kw:g} kn",
+        atom_fmt="%d %d " + " ".join(["%.17g"] * 10),
+    )
 
-    return SimpleNamespace(**{k: v for k, v in locals().items()})
 
-
-def _deck_header(c) -> str:
+def _deck_header(c: DeckContext) -> str:
     """The comment block that says what the deck is, and its index variables."""
     return f"""# V-container of Kitsunezaki's lattice model: LIGGGHTS deck (generated by dem_reference.liggghts.deck)
 #
@@ -390,7 +274,7 @@ def _deck_header(c) -> str:
 """
 
 
-def _deck_setup(c) -> str:
+def _deck_setup(c: DeckContext) -> str:
     """Atoms, neighbour lists, the contact law, the walls, gravity, the integrator, the measures."""
     return f"""echo            none
 log             {DUMP_DIR}/log.lammps
@@ -449,7 +333,7 @@ print           "DEM_SCENE L={c.scene.L} n={c.n} dt=${{dt}} kw={c.g.kw:g} kn"
 """
 
 
-def _deck_settle(c) -> str:
+def _deck_settle(c: DeckContext) -> str:
     """Settle frictionless until the unbalanced force is below settle_tol (or fail)."""
     return f"""# --- 1. settle frictionless -----------------------------------------------------------------
 variable        s loop {c.max_settle_chunks}
@@ -468,7 +352,7 @@ print           "DEM_SETTLED step=$(step) unbalanced=${{unbal}}"
 """
 
 
-def _deck_friction_switch(c) -> str:
+def _deck_friction_switch(c: DeckContext) -> str:
     """Friction on with every shear history zero; the rotation and displacement accumulators."""
     return f"""# --- 2. friction on, every shear force zero ------------------------------------------------
 # with mu = 0 a contact's shear history is rescaled to zero every step, so none is carried over
@@ -498,7 +382,7 @@ fix             acc all store/state 1 v_dxa v_dya
 """
 
 
-def _deck_turning(c) -> str:
+def _deck_turning(c: DeckContext) -> str:
     """Turn the wall: the dumps, and the loop of chunks with its stability check."""
     return f"""# --- 3. turn the wall: n_h steps per {c.protocol.history_dtheta:g} theta, {c.n_int} intervals -----------------
 variable        theta equal step*${{dt}}*${{omega}}/{_fmt(c.g.rad_per_theta)}
@@ -520,8 +404,9 @@ thermo          ${{n_check}}
 """
 
 
-def _deck_text(dg: DeckGeometry) -> str:
-    c = _deck_context(dg)
+def deck_script(dg: DeckGeometry) -> str:
+    """The input script: its sections in order."""
+    c = deck_context(dg)
     L = [_deck_header(c), _deck_setup(c), _deck_settle(c), _deck_friction_switch(c), _deck_turning(c)]
     if c.n_chunks:
         L.append(f"""variable        k loop {c.n_chunks}
@@ -546,5 +431,5 @@ def input_texts(scene: Scene, protocol: Protocol | None = None, options: Liggght
     options = options or LiggghtsOptions()
     check(scene, protocol, options)
     dg = DeckGeometry(Geometry(scene, protocol), options)  # one geometry: one model solve
-    return {DECK: _deck_text(dg), DATA: data_text(dg),
+    return {DECK: deck_script(dg), DATA: data_text(dg),
             MESH["xi"]: stl_text(dg, "xi"), MESH["eta"]: stl_text(dg, "eta")}

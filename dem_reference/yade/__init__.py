@@ -82,13 +82,4 @@ class YadeEngine(Engine):
 ENGINE = YadeEngine()
 
 
-def run_stock_yade(script, out_dir, *, wall_time_limit: float = 600.0, progress: bool = False) -> float:
-    """Run a generated script with the stock launcher ``yade -n -x`` (it opens network ports:
-    for checking that the script stands alone, not for production runs); its wall time."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [STOCK_YADE, "-n", "-x", "-j1", str(Path(script).resolve()), f"out={out_dir.resolve()}"]
-    return execute(cmd, out_dir, label="yade (stock)", wall_time_limit=wall_time_limit, progress=progress)["seconds"]
-
-
-__all__ = ["ENGINE", "YadeEngine", "YadeOptions", "run_stock_yade", "script_text"]
+__all__ = ["ENGINE", "YadeEngine", "YadeOptions", "script_text", "STOCK_YADE"]

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from linmodel.scene import Scene
 
-from ..engine import RequestError
 from ..geometry import Geometry
+from ..options import EngineOptions, fraction, option
 from ..protocol import Protocol
 
 TEMPLATE = Path(__file__).with_name("scene_template.py")
@@ -24,44 +24,17 @@ SCRIPT = "scene.py"
 
 
 @dataclasses.dataclass(frozen=True)
-class YadeOptions:
-    """What the YADE side chooses for itself (LIGGGHTS has no Cundall local damping).
+class YadeOptions(EngineOptions):
+    """What the YADE side chooses for itself (Cundall's local damping, which the other engine
+    lacks). Why these dampings, measured: docs/dem_protocol.md ("YADE's damping") and
+    benchmarks/results/yade_damping_L*.csv."""
 
-    settle_damping  Cundall local damping while settling (frictionless, so it cannot bias T)
-    damping         local damping while the wall turns, from the first contact at
-                    ``elastic_ratio`` of its Coulomb limit on (the sliding phase). It lags the
-                    elastic response: at L = 30, theta = 2, 1e-3 theta per sqrt(m/kn), the T field
-                    is off the model's by 1.5% at damping 0.7, 0.24% at 0.3 (0.16% at half the
-                    rate); 0.1 where contacts slide lets a zone at L = 30 turn 27.6 deg from eta
-                    in the window (12, 14] (the comparison asks < 25; python -m comparisons run
-                    --L 30 --engine yade --yade-damping 0.1)
-    damping_elastic local damping while every contact is below ``elastic_ratio`` of its limit.
-                    Cundall's damping makes the packing lead the wall there: at theta = 2 YADE's
-                    T field is the model's at theta + 0.0115 (L = 100) and + 0.0037 (L = 30) at
-                    0.3, + 0.0033 and - 0.0007 at 0.1 (benchmarks/results/yade_damping_L*.csv)
-    vtk_every       also write YADE's own VTK files (yade.export.VTKExporter: the disks and the
-                    interactions) every this many history intervals, under vtk/ in the result;
-                    0: none
-    """
-
-    settle_damping: float = 0.7
-    damping: float = 0.3
-    damping_elastic: float = 0.1
-    vtk_every: int = 0
-
-    def __post_init__(self):
-        for name in ("settle_damping", "damping", "damping_elastic"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v < 1.0):
-                raise RequestError(f"{name} (local damping) must be in [0, 1), got {v!r}")
-        if isinstance(self.vtk_every, bool) or int(self.vtk_every) != self.vtk_every or self.vtk_every < 0:
-            raise RequestError(f"vtk_every must be an integer >= 0 (history intervals), got {self.vtk_every!r}")
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def replace(self, **kw) -> "YadeOptions":
-        return dataclasses.replace(self, **kw)
+    settle_damping: float = option(0.7, "Cundall local damping while settling (frictionless, so it cannot bias T)",
+                                   fraction("local damping"))
+    damping: float = option(0.3, "local damping while the wall turns, from the first contact at elastic_ratio of "
+                                 "its Coulomb limit on (the sliding phase)", fraction("local damping"))
+    damping_elastic: float = option(0.1, "local damping while every contact is below elastic_ratio of its limit",
+                                    fraction("local damping"))
 
 
 def time_steps(g: Geometry, options: YadeOptions):
