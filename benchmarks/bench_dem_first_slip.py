@@ -1,7 +1,7 @@
 """Which contact slips first, in the model and in each DEM engine, from a snapshot before the onset.
 
 Before any slip every contact's N and T are linear in theta, so one snapshot at --theta (below
-the onset) and the settled state give each contact's own breaking angle (eq. 14,
+the onset) and the settled state give each contact's own breaking angle (eq. (14),
 ``linmodel.coulomb.onset_per_contact``), for the model and for each engine alike. Writes one row
 per run and contact for the model's --contacts earliest contacts and the engine's earliest: both
 breaking angles and the engine's N and T against the model's. Where many contacts break within a
@@ -16,9 +16,9 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from bench_dem_onset import write_table
 
 import dem_reference
-from bench_dem_onset import write_table
 from comparisons.mapping import dem_fields, model_fields
 from linmodel import Scene, simulate
 from linmodel.coulomb import onset_per_contact

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import datetime
+import json
 import platform
 import sys
 from pathlib import Path

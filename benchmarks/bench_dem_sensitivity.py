@@ -18,8 +18,9 @@ import json
 import sys
 from pathlib import Path
 
-import dem_reference
 from bench_dem_rate import movements
+
+import dem_reference
 from comparisons.compare import compare_sides
 from comparisons.driver import model_run, model_variants, snapshot_thetas
 from comparisons.sides import dem_side

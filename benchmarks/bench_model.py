@@ -391,7 +391,7 @@ def part_memory(out: Path, cmd: str):
 def part_adaptive(out: Path, cmd: str):
     """A method tried and not kept: dtheta driven by the Coulomb overshoot. After each solve the
     next step is ``min(hmax, 2 h, h tau / overshoot)`` with overshoot = max(k_t |T| + mu N) before
-    eq. 14's update; held against uniform steps of hmax, at L = 30, field at theta = 5."""
+    eq. (14)'s update; held against uniform steps of hmax, at L = 30, field at theta = 5."""
     from linmodel import Scene, simulate
     from linmodel.coulomb import onset_per_contact, slip_update
     from linmodel.equilibrium import initial_state, linear_response

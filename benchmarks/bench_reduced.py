@@ -12,10 +12,10 @@ migration  the zone measures of each saved run (linmodel.zones): tilt of growing
 onset      onset per depth, full against reduced (theta_c = -N'^0), as k_t -> 0 at fixed mu'.
 limit      the reduced solver's slip field against the full model's as k_t -> 0 at fixed mu'
            (fixed L, and L scaled as 1/sqrt(k_t)); the error exponent in eps = sqrt(k_t).
-zone       eq. 29: a prescribed straight slip line in the full model, the decay of its field
+zone       eq. (29): a prescribed straight slip line in the full model, the decay of its field
            with distance from the tip, the screened region and the direction of largest nu.E'.
-stability  eqs. 31-34: the critical state of eq. 27 perturbed at slope beta, the threshold
-           against eq. 33, and growth above it only.
+stability  eqs. (31)-(34): the critical state of eq. (27) perturbed at slope beta, the threshold
+           against eq. (33), and growth above it only.
 figures    PNGs into docs/reduced_model/ from the committed CSVs.
 
 Results: ``<out>/bench_<name>.csv`` with the exact command, date and machine in a comment header.
@@ -94,8 +94,9 @@ def part_runs(arrays: Path, plan):
 
 
 def part_onset(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.01, 0.001, 1e-4), L=30):
-    from linmodel.reduced_checks import onset_by_depth, scene_at
-    from linmodel.reduced_solver import reduced_grid, reduced_onset, reduced_operators
+    from linmodel.reduced.checks import onset_by_depth, scene_at
+    from linmodel.reduced.operators import reduced_grid, reduced_operators
+    from linmodel.reduced.solver import reduced_onset
 
     rows = []
     for kt in kts:
@@ -113,7 +114,7 @@ def part_onset(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.01, 0.001, 1e-4), L=3
 
 
 def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.001), L=30, fractions=(1.5, 2.0, 3.0)):
-    from linmodel.reduced_checks import power_law_exponent, scene_at, slip_field_errors
+    from linmodel.reduced.checks import power_law_exponent, scene_at, slip_field_errors
 
     rows = []
     for scaled in (False, True):
@@ -138,7 +139,7 @@ def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.00
 
 def part_zone(out: Path, cmd: str, mups=(0.25, 0.5, 1.0, 2.236, 4.0)):
     from linmodel import Scene
-    from linmodel.reduced_checks import field_decay, reduced_slip_line_field, screening, slip_line_field
+    from linmodel.reduced.checks import field_decay, reduced_slip_line_field, screening, slip_line_field
 
     rows = []
     for kt, L, i0, jt in ((0.1, 100, 30, 30), (0.1, 200, 60, 60), (0.025, 200, 60, 60)):
@@ -163,7 +164,7 @@ def part_zone(out: Path, cmd: str, mups=(0.25, 0.5, 1.0, 2.236, 4.0)):
 
 def part_stability(out: Path, cmd: str, mups=(0.5, 1.0, 2.236, 4.0)):
     from linmodel.reduced import beta_c, stability_threshold
-    from linmodel.reduced_checks import critical_state_growth, critical_state_threshold
+    from linmodel.reduced.checks import critical_state_growth, critical_state_threshold
 
     rows = []
     for mup in mups:

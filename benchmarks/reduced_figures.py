@@ -26,13 +26,13 @@ def make_figures(results: Path, out: Path, cmd: str):
         b = z[z["what"] == "decay bins"]
         d = z[(z["what"] == "decay") & (z["L"] == 200) & (z["kt"] == 0.1) & (z["r_max"] == 10.0)].iloc[0]
         ax[0].loglog(b["r"], b["E_rms"], "o", label=f"full model, L = 200, k_t = 0.1 (slope {d['exponent']:.3f})")
-        ax[0].loglog(b["r"], b["E_eq29"], "-", label=r"eq. 29: $K / 2\pi r'$")
+        ax[0].loglog(b["r"], b["E_eq29"], "-", label=r"eq. (29): $K / 2\pi r'$")
         ax[0].set_xlabel(r"$r'$ from the tip")
         ax[0].set_ylabel(r"rms $|E'|$ on the annulus ($K = 1$)")
         ax[0].legend(fontsize=8)
         s = z[(z["what"] == "screening") & (z["L"] == 200) & (z["kt"] == 0.1)]
         mups = np.linspace(0.1, 4.5, 100)
-        ax[1].plot(mups, np.degrees(np.arctan(mups)), "-", label=r"eq. 29: $\arctan \mu'$")
+        ax[1].plot(mups, np.degrees(np.arctan(mups)), "-", label=r"eq. (29): $\arctan \mu'$")
         ax[1].errorbar(s["mu_prime"], s["angle_max"], yerr=s["angle_bin"] / 2, fmt="o",
                        label="full model (15-degree bins)")
         ax[1].set_xlabel(r"$\mu'$")
@@ -54,13 +54,13 @@ def make_figures(results: Path, out: Path, cmd: str):
             line, = ax.plot(bb, (1 + mup * bb) / (bb * (mup - bb)), "-", lw=1)
             fin = np.isfinite(g["threshold"])
             ax.plot(g["beta"][fin], g["threshold"][fin], "o", color=line.get_color(), ms=4,
-                    label=rf"$\mu'$ = {mup:g}: measured (eq. 27, FFT)")
+                    label=rf"$\mu'$ = {mup:g}: measured (eq. (27), FFT)")
             bc = g["beta_c"].iloc[0]
             ax.axvline(bc, color=line.get_color(), ls=":", lw=1)
         ax.set_yscale("log")
         ax.set_ylim(1, 200)
         ax.set_xlabel(r"slope $\beta$ of the perturbation")
-        ax.set_ylabel(r"threshold of $\delta\psi / \langle\delta\psi\rangle$ (lines: eq. 33; dotted: $\beta_c$)")
+        ax.set_ylabel(r"threshold of $\delta\psi / \langle\delta\psi\rangle$ (lines: eq. (33); dotted: $\beta_c$)")
         ax.legend(fontsize=7)
         ax.set_title(note, fontsize=6)
         fig.tight_layout()
@@ -74,7 +74,7 @@ def make_figures(results: Path, out: Path, cmd: str):
         m = m[m["dtheta"] == 1e-3].sort_values("mu")
         fig, ax = plt.subplots(1, 3, figsize=(14, 4))
         ax[0].errorbar(m["mu"], m["beta_late"], yerr=m["beta_late_std"], fmt="o-", label="full model: tilt of growing zones")
-        ax[0].plot(m["mu"], m["beta_c"], "s--", label=r"$\beta_c(\mu')$ (after eq. 33)")
+        ax[0].plot(m["mu"], m["beta_c"], "s--", label=r"$\beta_c(\mu')$ (after eq. (33))")
         ax[0].set_xlabel(r"$\mu$ ($k_t$ = 0.1, L = 100)")
         ax[0].set_ylabel(r"$\beta = d\xi / d\eta'$")
         ax[0].legend(fontsize=8)

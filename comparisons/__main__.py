@@ -4,14 +4,19 @@ model or engine runs; a missing engine is reported the same way."""
 import json
 import math
 import sys
+from pathlib import Path
 
 import dem_reference
 from dem_reference.options import add_option_args, options_from_args
-from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_run_args, add_scene_args, add_version, bad_input,
-                              scene_from_args)
+from linmodel import cliargs, infra
+from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
+from linmodel.simulate import check_run
 
-from .driver import SLIDING_RATE_FACTOR
+from .driver import SLIDING_RATE_FACTOR, run_compare
+from .figures import verdict_figure
+from .report import replace_readme_block, summary_label, verdict_markdown
+from .sweep import read_table, sweep
 
 PROG = "python -m comparisons"
 
@@ -27,9 +32,7 @@ def engines_from(name: str):
 
 
 def run_sweep(a) -> int:
-    from linmodel.outdir import OutputFolder
 
-    from .sweep import read_table, sweep
 
     try:
         rows = read_table(a.table)
@@ -37,10 +40,10 @@ def run_sweep(a) -> int:
             raise SceneError(f"workers must be >= 1, got {a.workers}")
         OutputFolder(a.out, "comparisons sweep", overwrite=a.overwrite, keep=("cache",))  # checks, writes nothing
     except (OSError, SceneError) as e:
-        return bad_input(PROG, e)
+        return cliargs.bad_input(PROG, e)
     client = None
     if a.scheduler:
-        from distributed import Client
+        from distributed import Client  # distributed (Dask) takes a second to import: only a sweep needs it
 
         client = Client(a.scheduler)
     df = sweep(rows, a.out, client=client, progress=not a.quiet, workers=a.workers, overwrite=a.overwrite)
@@ -51,11 +54,7 @@ def run_sweep(a) -> int:
 
 def verdicts(folders, out, readme=None) -> int:
     """The verdict figure of several comparisons (figures.verdict_figure)."""
-    import json
-    from pathlib import Path
 
-    from .figures import verdict_figure
-    from .report import summary_label
 
     summaries = {}
     for f in folders:
@@ -63,14 +62,12 @@ def verdicts(folders, out, readme=None) -> int:
         try:
             s = json.loads((Path(path) / "summary.json").read_text())
         except (OSError, ValueError) as e:
-            return bad_input(PROG, f"{path}: no readable summary.json ({e})")
+            return cliargs.bad_input(PROG, f"{path}: no readable summary.json ({e})")
         summaries[label or summary_label(s)] = s
     verdict_figure(summaries, Path(out))
     print(out)
     if readme:
-        from linmodel import infra
 
-        from .report import replace_readme_block, verdict_markdown
 
         infra.write_text(readme, replace_readme_block(Path(readme).read_text(), verdict_markdown(summaries)))
         print(readme)
@@ -78,14 +75,14 @@ def verdicts(folders, out, readme=None) -> int:
 
 
 def main(argv=None) -> int:
-    p = ArgumentParser(prog=PROG, description=__doc__)
-    add_version(p)
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
+    p = cliargs.ArgumentParser(prog=PROG, description=__doc__)
+    cliargs.add_version(p)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=cliargs.ArgumentParser)
     r = sub.add_parser("run", help="model against DEM on one scene, with a report")
-    add_scene_args(r)
+    cliargs.add_scene_args(r)
     r.add_argument("--engine", default=dem_reference.DEFAULT_ENGINE,
                    help=f"'all' or a comma-separated list of {sorted(dem_reference.ENGINES)}")
-    add_run_args(r)
+    cliargs.add_run_args(r)
     r.add_argument("--out", default="reports/compare", help="folder for report.md, summary.json, figures")
     r.add_argument("--overwrite", action="store_true",
                    help="write into a folder that holds other files (only the project's own files are replaced)")
@@ -123,7 +120,7 @@ def main(argv=None) -> int:
         return run_sweep(a)
     try:
         engines = engines_from(a.engine)
-        scene = scene_from_args(a)
+        scene = cliargs.scene_from_args(a)
         if not (math.isfinite(a.theta_end) and 1 <= a.theta_end < 1e4):
             raise SceneError(f"theta_end must be in [1, 1e4), got {a.theta_end}")
         if a.rate_factor is not None and not (math.isfinite(a.rate_factor) and 0 < a.rate_factor <= 100):
@@ -134,29 +131,26 @@ def main(argv=None) -> int:
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))
-        from linmodel.simulate import check_run
 
         check_run(a.theta_end, a.dtheta, [], "fast", "splu")
-        from linmodel.outdir import OutputFolder
 
         OutputFolder(a.out, "comparisons run", overwrite=a.overwrite)  # checks the place, writes nothing
     except (SceneError, dem_reference.ProtocolError) as e:
-        return bad_input(PROG, e)
+        return cliargs.bad_input(PROG, e)
     if a.dry_run:
         print(json.dumps(dict(scene=scene.to_dict(), engines=engines, theta_end=a.theta_end, dtheta=a.dtheta,
                               options={n: o.to_dict() for n, o in options.items()}, out=a.out), indent=1))
         return 0
-    from .driver import run_compare
 
     try:
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
                         parallel=not a.serial, ensemble=a.ensemble)
     except dem_reference.ProtocolError as e:
-        return bad_input(PROG, e)
+        return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:
         print(f"{PROG}: a DEM run failed: {e}", file=sys.stderr)
-        return EXIT_FAILED
+        return cliargs.EXIT_FAILED
     for c in s["comparisons"]:
         print(f"{c['a']} vs {c['b']}: {c['passed']}/{c['asserted']} pass")
     print(f"report: {a.out}/report.md")

@@ -10,7 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import measures as M
-from .ensemble import ENSEMBLE_SIGMAS
+
+# a late, chaotic measure is asserted against max(tolerance, this many ensemble standard deviations)
+ENSEMBLE_SIGMAS = 2.0
 
 TOL = dict(
     onset_rel=0.01,  # onset theta within 1%
@@ -249,11 +251,3 @@ def compare_sides(a, b, tol=TOL, spread=None):
 def verdict(rows) -> tuple[int, int]:
     asserted = [r for r in rows if r.ok is not None]
     return sum(1 for r in asserted if r.ok), len(asserted)
-
-
-def rows_to_markdown(rows, a_name, b_name) -> str:
-    out = [f"| measure | {a_name} | {b_name} | difference | tolerance | result |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        res = "-" if r.ok is None else ("pass" if r.ok else "**FAIL**") + (" (ensemble)" if r.widened else "")
-        out.append(f"| {r.measure} | {_fmt(r.a)} | {_fmt(r.b)} | {_fmt(r.diff)} | {r.tolerance} | {res} |")
-    return "\n".join(out)

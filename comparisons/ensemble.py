@@ -12,16 +12,21 @@ the model is deterministic the spread is ~1e-10 and nothing changes.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import time
+from pathlib import Path
 
 import numpy as np
 
 import linmodel
+from linmodel import infra
 
 from . import measures as M
+from .compare import TOL, orientation_windows
 from .sides import model_side
 
 PERTURBATION = 1e-12
-ENSEMBLE_SIGMAS = 2.0
 
 
 @dataclasses.dataclass
@@ -71,7 +76,6 @@ def run_members(scene, theta_end, dtheta, snaps, members, perturbation=PERTURBAT
 
 def spread_of(reference, members, perturbation=PERTURBATION, orient=None) -> Spread:
     """The spread of the late measures over ``[reference] + members`` (all model sides)."""
-    from .compare import TOL, orientation_windows
 
     sides = [reference] + list(members)
     total = {}
@@ -97,10 +101,6 @@ def spread_of(reference, members, perturbation=PERTURBATION, orient=None) -> Spr
 
 
 def _key(scene, theta_end, dtheta, snaps, members, perturbation) -> str:
-    import hashlib
-    import json
-
-    from pathlib import Path
 
     # the model's code is part of the key: a changed loop is a new ensemble
     src = hashlib.sha256(b"".join(f.read_bytes() for f in sorted(Path(linmodel.__file__).parent.glob("*.py"))))
@@ -115,11 +115,7 @@ def ensemble_spread(reference, theta_end, dtheta, snaps, members, cache=None, pe
     """The spread of ``reference`` (a model side) from ``members`` perturbed runs, kept in
     ``cache`` (a folder) under a key of everything it depends on: the model is deterministic, so
     a rerun of the same comparison reuses it."""
-    import json
-    import time
-    from pathlib import Path
 
-    from linmodel import infra
 
     path = None
     if cache is not None:

@@ -6,6 +6,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import Normalize, TwoSlopeNorm
 
 from linmodel import infra  # noqa: E402
 from linmodel.lattice import contact_midpoints  # noqa: E402
@@ -42,7 +43,6 @@ def contact_map(ax, lat, alpha0_rad, values, mask, norm, cmap):
 def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, difference=True):
     """Rows: the sides, then each DEM side minus the first (model) side; columns: theta. One
     colour scale per theta for the sides, one (diverging) per theta for the differences."""
-    from matplotlib.colors import Normalize, TwoSlopeNorm
 
     lat, a0 = sides[0].ops.lat, sides[0].scene.a0
     diffs = [s for s in sides[1:]] if difference else []

@@ -17,9 +17,9 @@ def slip_scale(scene) -> float:
     return scene.mu * scene.g_eta / scene.kt if scene.mu > 0 else 1.0
 
 
-# 5% of the slip at the Coulomb limit of the least loaded eta contact: above the DEM
-# reconstruction noise before any slip (YADE 6e-4, LIGGGHTS 0.04 at L = 10, theta = 2, where
-# the scale is 1.5), and the model-YADE Jaccard index is the same from 0.1% to 10%.
+# a share of the slip at the Coulomb limit of the least loaded eta contact: above the DEM's
+# reconstruction noise before any slip, and a value the slipped sets do not depend on
+# (docs/dem_protocol.md)
 SLIPPED_REL = 0.05
 # zone orientation: eta contacts with at least this share of the window's largest increment,
 # in 8-neighbour clusters of at least ZONE_MIN_SIZE contacts
@@ -51,12 +51,10 @@ def set_exceptions(lat, a, b):
 def slipped_slip(dPsi, scene) -> np.ndarray:
     """``|Psi - Psi0|`` on the slipped set, 0 elsewhere: what the slip measures sum.
 
-    Not over every contact: a DEM's slip is rebuilt from positions and rotations, which carry a
-    noise floor of ~0.01 m g / k_n per contact at L = 100 (YADE, theta = 1 to 8, no xi contact
-    ever at its limit: the xi contacts alone summed to 2.1 at theta = 1, before any slip, and 4.0
-    at theta = 8). Summed over L (L - 1) contacts that floor grows as L^2: at L = 100 it made 12%
-    of the model's total slip at theta = 3 and 6% "slip on xi contacts". The slipped set's
-    threshold (``SLIPPED_REL``) is 6x above that floor, and the same rule applies to both sides."""
+    Not over every contact: a DEM's slip is rebuilt from positions and rotations, whose noise
+    floor per contact, summed over ``L (L - 1)`` contacts, grows as ``L^2`` and would swamp the
+    slip of the zones at large L; the slipped set's threshold lies well above that floor, and
+    the same rule applies to both sides (docs/dem_protocol.md)."""
     d = np.abs(np.asarray(dPsi, float))
     return np.where(slipped_set(d, scene), d, 0.0)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from linmodel.provenance import describe
 
 from . import measures as M
-from .compare import TOL, _fmt
+from .compare import ENSEMBLE_SIGMAS, TOL, _fmt
 
 ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "score",
               "tolerance", "pass"]
@@ -107,7 +107,6 @@ def verdict_section(summary) -> list:
 
 def ensemble_section(summary) -> list:
     """What the model's round-off ensemble was and which tolerances it widened."""
-    from .ensemble import ENSEMBLE_SIGMAS
 
     e = summary.get("ensemble")
     if not e:
@@ -186,7 +185,7 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
         "Settled frictionless under gravity, friction switched on with every shear force zero, the "
         f"{scene.rotating}-wall turned about the model's pivot. Wall rates: {_rates(protocols, dem)}.",
         "- Mapping: N = -F_n / (m g); T = F_t / (k_t m g) along xi_perp / eta_perp; U, V, Phi from the body "
-        "displacements and rotations since the settled state; Psi - Psi0 = sgn (T - B_T dq) (eqs. 6-7).",
+        "displacements and rotations since the settled state; Psi - Psi0 = sgn (T - B_T dq) (eqs. (6)-(7)).",
         f"- Slipped set: abs(Psi - Psi0) > {M.SLIPPED_REL:.0%} of mu g_eta / k_t (the slip at the Coulomb limit "
         "of the least loaded eta contact), the same rule on both sides; Jaccard index of the two sets, "
         f">= {TOL['jaccard_early']} to theta = {TOL['jaccard_early_until']:g} and >= {TOL['jaccard_mid']} to "

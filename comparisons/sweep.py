@@ -24,18 +24,22 @@ import shutil
 import time
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import pandas as pd
+from tqdm import tqdm
 
 import dem_reference
 import linmodel
 from linmodel import infra
 from linmodel.cliargs import version
 from linmodel.outdir import OutputFolder
-from linmodel.scene import Scene, SceneError
-from linmodel.scene import RUN
+from linmodel.scene import RUN, Scene, SceneError
 from linmodel.simulate import check_run
 
 from . import driver
+from . import measures as M
+from .sides import dem_side, model_side
 
 SCENE_COLUMNS = ("L", "mu", "kt", "alpha0", "phig", "walls", "rotating", "kw")
 RUN_DEFAULTS = dict(theta_end=RUN.theta_end, dtheta=RUN.dtheta, method="fast", engines="none")
@@ -138,7 +142,6 @@ def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str)
 def compare_task(row: dict, models: list, dems: list, out_dir: str) -> dict:
     """A row's comparison from its (cached) runs: the tidy measure rows and the scene's own
     report in ``out_dir``. Never raises: an upstream failure is this row's error."""
-    from .sides import dem_side, model_side
 
     errors = [m["error"] for m in models + dems if "error" in m]
     if errors:
@@ -173,7 +176,6 @@ def guarded(fn, *args):
 
 def measures_of(row, msides, results) -> list:
     """The tidy rows of one scene: the model's own measures, then every compared measure."""
-    from . import measures as M
 
     m = msides[0]
     end = max(m.thetas)
@@ -195,7 +197,10 @@ def measures_of(row, msides, results) -> list:
 # --- the sweep -----------------------------------------------------------------------------------
 def local_client(workers: int | None = None):
     """A LocalCluster of single-threaded worker processes, everything on the loopback interface."""
-    from distributed import Client, LocalCluster
+    from distributed import (  # distributed (Dask) takes a second to import: only a running sweep needs it
+        Client,
+        LocalCluster,
+    )
 
     os.environ.update(infra.thread_env(1))  # inherited by the workers: one task is one core
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
@@ -224,7 +229,7 @@ def submit_row(client, row, cache: Path, out: Path):
 def sweep(table, out, client=None, progress: bool = True, workers: int | None = None, overwrite: bool = False):
     """Run every row of ``table`` (a path or a list of row dicts as ``read_table`` gives), write
     ``out/results.csv``, ``out/summary.md`` and the trend figures; the results as a DataFrame."""
-    from distributed import as_completed
+    from distributed import as_completed  # distributed (Dask) takes a second to import: only a running sweep needs it
 
     rows = read_table(table) if not isinstance(table, list) else table
     own_client = client is None
@@ -267,7 +272,6 @@ class _bar:
     """One bar over the sweep's rows: done, running, failed, ETA."""
 
     def __init__(self, total, enabled):
-        from tqdm import tqdm
 
         self.t = tqdm(total=total, desc="sweep", unit="scene", disable=not enabled)
 
@@ -301,10 +305,8 @@ def varying(rows) -> list:
 def trend_figures(folder, df, rows) -> dict:
     """Per swept parameter: the model's onset, total slip and slipped contacts at the end, the DEM
     onsets, and the share of asserted measures that pass, against the parameter."""
-    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     figs = {}
     ok = df[df["error"].isna()] if "error" in df else df

@@ -12,18 +12,20 @@ and ``reader`` (it as pandas tables).
 """
 from __future__ import annotations
 
-from .engine import DEFAULT_CACHE, Engine, RequestError, cached_result, finish, result_dir
+import importlib
+
+from .engine import DEFAULT_CACHE, Engine, cached_result, finish, result_dir
 from .engine import run as _run
-from .liggghts import ENGINE as _LIGGGHTS
+from .options import RequestError
 from .process import DEMError
 from .protocol import Protocol, ProtocolError, default_protocol
 from .reader import DemRun, load
 from .units import DEFAULT_UNITS, Units
-from .yade import ENGINE as _YADE
 
 # name -> engine: what the comparison driver, the CLIs, the Makefile's ENGINE= and the tests
-# iterate over. A new engine is one more line here (see README, "Adding an engine").
-ENGINES: dict[str, Engine] = {e.name: e for e in (_YADE, _LIGGGHTS)}
+# iterate over. Each is the ENGINE of its folder; a new engine is one more name in this line (see
+# README, "Adding an engine").
+ENGINES: dict[str, Engine] = {e.name: e for e in (importlib.import_module(f".{m}", __name__).ENGINE for m in ("yade", "liggghts"))}
 # what a command runs when no engine is named: the first registered one
 DEFAULT_ENGINE = next(iter(ENGINES))
 

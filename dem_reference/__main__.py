@@ -9,18 +9,39 @@ Bad input gets one line naming the parameter, exit status 2, before any engine s
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
-from linmodel.cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, bad_input, float_list,
-                              scene_from_args)
+from linmodel.cliargs import (
+    EXIT_FAILED,
+    ArgumentParser,
+    add_scene_args,
+    add_version,
+    bad_input,
+    float_list,
+    scene_from_args,
+)
 from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
 
-from . import DEFAULT_CACHE, DEFAULT_ENGINE, ENGINES, DEMError, Protocol, ProtocolError, default_protocol, get_engine, load, run
-from .options import add_option_args, options_from_args
+from . import (
+    DEFAULT_CACHE,
+    DEFAULT_ENGINE,
+    ENGINES,
+    DEMError,
+    Protocol,
+    ProtocolError,
+    default_protocol,
+    get_engine,
+    load,
+    run,
+)
 from .fileformat import ResultError
+from .options import add_option_args, options_from_args
+from .paraview import write_series
 
 PROG = "python -m dem_reference"
 
@@ -74,8 +95,6 @@ def _parser():
 
 def install(names) -> int:
     """apt-get install the packages of each engine that is not available (only then)."""
-    import os
-    import subprocess
 
     missing = [e for e in (get_engine(n) for n in names) if not e.fully_installed()]
     if not missing:
@@ -119,7 +138,6 @@ def main(argv=None) -> int:
             return bad_input(PROG, f"--engine must be 'all' or names from {sorted(ENGINES)}, got {a.engine!r}")
         return install(names)
     if a.cmd == "paraview":
-        from .paraview import write_series
 
         try:
             print(write_series(load(a.result), a.out, overwrite=a.overwrite))

@@ -8,11 +8,12 @@ failure checks, progress, and publishing only complete results.
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
+import inspect
 import json
 import os
 import shutil
+import subprocess
 import sys
 import uuid
 from pathlib import Path
@@ -21,11 +22,12 @@ from linmodel import infra
 from linmodel.provenance import environment
 from linmodel.scene import Scene
 
+from . import fileformat, frames
 from . import fileformat as ff
 from .frames import FrameError
-from .options import EngineOptions, RequestError, make_options
+from .options import EngineOptions, make_options
 from .process import DEMError, execute
-from .protocol import Protocol, ProtocolError
+from .protocol import Protocol
 
 DEFAULT_CACHE = Path(os.environ.get("DEM_CACHE", Path.home() / ".cache" / "kitsunezaki-dem"))
 
@@ -87,7 +89,6 @@ class Engine:
         return make_options(self, **given)
 
     def version(self) -> str:
-        import subprocess
 
         pkg = self.packages[0]
         try:
@@ -111,9 +112,7 @@ class Engine:
 def code_digest(engine: Engine) -> str:
     """Hash of the code that turns the engine's raw output into the result (the engine's module,
     frames, fileformat): a change there must not reuse results made by the old code."""
-    import inspect
 
-    from . import fileformat, frames
 
     h = hashlib.sha256()
     for mod in (inspect.getmodule(type(engine)), frames, fileformat):

@@ -10,7 +10,9 @@ import math
 
 import numpy as np
 
+from linmodel.equilibrium import initial_state, wall_reactions
 from linmodel.lattice import cartesian_displacement
+from linmodel.operators import build_operators
 from linmodel.scene import Scene
 
 from .protocol import Protocol
@@ -32,12 +34,14 @@ class Geometry:
     def units(self):
         return self.protocol.units
 
-    @property
+    @functools.cached_property
     def a(self) -> float:
+        """The disk radius."""
         return self.units.a
 
-    @property
+    @functools.cached_property
     def D(self) -> float:
+        """The disk diameter (the model's length unit 2a)."""
         return self.units.diameter
 
     @functools.cached_property
@@ -104,8 +108,6 @@ class Geometry:
     # --- the linear model's frictionless state, walls as stiff as the DEM's --------------------
     @functools.cached_property
     def _model_start(self):
-        from linmodel.equilibrium import initial_state, wall_reactions
-        from linmodel.operators import build_operators
 
         # the model with the DEM's walls: elastic ones as stiff as the DEM's, or the fixed ones
         model = self.scene if self.scene.walls == "fixed" else dataclasses.replace(self.scene, kw=self.kw)

@@ -3,7 +3,7 @@
 ``N`` from the normal force (negative in compression), ``T`` from the tangential force along
 ``xi_perp`` / ``eta_perp`` divided by ``k_t``, ``U, V, Phi`` from the body displacements and
 rotations relative to the settled state, and the slip ``Psi - Psi0`` as the geometric
-tangential displacement of eqs. 6-7 since friction was switched on minus the elastic part
+tangential displacement of eqs. (6)-(7) since friction was switched on minus the elastic part
 ``T`` (all in units of ``m g``, ``m g / k_n``, ``2a``).
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from linmodel.lattice import oblique_components
 
 def dem_q(bodies, bodies0, scene) -> np.ndarray:
     """Model unknowns ``q = [U, V, Phi]`` (change since the settled state) from two body tables
-    in linmodel's site order: ``U = xi . du``, ``V = eta . du`` (eq. 1)."""
+    in linmodel's site order: ``U = xi . du``, ``V = eta . du`` (eq. (1))."""
     d = np.column_stack([bodies["ux"].to_numpy() - bodies0["ux"].to_numpy(),
                          bodies["uy"].to_numpy() - bodies0["uy"].to_numpy()])
     U, V = oblique_components(d, scene.a0)
@@ -27,7 +27,7 @@ def dem_fields(run, theta: float, ops, bodies0=None) -> dict:
 
     Returns ``N``, ``T``, ``dPsi`` (``Psi - Psi0``), ``present`` (False where the contact has
     opened: its force and shear history are gone, and its dPsi is set to 0), ``q``.
-    Eqs. 6-7: ``T = B_T q + sgn Psi``, so since friction was switched on (``T = 0``)
+    eqs. (6)-(7): ``T = B_T q + sgn Psi``, so since friction was switched on (``T = 0``)
     ``Psi - Psi0 = sgn (T - B_T dq)``.
     """
     nc = ops.lat.n_contacts

@@ -15,7 +15,7 @@ from linmodel import infra, paraview
 from linmodel.lattice import site_positions
 from linmodel.operators import build_operators
 from linmodel.outdir import OutputFolder
-from linmodel.simulate import snapshot_name
+from linmodel.result import snapshot_name
 
 from .mapping import dem_fields
 

@@ -15,7 +15,7 @@ from linmodel.infra import InputError, is_real
 
 from .units import DEFAULT_UNITS, Units
 
-RATE_T0 = 1e-3  # theta per sqrt(m/kn): see benchmarks/bench_yade_rate.py
+RATE_T0 = 1e-3  # theta per sqrt(m/kn) (benchmarks/results/yade_rate_L30.csv, liggghts_rate_L30.csv)
 
 
 class ProtocolError(InputError):
@@ -35,23 +35,20 @@ class Protocol:
     rate_fast       past the onset, the rate between slip events: while no contact is within
                     ``near_limit`` of its Coulomb limit (contacts at it, sliding, excluded) and
                     the unbalanced force is below ``event_unbalanced``; ``None``: ``rate``
-                    throughout the sliding phase. Off by default: at L = 100 (paper scene,
-                    default rate) every one of the 891 history rows past the onset had 21 to
-                    ~200 contacts within 3% of the limit, and the unbalanced force (median
-                    1.3e-4 against 1.2e-4 before the onset) shows no events to go slow for
+                    throughout the sliding phase. Off by default: past the onset some contacts
+                    are always near their limit, so there are no quiet spells to go fast in
+                    (docs/dem_protocol.md)
     near_limit      the band below the Coulomb limit that makes a contact "near" (slow down)
     event_unbalanced  unbalanced force above which a slip event is under way (slow down)
     control_t0      how often (in elastic times ``sqrt(m/k_n)``) the rate control looks at the state
     relax_unbalanced  at every snapshot angle hold the wall until the unbalanced force is below
                     this (meant to take the snapshot in the relaxed state, free of the elastic
-                    lag of the driving); ``None``: no hold. Off by default: at L = 100 holds to
-                    2e-5 (about 2,000 iterations each) with twice the default rate between them
-                    moved the onset 4.4% early and the pre-onset T field to 1.2% off (0.95%
-                    without holds at the default rate): stopping and restarting a wall 100 times
-                    stiffer than the disks rings the packing, which light damping keeps
+                    lag of the driving); ``None``: no hold. Off by default: stopping and
+                    restarting a wall much stiffer than the disks rings the packing, which light
+                    damping keeps (docs/dem_protocol.md)
     relax_max_t0    the longest such hold, in elastic times
-    kw_rigid        wall stiffness in ``k_n`` used when ``scene.kw`` is None (rigid model walls):
-                    100 matched the rigid model's onset to 0.03%
+    kw_rigid        wall stiffness in ``k_n`` used when ``scene.kw`` is None (rigid model walls;
+                    the default reproduces the rigid model's onset, docs/dem_protocol.md)
     include_diagonal  keep the (i+1,j)-(i,j+1) pairs (the paper says they do not matter)
     theta_end       last theta of the rotation
     snapshots       theta values with a full snapshot (theta = 0, the settled state, is always written)
@@ -142,18 +139,17 @@ class Protocol:
 
 
 MODEL_START_ABOVE_L = 40
-# The elastic lag grows with the system (its slowest mode): at RATE_T0, L = 100 has the
-# pre-onset T field 3.2% off the model at theta = 2 (0.98% at half the rate), L = 30 0.24%.
+# The elastic lag grows with the system (its slowest mode), so the wall slows with L above this
+# (docs/dem_protocol.md)
 RATE_FULL_UP_TO_L = 50
 
 
 def default_protocol(scene=None, **overrides) -> Protocol:
     """The default protocol, with the wall rate (``RATE_T0``, slowed as ``50 / L`` above
     L = 50) and the settling start chosen for the scene's size: from the
-    undeformed lattice up to L = 40 (an independent check of the model's initial state;
-    about 36,000 iterations, 6 s at L = 30), from the model's frictionless equilibrium above
-    (from the lattice, L = 100 still had an unbalanced force of 1e-2 after 40,000
-    iterations: the soft modes of the normal-spring lattice settle as 1/t)."""
+    undeformed lattice up to L = 40 (an independent check of the model's initial state), from
+    the model's frictionless equilibrium above (the soft modes of the normal-spring lattice
+    settle as 1/t; docs/dem_protocol.md)."""
     if scene is not None and "settle_start" not in overrides and scene.L > MODEL_START_ABOVE_L:
         overrides["settle_start"] = "model"
     if scene is not None and "rate" not in overrides:

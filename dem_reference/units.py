@@ -5,17 +5,10 @@ The model (paper, Sec. 2) measures length in ``2a``, force in ``m g``, displacem
 ``theta = 2a k_n (alpha - alpha0) / (m g)``. A DEM engine needs dimensional numbers; we
 pick ``2a = 1``, ``m = 1``, ``g = 1`` and ``k_n = 1e9``, so forces are already in ``m g``.
 
-Why so stiff: the overlap criterion (largest overlap ``2050 m g / k_n`` at L = 100, well
-below 1% of a diameter already at ``k_n = 1e6``) is not the binding one. The normal-spring
-lattice is nearly a mechanism (soft shear of the rhombi, held only by the walls), so the
-prestress of the heavily loaded wall rows adds a geometric stiffness of relative size
-``|N| m g / (k_n 2a)`` that the linear model does not have. Measured on the settled
-frictionless state at L = 30 (walls 100 k_n, from the undeformed lattice), worst contact
-(an eta contact of column i = 1) against the model: ``k_n = 1e5``: 70%; ``1e6``: 6.3%;
-``1e7``: 0.6%; ``1e8``: 0.06% (the settling floor, ~6e-4, is reached at ``1e8``-``1e9``).
-L = 100 carries 11 times the load on softer modes, hence ``1e9``. Round-off is harmless:
-positions carry ~1e-14 of 2a against a displacement unit of 1e-9. The cost per unit theta
-does not depend on ``k_n`` once the wall rate is scaled with ``sqrt(m / k_n)``.
+Why so stiff: the prestress of the heavily loaded wall rows adds a geometric stiffness of
+relative size ``|N| m g / (k_n 2a)`` that the linear model does not have; it must be small
+against the model's own forces, and round-off (positions of ~100 diameters against
+displacements of ``m g / k_n``) must stay harmless. The measurements: docs/dem_protocol.md.
 """
 from __future__ import annotations
 

@@ -1,11 +1,11 @@
 """Example 5: the reduced equations of Sec. 4 as a solver, against the full lattice model.
 
-At fixed mu' = sqrt(2/k_t) mu, the reduced loop (eqs. 24-25) and the full loop are run on the
-same scene to theta = 2 theta_1 (theta_1 = 2 mu g_eta / k_t, the surface onset of eq. 25), and
+At fixed mu' = sqrt(2/k_t) mu, the reduced loop (eqs. (24)-(25)) and the full loop are run on the
+same scene to theta = 2 theta_1 (theta_1 = 2 mu g_eta / k_t, the surface onset of eq. (25)), and
 their eta slip fields are compared contact by contact. The difference shrinks as k_t -> 0.
 """
 from linmodel.reduced import beta_c
-from linmodel.reduced_checks import scene_at, slip_field_errors
+from linmodel.reduced.checks import scene_at, slip_field_errors
 
 
 def main(mup=2.236, L=20, kts=(0.1, 0.01)):

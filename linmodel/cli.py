@@ -9,21 +9,22 @@ import json
 import sys
 from pathlib import Path
 
-from .cliargs import (EXIT_FAILED, ArgumentParser, add_run_args, add_scene_args, add_version, bad_input,
-                      float_list, scene_from_args)
+from . import cliargs
+from .figures import make_figures
+from .reduced.cli import add_reduced_command
 from .scene import RUN, SceneError
-from .simulate import METHODS, SOLVERS
+from .simulate import METHODS, SOLVERS, check_run, simulate
 from .solver import SolverError
 
 
 def main(argv=None) -> int:
-    p = ArgumentParser(prog="python -m linmodel", description=__doc__)
-    add_version(p)
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
+    p = cliargs.ArgumentParser(prog="python -m linmodel", description=__doc__)
+    cliargs.add_version(p)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=cliargs.ArgumentParser)
     r = sub.add_parser("run", help="rotate the wall and write snapshots")
-    add_scene_args(r, L=RUN.paper_L)
-    add_run_args(r)
-    r.add_argument("--snapshots", type=float_list, default=[], help="comma-separated thetas with full fields")
+    cliargs.add_scene_args(r, L=RUN.paper_L)
+    cliargs.add_run_args(r)
+    r.add_argument("--snapshots", type=cliargs.float_list, default=[], help="comma-separated thetas with full fields")
     r.add_argument("--method", choices=METHODS, default="fast",
                    help="fast: certified incremental loop; direct: one solve per step; cg: the paper's CG; "
                         "graded: coarse steps, refined toward the snapshots")
@@ -42,7 +43,6 @@ def main(argv=None) -> int:
     f.add_argument("--L", type=int, default=RUN.paper_L, help="particles along a wall")
     f.add_argument("--dtheta", type=float, default=RUN.dtheta, help="wall-angle step")
     f.add_argument("--theta", type=float, default=RUN.theta_end, help="wall angle of the snapshots")
-    from .reduced_cli import add_reduced_command
 
     add_reduced_command(sub)
     a = p.parse_args(argv)
@@ -50,9 +50,8 @@ def main(argv=None) -> int:
         return a.func(a)
     try:
         if a.cmd == "run":
-            from .simulate import check_run, simulate
 
-            scene = scene_from_args(a)
+            scene = cliargs.scene_from_args(a)
             check_run(a.theta_end, a.dtheta, a.snapshots, a.method, a.solver, a.grading, a.dtheta_min)
             # the final state is always kept: a run without --snapshots still has its fields
             snaps = sorted(set(a.snapshots) | {a.theta_end})
@@ -66,13 +65,12 @@ def main(argv=None) -> int:
             print(json.dumps({k: s[k] for k in ("onset_theta", "onset_theta_exact", "n_slipped_total",
                                                 "steps", "solves", "wall_seconds")}))
         else:
-            from .figures import make_figures
 
             for path in make_figures(Path(a.out), L=a.L, dtheta=a.dtheta, theta=a.theta, overwrite=a.overwrite):
                 print(path)
     except SceneError as e:
-        return bad_input("python -m linmodel", e)
+        return cliargs.bad_input("python -m linmodel", e)
     except SolverError as e:  # a limit hit during the run (or a solver that is not installed)
         print(f"python -m linmodel: stopped: {e}", file=sys.stderr)
-        return EXIT_FAILED
+        return cliargs.EXIT_FAILED
     return 0

@@ -1,4 +1,4 @@
-"""Coulomb friction (eq. 14): the limit, the check, the slip update, the ratio to the limit and
+"""Coulomb friction (eq. (14)): the limit, the check, the slip update, the ratio to the limit and
 the onset of slip. Every stepper, the history and the DEM side use these functions."""
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ def coulomb_limit(N: np.ndarray, mu: float, kt: float) -> np.ndarray:
 
 
 def broken_contacts(N: np.ndarray, T: np.ndarray, sgn: np.ndarray, mu: float, kt: float):
-    """Eq. 14 on the contacts where it fails, as indices: ``(loc, T_new, dPsi)`` with ``loc`` the
+    """eq. (14) on the contacts where it fails, as indices: ``(loc, T_new, dPsi)`` with ``loc`` the
     contacts where ``k_t |T| > -mu N``, ``T_new = sign(T) max(-mu N, 0)/k_t`` there and
-    ``dPsi = sgn (T_new - T)`` (T depends on Psi as ``T = ... + sgn Psi``, eqs. 6-7).
+    ``dPsi = sgn (T_new - T)`` (T depends on Psi as ``T = ... + sgn Psi``, eqs. (6)-(7)).
 
     The sparse form is the rule itself; the fast stepper calls it on its candidate contacts
     every step, so it touches only the broken ones."""
@@ -28,7 +28,7 @@ def broken_contacts(N: np.ndarray, T: np.ndarray, sgn: np.ndarray, mu: float, kt
 
 
 def slip_update(N: np.ndarray, T: np.ndarray, sgn: np.ndarray, mu: float, kt: float):
-    """Eq. 14 on every contact: ``(broken, dPsi, T_new)`` as full arrays (``dPsi`` zero off the
+    """eq. (14) on every contact: ``(broken, dPsi, T_new)`` as full arrays (``dPsi`` zero off the
     broken contacts), from ``broken_contacts``."""
     loc, Tn, d = broken_contacts(N, T, sgn, mu, kt)
     broken = np.zeros(T.shape, bool)
@@ -61,10 +61,10 @@ def onset_per_contact(N0: np.ndarray, N1: np.ndarray, T1: np.ndarray, mu: float,
     """Wall angle at which each contact would first break if nothing slipped before it.
 
     Before any slip the response is linear: ``N = N0 + theta N1``, ``T = theta T1`` (``T0 = 0``
-    by the initial state). Eq. 14 fails once ``theta (k_t |T1| + mu N1) > -mu N0``. Contacts
+    by the initial state). eq. (14) fails once ``theta (k_t |T1| + mu N1) > -mu N0``. Contacts
     already in tension at theta = 0 get 0; contacts that never break get ``inf``, and so do the
     contacts outside ``loadable`` (``Operators.loadable``: along a fixed wall ``N0 = 0`` is
-    prescribed, not a tension, and eq. 14 is not checked there).
+    prescribed, not a tension, and eq. (14) is not checked there).
     """
     slope = kt * np.abs(T1) + mu * N1
     # a slope at the round-off of the linear response is no slope: the contact never breaks

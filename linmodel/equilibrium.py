@@ -26,7 +26,7 @@ class InitialState:
 
 def frictionless_equilibrium(ops: Operators) -> np.ndarray:
     """Full q of the normal-spring equilibrium at theta = 0 (Phi = 0): ``dE/dU = dE/dV = 0``
-    with ``k_t = 0`` (eqs. 11-12 without their T terms)."""
+    with ``k_t = 0`` (eqs. (11)-(12) without their T terms)."""
     Pt = ops.P[:, : ops.n_trans]
     Kn = ops.BN.T @ ops.BN
     if ops.BW is not None:
@@ -37,7 +37,7 @@ def frictionless_equilibrium(ops: Operators) -> np.ndarray:
 
 
 def initial_state(ops: Operators) -> InitialState:
-    """Eqs. 6-7 solved for ``Psi^0`` such that ``T^0 = 0`` on every contact."""
+    """eqs. (6)-(7) solved for ``Psi^0`` such that ``T^0 = 0`` on every contact."""
     q0 = frictionless_equilibrium(ops)
     N0 = ops.BN @ q0
     Psi0 = -ops.sgn * (ops.BT @ q0)  # T = B_T q + sgn Psi = 0, and sgn = 1/sgn
@@ -53,7 +53,7 @@ def linear_response(ops: Operators, solve) -> np.ndarray:
 def site_force_operator(ops: Operators) -> sp.csr_matrix:
     """Sparse map from ``[N, T]`` to the Cartesian contact force on each site, ``(2n,)`` as
     ``[Fx (n), Fy (n)]``. The force of contact (i,j)-(i+1,j) on its lower site is
-    ``N xi + k_t T xi_perp`` (eq. 3; eq. 4 for eta contacts); the upper site gets the opposite."""
+    ``N xi + k_t T xi_perp`` (eq. (3); eq. (4) for eta contacts); the upper site gets the opposite."""
     lat, sc = ops.lat, ops.scene
     n, nc = lat.n_sites, lat.n_contacts
     xi, eta, xp, ep = map(np.array, (sc.xi, sc.eta, sc.xi_perp, sc.eta_perp))

@@ -9,12 +9,19 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.collections import PatchCollection  # noqa: E402
+from matplotlib.collections import (
+    LineCollection,
+    PatchCollection,  # noqa: E402
+)
 from matplotlib.patches import Circle  # noqa: E402
 
 from . import infra  # noqa: E402
+from .equilibrium import initial_state, linear_response
 from .observables import friction_angle, particle_stress, project_null_mode  # noqa: E402
+from .outdir import OutputFolder
 from .scene import RUN, paper_scene  # noqa: E402
+from .simulate import check_run, simulate
+from .solver import LinearSolver
 
 
 def lattice_image(lat, values_at, ij):
@@ -70,8 +77,6 @@ def deformation_field(res, theta, subtract: str = "no-slip", fill: float = 1.5):
     ``X, Y`` displayed centres, ``u, v`` (the unmagnified displacement), ``phi``, ``scale``,
     ``phi_lim`` (symmetric colour limit, 98th percentile of ``|phi|``), ``subtract``.
     """
-    from .equilibrium import initial_state, linear_response
-    from .solver import LinearSolver
 
     if subtract not in ("no-slip", "affine"):
         raise ValueError(f"subtract must be 'no-slip' or 'affine', got {subtract!r}")
@@ -100,7 +105,6 @@ def deformation_field(res, theta, subtract: str = "no-slip", fill: float = 1.5):
 def fig_deformation(ax, res, theta, subtract: str = "no-slip", fill: float = 1.5):
     """Fig. 3(b): the lattice lines (xi and eta contacts) through the displaced centres of
     ``deformation_field``, each particle a disk coloured by its rotation, with a colorbar."""
-    from matplotlib.collections import LineCollection
 
     f = deformation_field(res, theta, subtract=subtract, fill=fill)
     lat = res.ops.lat
@@ -135,8 +139,6 @@ def fig_slip(ax, res, theta, tag="(c)"):
 def make_figures(out: Path, L: int = RUN.paper_L, dtheta: float = RUN.dtheta, theta: float = RUN.theta_end, progress=True,
                  overwrite: bool = False):
     """Run the paper scenes (mu = 0.5 and 0.1) and write fig3a/b/c.png and fig4.png."""
-    from .outdir import OutputFolder
-    from .simulate import check_run, simulate
 
     scenes = paper_scene(0.5, L), paper_scene(0.1, L)  # bad input is found before anything is written
     check_run(theta, dtheta, [theta], "fast", "splu")

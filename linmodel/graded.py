@@ -16,8 +16,12 @@ import math
 
 import numpy as np
 
+from .equilibrium import initial_state
 from .infra import finite
+from .operators import build_operators
 from .scene import Scene, SceneError
+from .solver import LinearSolver
+from .stepping import StepContext, step_at
 
 
 def check_grading(dtheta: float, grading: float, dtheta_min: float):
@@ -57,15 +61,11 @@ def graded_grid(theta_start: float, targets, dtheta: float, grading: float, dthe
 
 
 def loop_on_grid(scene: Scene, grid):
-    """The paper loop (equilibrium, then eq. 14's slip update) on any increasing grid of wall
+    """The paper loop (equilibrium, then eq. (14)'s slip update) on any increasing grid of wall
     angles, from the initial state ``Psi^0``; returns ``(ops, Psi0, Psi)`` at the last point.
 
     For experiments with step sequences (benchmarks/bench_model.py, part ``memory``); the grid
     should start at or after the onset, since nothing before it slips."""
-    from .equilibrium import initial_state
-    from .operators import build_operators
-    from .solver import LinearSolver
-    from .stepping import StepContext, step_at
 
     grid = np.asarray(grid, dtype=float)
     if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0) or grid[0] < 0:

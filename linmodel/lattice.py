@@ -82,13 +82,13 @@ def contact_midpoints(lat: Lattice, alpha0_rad: float) -> np.ndarray:
 
 def cartesian_displacement(U: np.ndarray, V: np.ndarray, alpha0_rad: float) -> np.ndarray:
     """Cartesian displacement ``(dx, dy)`` from the oblique components ``U = xi . d``,
-    ``V = eta . d`` (eq. 1), shape (n, 2)."""
+    ``V = eta . d`` (eq. (1)), shape (n, 2)."""
     c, s = np.cos(alpha0_rad), np.sin(alpha0_rad)
     U, V = np.asarray(U, float), np.asarray(V, float)
     return np.column_stack([U, (V - c * U) / s])
 
 
 def oblique_components(d: np.ndarray, alpha0_rad: float):
-    """``(U, V) = (xi . d, eta . d)`` of Cartesian displacements ``d`` (n, 2) (eq. 1)."""
+    """``(U, V) = (xi . d, eta . d)`` of Cartesian displacements ``d`` (n, 2) (eq. (1))."""
     d = np.asarray(d, float)
     return d[:, 0], np.cos(alpha0_rad) * d[:, 0] + np.sin(alpha0_rad) * d[:, 1]

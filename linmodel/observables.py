@@ -63,7 +63,7 @@ def friction_angle(S: np.ndarray) -> np.ndarray:
 
 def contact_table(ops, N, T, Psi, Psi0, slipped) -> pd.DataFrame:
     """One row per contact: its lower site, direction, reference contact point ``x, y`` (2a),
-    N, T (eqs. 5-7), Psi, Psi0, slipped in the last step, tension (N > 0); ``prescribed`` marks
+    N, T (eqs. (5)-(7)), Psi, Psi0, slipped in the last step, tension (N > 0); ``prescribed`` marks
     the contacts along a fixed wall, which carry no force and no slip
     (``linmodel.operators.prescribed_contacts``): leave them out of measures."""
     lat = ops.lat

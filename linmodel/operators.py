@@ -1,10 +1,10 @@
-"""Sparse operators of the linearized model: contact forces (eqs. 5-7), the energy
-(eqs. 8-10) and its gradient, the wall constraints, and the reduced equilibrium system whose
-solution is eqs. 11-13.
+"""Sparse operators of the linearized model: contact forces (eqs. (5)-(7)), the energy
+(eqs. (8)-(10)) and its gradient, the wall constraints, and the reduced equilibrium system whose
+solution is eqs. (11)-(13).
 
 The full unknown vector is ``q = [U (n), V (n), Phi (n)]`` over the n sites. Contact forces
 are linear in q and in the slips: ``N = B_N q`` and ``T = B_T q + sgn * Psi`` with
-``sgn = -1`` on xi contacts (eq. 6) and ``+1`` on eta contacts (eq. 7).
+``sgn = -1`` on xi contacts (eq. (6)) and ``+1`` on eta contacts (eq. (7)).
 
 Rigid walls are eliminated by a change of variables ``q = P q_r + theta w``: a wall particle
 keeps its free coordinate along the wall (sliding) and its prescribed normal displacement
@@ -16,7 +16,7 @@ particle. Either way the equilibrium is ``K_r q_r = b0 + theta b1 + B_psi Psi``.
 Fixed walls (``walls='fixed'``) prescribe the translation of every wall particle, so a contact
 between two particles of the same wall is not a contact of the model (``prescribed_contacts``):
 its rows of ``B_T`` are zero, so it carries ``N = 0`` and ``T = 0`` for ever, adds nothing to
-the stiffness and never meets eq. 14's check.
+the stiffness and never meets eq. (14)'s check.
 """
 from __future__ import annotations
 
@@ -30,8 +30,8 @@ from .scene import Scene
 
 
 def contact_operators(lat: Lattice, alpha0_rad: float):
-    """``B_N``, ``B_T`` (each ``nc x 3n``) and ``sgn`` so that N = B_N q (eq. 5) and
-    T = B_T q + sgn Psi (eqs. 6-7, 2a = 1, counter-clockwise Phi)."""
+    """``B_N``, ``B_T`` (each ``nc x 3n``) and ``sgn`` so that N = B_N q (eq. (5)) and
+    T = B_T q + sgn Psi (eqs. (6)-(7), 2a = 1, counter-clockwise Phi)."""
     n, nc = lat.n_sites, lat.n_contacts
     c, s = np.cos(alpha0_rad), np.sin(alpha0_rad)
     rows = np.arange(nc)
@@ -60,7 +60,7 @@ def contact_operators(lat: Lattice, alpha0_rad: float):
 
 
 def gravity_vector(lat: Lattice, scene: Scene) -> np.ndarray:
-    """Gradient of the gravitational energy (eq. 9): ``E_g = g_xi U + g_eta V`` per site."""
+    """Gradient of the gravitational energy (eq. (9)): ``E_g = g_xi U + g_eta V`` per site."""
     n = lat.n_sites
     G = np.zeros(3 * n)
     G[:n] = scene.g_xi
@@ -100,8 +100,8 @@ def prescribed_contacts(lat: Lattice, scene: Scene) -> np.ndarray:
 
     Why they are no contacts of the model: a fixed wall prescribes the translation of its
     particles (``rigid_wall_map``), so the normal spring of such a contact has ``N = dU = 0``
-    (or ``dV = 0``) identically (eq. 5), whatever the wall angle. Its Coulomb limit
-    ``max(-mu N, 0)/k_t`` (eq. 14) is then 0: a tangential spring there could hold no force, and
+    (or ``dV = 0``) identically (eq. (5)), whatever the wall angle. Its Coulomb limit
+    ``max(-mu N, 0)/k_t`` (eq. (14)) is then 0: a tangential spring there could hold no force, and
     the paper's loop would reset it to ``T = 0`` after every step, its slip following the
     rotations the wall leaves free. The limit ``dtheta -> 0`` of that loop is a contact without
     tangential spring: no ``k_t`` term in the stiffness, no Coulomb check, ``T = 0``, no slip.
@@ -206,7 +206,7 @@ class Operators:
 
     @property
     def loadable(self) -> np.ndarray:
-        """Contacts the equilibrium can load: the ones eq. 14 is checked on."""
+        """Contacts the equilibrium can load: the ones eq. (14) is checked on."""
         return ~self.prescribed
 
     def expand(self, q_r: np.ndarray, theta: float) -> np.ndarray:
@@ -217,7 +217,7 @@ class Operators:
         return self.b0 + theta * self.b1 + self.Bpsi @ Psi
 
     def forces(self, q: np.ndarray, Psi: np.ndarray):
-        """``N`` (eq. 5) and ``T`` (eqs. 6-7) on every contact."""
+        """``N`` (eq. (5)) and ``T`` (eqs. (6)-(7)) on every contact."""
         return self.BN @ q, self.BT @ q + self.sgn * Psi
 
     def wall_forces(self, q: np.ndarray, theta: float) -> np.ndarray | None:
@@ -228,7 +228,7 @@ class Operators:
 
 
 def energy(ops: Operators, q: np.ndarray, Psi: np.ndarray, theta: float = 0.0) -> float:
-    """Total energy E (eqs. 8-10), plus the elastic-wall springs when ``scene.kw`` is set."""
+    """Total energy E (eqs. (8)-(10)), plus the elastic-wall springs when ``scene.kw`` is set."""
     N, T = ops.forces(q, Psi)
     E = ops.G @ q + 0.5 * N @ N + 0.5 * ops.scene.kt * T @ T
     if ops.BW is not None:
@@ -238,7 +238,7 @@ def energy(ops: Operators, q: np.ndarray, Psi: np.ndarray, theta: float = 0.0) -
 
 
 def energy_gradient(ops: Operators, q: np.ndarray, Psi: np.ndarray, theta: float = 0.0) -> np.ndarray:
-    """dE/dq with the slips held fixed; its zero (on the free unknowns) is eqs. 11-13."""
+    """dE/dq with the slips held fixed; its zero (on the free unknowns) is eqs. (11)-(13)."""
     N, T = ops.forces(q, Psi)
     g = ops.G + ops.BN.T @ N + ops.scene.kt * (ops.BT.T @ T)
     if ops.BW is not None:

@@ -2,7 +2,7 @@
 others, and the running totals (onset, contacts that ever slipped, Coulomb check)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -20,6 +20,40 @@ class Snapshot:
     Psi: np.ndarray  # after this step's slip update
     slipped: np.ndarray  # broken in this step
     Psi_eq: np.ndarray  # slips at which q is the equilibrium (before the update)
+
+
+def nearest_snapshot(snapshots: dict, theta: float, dtheta: float, exact: bool = False):
+    """The stored snapshot that ``theta`` maps to. On the uniform grid ``theta_k = k dtheta`` a
+    snapshot sits at the step nearest its theta (within half a step), and an angle between the
+    last step and theta_end maps to that last step; on a grid that lands on every snapshot
+    (``exact``) only round-off is allowed. KeyError otherwise, naming what is stored."""
+    if not snapshots:
+        raise KeyError("this run stored no snapshots (pass snapshots=[...])")
+    key = min(snapshots, key=lambda t: abs(t - theta))
+    tol = 0.0 if exact else 0.5 * dtheta
+    if not exact and key == max(snapshots) and key < theta < key + dtheta:
+        tol = dtheta
+    if abs(key - theta) > 1e-9 * max(1.0, abs(theta)) + tol:
+        raise KeyError(f"no snapshot at theta = {theta}; stored: {sorted(snapshots)}")
+    return snapshots[key]
+
+
+@dataclass(kw_only=True)
+class RunOutcome:
+    """What every run of the wall keeps, full model or reduced: its scene, the onset of slip
+    (stepped, and exact from the linear response), the summary, the history and the snapshots."""
+
+    scene: object
+    onset_theta: float | None
+    onset_theta_exact: float
+    summary: dict
+    history: pd.DataFrame
+    snapshots: dict = field(default_factory=dict)
+
+    def state(self, theta: float):
+        """The snapshot ``theta`` maps to (``nearest_snapshot``; a graded grid lands on each)."""
+        exact = self.summary.get("method") == "graded"
+        return nearest_snapshot(self.snapshots, theta, self.summary["dtheta"], exact=exact)
 
 
 class Recorder:

@@ -10,8 +10,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -20,62 +19,26 @@ from . import infra, paraview
 from .coulomb import onset_per_contact
 from .equilibrium import initial_state, linear_response
 from .graded import check_grading, graded_grid
+from .infra import finite
 from .memory import check_memory
-from .observables import contact_table, site_table
-from .outdir import OutputFolder
 from .operators import build_operators
+from .outdir import OutputFolder
 from .progress import Progress
 from .provenance import environment
-from .record import Recorder, Snapshot
-from .infra import finite
+from .record import Recorder
+from .result import Result, load_run, snapshot_name
+from .result import write_snapshot as _write_snapshot
 from .scene import RUN, Scene, SceneError
 from .solver import LinearSolver, SolverError
 from .stepping import FastStepper, StepContext, step_at
 
 METHODS = ("fast", "direct", "cg", "graded")
 SOLVERS = ("splu", "cholmod")
-# the fast stepper pays for itself over many steps per sync. bench_ladder.csv: at 12 steps per
-# sync (dtheta 4e-3) it wins at L = 30 and 100; at 6 (8e-3) it wins at L = 30 (0.40 s against
-# 0.83 s) and loses at L = 100 (7.0 s against 5.1 s); at 5 and fewer the direct loop runs
+# the fast stepper pays for itself over many steps per sync; below this many the direct loop
+# runs (benchmarks/results/bench_ladder.csv, docs/dem_protocol.md)
 FAST_MIN_STEPS_PER_SYNC = 6
 
-__all__ = ["simulate", "load_run", "Result", "Snapshot", "check_run", "METHODS", "SOLVERS"]
-
-
-@dataclass
-class Result:
-    scene: Scene
-    ops: object
-    Psi0: np.ndarray
-    onset_theta: float | None
-    onset_theta_exact: float
-    summary: dict
-    history: pd.DataFrame
-    snapshots: dict = field(default_factory=dict)
-
-    def _snap(self, theta: float) -> Snapshot:
-        if not self.snapshots:
-            raise KeyError("this run stored no snapshots (pass snapshots=[...])")
-        key = min(self.snapshots, key=lambda t: abs(t - theta))
-        # the uniform grid maps a snapshot to its nearest step (one past theta_end's last step maps
-        # to that step); the graded grid lands on it exactly
-        dtheta = self.summary["dtheta"]
-        graded = self.summary.get("method") == "graded"
-        grid_tol = 0.0 if graded else 0.5 * dtheta
-        if not graded and key == max(self.snapshots) and key < theta < key + dtheta:
-            grid_tol = dtheta
-        if abs(key - theta) > 1e-9 * max(1.0, abs(theta)) + grid_tol:
-            raise KeyError(f"no snapshot at theta = {theta}; stored: {sorted(self.snapshots)}")
-        return self.snapshots[key]
-
-    def snapshot(self, theta: float, stress: bool = True):
-        """``(contacts, sites)`` DataFrames at the stored snapshot nearest ``theta``."""
-        s = self._snap(theta)
-        return (contact_table(self.ops, s.N, s.T, s.Psi, self.Psi0, s.slipped),
-                site_table(self.ops, s.q, s.N, s.T, s.theta, stress=stress))
-
-    def state(self, theta: float) -> Snapshot:
-        return self._snap(theta)
+__all__ = ["simulate", "load_run", "Result", "check_run", "METHODS", "SOLVERS", "snapshot_name"]
 
 
 def _snapshot_list(snapshots):
@@ -159,7 +122,7 @@ def _closed_form(su: _Setup, rec: Recorder, points):
 
 
 def _direct_loop(ctx, rec: Recorder, points, Psi):
-    """One solve and eq. 14's update per point ``(theta, history row?, snapshot?)``."""
+    """One solve and eq. (14)'s update per point ``(theta, history row?, snapshot?)``."""
     for th, hist, snap in points:
         Psi_eq = Psi
         q, N, T, broken, Psi = step_at(ctx, th, Psi)
@@ -372,51 +335,3 @@ def validity_warnings(su: _Setup, hist) -> list:
     if not math.isfinite(su.onset_exact):
         out.append("no contact ever slips under this wall rotation (no onset)")
     return out
-
-
-def snapshot_name(theta: float) -> str:
-    """``theta_5.0000``: four decimals, more where needed to keep distinct snapshots apart."""
-    for d in range(4, 13):
-        if abs(round(theta, d) - theta) <= 1e-12 * max(1.0, abs(theta)):
-            return f"theta_{theta:.{d}f}"
-    return f"theta_{theta:.12f}"
-
-
-def _write_snapshot(folder: OutputFolder, ops, s: Snapshot, Psi0, stress: bool, vtk: bool = False):
-    contacts = contact_table(ops, s.N, s.T, s.Psi, Psi0, s.slipped)
-    sites = site_table(ops, s.q, s.N, s.T, s.theta, stress=stress)
-    with folder.folder(snapshot_name(s.theta)) as d:  # the snapshot appears whole or not at all
-        infra.write_csv(d / "contacts.csv", contacts)
-        infra.write_csv(d / "sites.csv", sites)
-        infra.write_npz(d / "state.npz", theta=s.theta, q=s.q, N=s.N, T=s.T, Psi=s.Psi, Psi0=Psi0, slipped=s.slipped,
-                     Psi_eq=s.Psi_eq)
-        if vtk:
-            paraview.write_snapshot(d, paraview.model_meshes(ops, s.q, s.N, s.T, s.Psi, Psi0, s.slipped))
-
-
-def load_run(path) -> Result:
-    """A finished run's folder (``simulate(out=...)`` or ``linmodel run``) as a ``Result``, its
-    snapshots read from their ``state.npz``; SceneError if the folder holds no finished run."""
-    import json
-
-    path = Path(path)
-    try:
-        summary = json.loads((path / "summary.json").read_text())
-        hist = pd.read_csv(path / "history.csv")
-    except (OSError, ValueError) as e:
-        raise SceneError(f"{path} holds no finished run ({e})") from None
-    scene = Scene(**summary["scene"])
-    ops = build_operators(scene)
-    snaps, Psi0 = {}, None
-    for theta in summary["snapshots"]:
-        with np.load(path / snapshot_name(theta) / "state.npz") as z:
-            Psi0 = z["Psi0"]
-            snaps[float(theta)] = Snapshot(theta=float(z["theta"]), q=z["q"], N=z["N"], T=z["T"], Psi=z["Psi"],
-                                           slipped=z["slipped"], Psi_eq=z["Psi_eq"] if "Psi_eq" in z else z["Psi"])
-    if Psi0 is None:
-        from .equilibrium import initial_state
-
-        Psi0 = initial_state(ops).Psi0
-    onset_exact = summary["onset_theta_exact"] if summary["onset_theta_exact"] is not None else math.inf
-    return Result(scene=scene, ops=ops, Psi0=Psi0, onset_theta=summary["onset_theta"], onset_theta_exact=onset_exact,
-                  summary=summary, history=hist, snapshots=snaps)

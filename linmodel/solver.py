@@ -1,4 +1,4 @@
-"""Linear solvers for the reduced equilibrium system ``K_r q_r = b`` (eqs. 11-13).
+"""Linear solvers for the reduced equilibrium system ``K_r q_r = b`` (eqs. (11)-(13)).
 
 The stiffness does not change while the contacts are kept, so a direct method factorizes it
 once and every step costs one pair of triangular solves. After each solve the relative

@@ -1,5 +1,5 @@
 """The paper's quasi-static loop (Sec. 3): (1) equilibrium for the current wall and slips,
-(2) Coulomb check and slip update by eq. 14, (3) ``theta += dtheta``.
+(2) Coulomb check and slip update by eq. (14), (3) ``theta += dtheta``.
 
 Two implementations of the *same* loop:
 
@@ -47,7 +47,7 @@ class StepContext:
 
 
 def step_at(ctx: StepContext, theta: float, Psi: np.ndarray):
-    """One paper step at wall angle ``theta``: equilibrium, then eq. 14's slip update.
+    """One paper step at wall angle ``theta``: equilibrium, then eq. (14)'s slip update.
 
     Returns q, N, T (after the update), the broken mask and the new Psi."""
     q, N, T = ctx.solve_state(theta, Psi)
@@ -158,7 +158,7 @@ class FastStepper:
         self.candidates_max = 0
 
     def _margin(self, N, T):
-        """``max(-mu N, 0) - k_t |T|``: eq. 14 fails where this is negative."""
+        """``max(-mu N, 0) - k_t |T|``: eq. (14) fails where this is negative."""
         return self.ctx.kt * coulomb_limit(N, self.ctx.mu, self.ctx.kt) - self.ctx.kt * np.abs(T)
 
     def run(self, k0: int, k1: int, Psi: np.ndarray, on_step, must_sync=()):

@@ -3,7 +3,7 @@
 The paper's two statements about migration measure different things. Sec. 3 reads the width
 of the triangular regions of accumulated slip at theta = 20 (a migration *distance*); Sec. 4
 infers it from the direction in which a zone grows from its tip (a *tilt*, ``beta = d xi / d
-eta'`` in the reduced variables of eq. 21). A zone can be tilted without moving, and the whole
+eta'`` in the reduced variables of eq. (21)). A zone can be tilted without moving, and the whole
 pattern can drift early on while no zone is tilted. So three measures, kept apart:
 
 Before any of them, each increment field loses its mean at each depth below the free surface

@@ -105,7 +105,7 @@ class Geometry:
 
 
 def sgn_paper(is_eta):
-    """How the slip enters T in the paper: ``T_xi = ... - Psi_xi`` (eq. 6), ``T_eta = ... + Psi_eta`` (eq. 7)."""
+    """How the slip enters T in the paper: ``T_xi = ... - Psi_xi`` (eq. (6)), ``T_eta = ... + Psi_eta`` (eq. (7))."""
     return np.where(is_eta, 1.0, -1.0)
 
 

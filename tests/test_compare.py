@@ -139,8 +139,8 @@ def test_model_against_yade_with_fixed_walls(tmp_path):
 def test_ensemble_spread_widens_only_chaotic_rows():
     """A spread below the tolerance changes nothing; one above it makes the bound
     2 ensemble std for that row only, and the row says so."""
-    from comparisons.compare import compare_sides
-    from comparisons.ensemble import ENSEMBLE_SIGMAS, Spread, run_members, spread_of
+    from comparisons.compare import ENSEMBLE_SIGMAS, compare_sides
+    from comparisons.ensemble import Spread, run_members, spread_of
     from comparisons.sides import model_side
 
     sc = Scene(L=12)

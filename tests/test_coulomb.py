@@ -1,19 +1,25 @@
-"""Coulomb's rule (eq. 14) checked from the state, not from what the update wrote, and the
+"""Coulomb's rule (eq. (14)) checked from the state, not from what the update wrote, and the
 functions of linmodel.coulomb on hand-made cases whose answers are worked out here."""
 import numpy as np
 import pytest
-
 from independent_geometry import Geometry, sgn_paper
+
 from linmodel import Scene, simulate
-from linmodel.coulomb import (coulomb_limit, coulomb_ratio, coulomb_violation, onset_from_ratio_history,
-                              onset_per_contact, slip_update)
+from linmodel.coulomb import (
+    coulomb_limit,
+    coulomb_ratio,
+    coulomb_violation,
+    onset_from_ratio_history,
+    onset_per_contact,
+    slip_update,
+)
 from linmodel.record import Recorder
 
 
 @pytest.mark.parametrize("method", ["direct", "fast", "graded"])
 def test_coulomb_holds_in_the_state_after_every_update(monkeypatch, method):
     """At every exact step: q is the equilibrium at the slips before the update (Psi_eq), so the
-    tangential displacement after it is the geometric one of q plus the slip term of eqs. 6-7 with
+    tangential displacement after it is the geometric one of q plus the slip term of eqs. (6)-(7) with
     the new Psi. Where a contact slipped it sits on the limit with the sign it had; elsewhere it is
     within the limit and its slip did not move."""
     scene = Scene(L=16, mu=0.3, kt=0.2)
@@ -58,7 +64,7 @@ def test_slip_update_on_hand_made_contacts():
     broken, dPsi, T_new = slip_update(N, T, sgn, mu, kt)
     np.testing.assert_array_equal(broken, [False, True, True, False, True])  # 5.0 is on the limit: holds
     np.testing.assert_allclose(T_new, [3.0, -10.0, 0.0, 5.0, -5.0])
-    # T moves by sgn dPsi (eqs. 6-7), so dPsi = sgn (T_new - T)
+    # T moves by sgn dPsi (eqs. (6)-(7)), so dPsi = sgn (T_new - T)
     np.testing.assert_allclose(dPsi, [0.0, 20.0, 0.1, 0.0, -2.0])
     assert coulomb_violation(N, T, mu, kt) == pytest.approx(max(0.1 * 30 - 1.0, 0.1 * 0.1, 0.1 * 7 - 0.5))
     assert coulomb_violation(N, T_new, mu, kt) == 0.0

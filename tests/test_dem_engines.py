@@ -7,15 +7,16 @@ import json
 
 import numpy as np
 import pytest
+from netwatch import watch_listeners
 
 import dem_reference
-from dem_reference import DEMError, Protocol, RequestError, engine as E, load
+from dem_reference import DEMError, Protocol, RequestError, load
+from dem_reference import engine as E
 from dem_reference.fileformat import ResultError
 from dem_reference.reader import BODY_COLUMNS, CONTACT_COLUMNS, WALL_COLUMNS
 from linmodel import Scene, simulate
 from linmodel.equilibrium import initial_state, wall_reactions, wall_torque
 from linmodel.operators import build_operators
-from netwatch import watch_listeners
 
 pytestmark = pytest.mark.dem
 

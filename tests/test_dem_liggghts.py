@@ -1,19 +1,17 @@
 """dem_reference's LIGGGHTS side against the real engine (never mocked), on small scenes."""
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
-
-
-from linmodel import Scene
+from engine_helpers import deck_text
 
 import dem_reference
 from dem_reference import DEMError, Protocol, load
-from dem_reference.liggghts import ENGINE as LIGGGHTS, mpirun_available
+from dem_reference.liggghts import ENGINE as LIGGGHTS
+from dem_reference.liggghts import mpirun_available
 from dem_reference.liggghts.options import DeckError, LiggghtsOptions
-from engine_helpers import deck_text
 from dem_reference.process import execute
+from linmodel import Scene
 
 pytestmark = [
     pytest.mark.dem,

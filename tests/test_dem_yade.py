@@ -3,16 +3,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
+from engine_helpers import run_stock_yade
 from netwatch import watch_listeners
 
-from linmodel import Scene, simulate
-
 import dem_reference
-from dem_reference import DEMError, Protocol, engine as E, load
+from dem_reference import DEMError, Protocol, load
+from dem_reference import engine as E
 from dem_reference.process import execute
 from dem_reference.yade import ENGINE as YADE
-from engine_helpers import run_stock_yade
+from linmodel import Scene, simulate
 
 pytestmark = [
     pytest.mark.dem,

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from independent_geometry import gravity_oblique
+
 from linmodel import Scene, simulate
 from linmodel.graded import loop_on_grid
 

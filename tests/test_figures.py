@@ -24,7 +24,7 @@ def test_nothing_is_left_before_the_first_slip(run30):
 
 
 def test_the_lattice_kinks_where_eta_contacts_slipped(run30):
-    """Eq. 7 on the displayed field: its tangential jump across each eta contact is minus that
+    """eq. (7) on the displayed field: its tangential jump across each eta contact is minus that
     contact's slip, up to the change of the (bounded) tangential force."""
     sc, lat = run30.scene, run30.ops.lat
     f = deformation_field(run30, 10)

@@ -1,7 +1,7 @@
 """Fixed walls (``walls='fixed'``): a wall particle's translation follows the wall, its rotation
 is free, and a contact between two particles of the same wall carries no force (its normal
 spring is prescribed at N = 0, so its Coulomb limit is 0). Checked against explicit geometry,
-eqs. 6-7 written out here, and the paper's loop applied literally to those contacts."""
+eqs. (6)-(7) written out here, and the paper's loop applied literally to those contacts."""
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -40,7 +40,7 @@ def test_wall_particles_move_with_the_wall_and_wall_rows_carry_nothing():
     for th in (1, 6):
         contacts, sites = res.snapshot(th, stress=False)
         U, V = sites["U"].to_numpy(), sites["V"].to_numpy()
-        # eq. 1: disp = (U eta_perp + V xi_perp) / sin a0
+        # eq. (1): disp = (U eta_perp + V xi_perp) / sin a0
         disp = (np.outer(U, [s, -c]) + np.outer(V, [0.0, 1.0])) / s
         xw, ew = lat.j == 0, lat.i == 0
         np.testing.assert_allclose(disp[xw], np.column_stack([0 * lat.i[xw], -th * lat.i[xw]]), atol=1e-12)
@@ -65,7 +65,7 @@ def test_onset_with_fixed_walls_is_positive_and_at_the_free_surface():
 
 
 def test_coulomb_holds_on_every_loadable_contact_from_the_state():
-    """T recomputed from U, V, Phi and Psi by eqs. 6-7 (written out here), then eq. 14 on every
+    """T recomputed from U, V, Phi and Psi by eqs. (6)-(7) (written out here), then eq. (14) on every
     contact the equilibrium can load, with equality where it slipped in the last step."""
     scene = Scene(L=16, walls="fixed", alpha0=62, phig=-12)
     res = simulate(scene, theta_end=7, dtheta=1e-3, snapshots=[7])
@@ -92,7 +92,7 @@ def test_coulomb_holds_on_every_loadable_contact_from_the_state():
 
 def _paper_loop_with_wall_row_friction(scene, dtheta, theta_end):
     """The paper's loop taken literally with fixed walls: every contact keeps its tangential
-    spring and gets eq. 14's check, the wall rows included (their Coulomb limit is 0, so they
+    spring and gets eq. (14)'s check, the wall rows included (their Coulomb limit is 0, so they
     are reset to T = 0 each step). The fixed-wall constraint is built here by hand: only
     interior particles translate, every rotation but Phi_00 is free, xi-wall particle (i, 0)
     has V = -sin(a0) theta i."""

@@ -105,7 +105,7 @@ def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
         one_line_error(second, "in use")
     finally:
         first.kill()
-        first.wait()
+        first.communicate()  # waits and closes the pipe
 
 
 def _start_and_signal(out, sig, after_snapshots=2, L=24):
@@ -117,7 +117,7 @@ def _start_and_signal(out, sig, after_snapshots=2, L=24):
             break
         time.sleep(0.05)
     proc.send_signal(sig)
-    proc.wait(timeout=60)
+    proc.stderr_text = proc.communicate(timeout=60)[1]  # waits and closes the pipe
     return proc
 
 

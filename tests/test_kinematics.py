@@ -1,10 +1,10 @@
 """The model's linear operators against the explicit geometry of disks, walls and gravity
-(tests/independent_geometry.py): contact kinematics (eqs. 2, 5-7) on every contact direction,
-the rigid and elastic wall constraints, and the oblique gravity components (eq. 9)."""
+(tests/independent_geometry.py): contact kinematics (eqs. (2), (5)-(7)) on every contact direction,
+the rigid and elastic wall constraints, and the oblique gravity components (eq. (9))."""
 import numpy as np
 import pytest
-
 from independent_geometry import Geometry, gravity_cartesian, gravity_oblique, rot90, sgn_paper
+
 from linmodel import Scene
 from linmodel.lattice import make_lattice
 from linmodel.operators import build_operators, contact_operators
@@ -33,7 +33,7 @@ def test_contacts_are_the_lattice_neighbours_in_the_documented_order():
 def test_operators_give_the_geometric_relative_displacement_of_the_contact_points(scene):
     """Random translations and rotations of every disk: N is the separation along the line of
     centres, T the tangential displacement of the upper disk's contact point relative to the lower
-    one's, along xi_perp / eta_perp; the slip enters as in eqs. 6-7."""
+    one's, along xi_perp / eta_perp; the slip enters as in eqs. (6)-(7)."""
     ops, geo = _ops_and_geometry(scene)
     rng = np.random.default_rng(7)
     u, phi = rng.standard_normal((geo.n, 2)), rng.standard_normal(geo.n)
@@ -196,7 +196,7 @@ def test_gravity_components_follow_from_the_tilted_bisector(alpha0, phig):
     sc = Scene(L=5, alpha0=alpha0, phig=phig)
     assert sc.g_xi == pytest.approx(g_xi, rel=1e-13) and sc.g_eta == pytest.approx(g_eta, rel=1e-13)
     np.testing.assert_allclose(sc.gravity, g, rtol=1e-13)
-    # eq. 9: the gravitational energy of a displacement is -g . u per particle (m = 1)
+    # eq. (9): the gravitational energy of a displacement is -g . u per particle (m = 1)
     ops, geo = _ops_and_geometry(sc)
     u = np.random.default_rng(5).standard_normal((geo.n, 2))
     q = geo.q_of(u, np.zeros(geo.n))

@@ -5,10 +5,10 @@ eta_perp), so the mapping is checked without an engine and without the model's o
 import numpy as np
 import pandas as pd
 import pytest
+from independent_geometry import Geometry, sgn_paper
 
 from comparisons.mapping import dem_fields, dem_q, model_fields
 from dem_reference.reader import BODY_COLUMNS, CONTACT_COLUMNS
-from independent_geometry import Geometry, sgn_paper
 from linmodel import Scene, simulate
 from linmodel.operators import build_operators
 
@@ -57,7 +57,7 @@ def _synthetic(scene, seed=0, opened=()):
     N[3] = 0.4  # one contact in tension: the sign must survive the mapping
     dPsi = rng.standard_normal(nc)
     _, T_geo = geo.normal_and_tangential(du, dphi)
-    T = T_geo + sgn_paper(geo.is_eta) * dPsi  # eqs. 6-7 since T was zeroed at theta = 0
+    T = T_geo + sgn_paper(geo.is_eta) * dPsi  # eqs. (6)-(7) since T was zeroed at theta = 0
     present = np.ones(nc, bool)
     present[list(opened)] = False
     states = {0.0: (u0, phi0, N0, np.zeros(nc), np.ones(nc, bool)), 2.0: (u0 + du, phi0 + dphi, N, T, present)}

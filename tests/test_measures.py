@@ -2,9 +2,9 @@
 overlap, slip totals and shares, depth, and the angles of straight zones in the oblique lattice."""
 import numpy as np
 import pytest
+from independent_geometry import Geometry, gravity_oblique
 
 from comparisons import measures as M
-from independent_geometry import Geometry, gravity_oblique
 from linmodel import Scene
 from linmodel.lattice import make_lattice
 

@@ -3,8 +3,8 @@ closed-form frictionless forces, equilibrium residuals, Coulomb after every upda
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
-
 from independent_geometry import Geometry, gravity_oblique, sgn_paper
+
 from linmodel import Scene, simulate
 from linmodel.equilibrium import initial_state, linear_response, wall_reactions
 from linmodel.operators import build_operators, energy, energy_gradient, null_mode
@@ -17,7 +17,7 @@ SCENES = [Scene(L=12), Scene(L=9, alpha0=75, phig=10, kt=0.3), Scene(L=8, kw=5.0
 def test_initial_slips_cancel_the_geometric_tangential_displacement_and_state_is_equilibrium(scene):
     ops = build_operators(scene)
     st = initial_state(ops)
-    # T = 0 from the disks' own motion (tests/independent_geometry.py) and eqs. 6-7's signs,
+    # T = 0 from the disks' own motion (tests/independent_geometry.py) and eqs. (6)-(7)'s signs,
     # not from the operator that defined Psi^0
     geo = Geometry(scene.L, scene.alpha0)
     n = geo.n
@@ -121,7 +121,7 @@ def test_equilibrium_residual_and_coulomb_at_every_snapshot(method):
         g = ops.P.T @ energy_gradient(ops, s.q, s.Psi_eq, s.theta)
         scale = np.abs(ops.P.T @ ops.G).max() + np.abs(ops.K @ (ops.P.T @ s.q)).max()
         assert np.abs(g).max() < 1e-9 * scale
-        # Coulomb (eq. 14) holds after the update in the state itself (q and the new Psi), with
+        # Coulomb (eq. (14)) holds after the update in the state itself (q and the new Psi), with
         # equality where it slipped (every step, from geometry: test_coulomb.py)
         N, T = ops.forces(s.q, s.Psi)
         lim = np.maximum(-scene.mu * N, 0) / scene.kt

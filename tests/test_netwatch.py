@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import pytest
-
 from netwatch import watch_listeners
 
 LISTEN = "import socket, time; s = socket.socket(); s.bind(({host!r}, 0)); s.listen(); time.sleep(1.5)"

@@ -8,11 +8,11 @@ the function it checks.
 """
 import numpy as np
 import pytest
+from independent_geometry import Geometry
 
 from dem_reference.frames import Frames, RawFrame
 from dem_reference.geometry import Geometry as DemGeometry
 from dem_reference.protocol import Protocol
-from independent_geometry import Geometry
 from linmodel import Scene, simulate
 from linmodel.equilibrium import wall_reactions, wall_torque
 from linmodel.observables import friction_angle, particle_stress
@@ -22,7 +22,7 @@ A_RADIUS = 0.5  # 2a = 1
 
 
 def _contact_forces(geo, N, T, kt):
-    """Force of each contact on its lower disk, eq. 3-4: ``N n + k_t T n_perp`` with ``n`` the unit
+    """Force of each contact on its lower disk, eq. (3)-4: ``N n + k_t T n_perp`` with ``n`` the unit
     vector from the lower centre to the upper one and ``n_perp`` the inward normal of the wall
     parallel to it (``xi_perp`` for xi contacts, ``eta_perp`` for eta contacts)."""
     d = geo.pos[geo.upper] - geo.pos[geo.lower]
@@ -160,7 +160,7 @@ def test_wall_torque_is_the_moment_of_the_wall_reactions_about_the_pivot(rotatin
 def test_wall_torque_in_equilibrium_balances_the_moments_of_gravity_and_the_other_wall(scene):
     """The whole packing in equilibrium: the moments of gravity (at the centres), of both walls'
     reactions (at their contact points) and of nothing else about the pivot sum to zero (contact
-    forces are pairs at one point, each disk's torques balance, eq. 13). So the torque the history
+    forces are pairs at one point, each disk's torques balance, eq. (13)). So the torque the history
     reports, read before and after the onset of slip, must equal minus the moment of gravity and
     of the standing wall, which no code of the model computes."""
     res = simulate(scene, theta_end=1.6, dtheta=2e-3, snapshots=[0.4, 1.6])

@@ -35,7 +35,7 @@ def test_particles_read_back_hold_the_state(run):
     a0 = np.radians(60.0)
     np.testing.assert_allclose(m.points[:, 0], lat.i + lat.j * np.cos(a0), atol=1e-12)
     np.testing.assert_allclose(m.points[:, 1], lat.j * np.sin(a0), atol=1e-12)
-    # U = xi . d and V = eta . d of the written Cartesian displacement give the state back (eq. 1)
+    # U = xi . d and V = eta . d of the written Cartesian displacement give the state back (eq. (1))
     d = m.point_data["displacement"]
     np.testing.assert_allclose(d[:, 0], s.q[:n], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(np.cos(a0) * d[:, 0] + np.sin(a0) * d[:, 1], s.q[n:2 * n], rtol=1e-10, atol=1e-10)

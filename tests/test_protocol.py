@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import pytest
+from engine_helpers import deck_text
 
 import dem_reference
 from comparisons.driver import engine_protocols, snapshot_thetas
 from dem_reference import Protocol, ProtocolError
 from dem_reference.liggghts.options import DeckError
-from engine_helpers import deck_text
 from dem_reference.yade.script import script_params
 from linmodel import Scene
 

@@ -1,7 +1,7 @@
 """Sec. 4: the reduced solver against the paper's operator forms and closed forms, and the
 full lattice model against the reduced equations (issue 16). Each expected value comes from
-something other than the code under test: eqs. 22-24 written with I_i, eq. 25's uniform-shear
-onset, eq. 29, eq. 33, the full model, or a synthetic field of known tilt and drift."""
+something other than the code under test: eqs. (22)-(24) written with I_i, eq. (25)'s uniform-shear
+onset, eq. (29), eq. (33), the full model, or a synthetic field of known tilt and drift."""
 import math
 
 import numpy as np
@@ -9,26 +9,34 @@ import pytest
 
 from linmodel import Scene
 from linmodel.reduced import beta_c, stability_threshold
-from linmodel.reduced_checks import (critical_state_growth, critical_state_threshold, field_decay,
-                                     onset_by_depth, power_law_exponent, reduced_slip_line_field, scene_at,
-                                     screening,
-                                     slip_field_errors, slip_line_field)
-from linmodel.reduced_solver import (I_i, I_i_inv, d_i, d_im_d_ip, reduced_grid, reduced_onset,
-                                     project_null_phi, reduced_operators, simulate_reduced)
+from linmodel.reduced.checks import (
+    critical_state_growth,
+    critical_state_threshold,
+    field_decay,
+    onset_by_depth,
+    power_law_exponent,
+    reduced_slip_line_field,
+    scene_at,
+    screening,
+    slip_field_errors,
+    slip_line_field,
+)
+from linmodel.reduced.operators import I_i, I_i_inv, d_i, d_im_d_ip, project_null_phi, reduced_grid, reduced_operators
+from linmodel.reduced.solver import reduced_onset, simulate_reduced
 from linmodel.zones import zone_measures
 
 MUP = 2.236  # the paper's Fig. 3: mu = 0.5, k_t = 0.1
 
 
 def eq22_phi(v_prime: np.ndarray, psi_node: np.ndarray) -> np.ndarray:
-    """Eq. 22 solved for phi on a block of complete rows (axis 0 = i): ``phi = I_i^{-1} (d_i v' - psi) / 2``.
+    """eq. (22) solved for phi on a block of complete rows (axis 0 = i): ``phi = I_i^{-1} (d_i v' - psi) / 2``.
     Only valid away from the i-boundaries (where the lattice truncates I_i differently)."""
     n = v_prime.shape[0]
     return 0.5 * I_i_inv(d_i(n) @ v_prime - psi_node, axis=0)
 
 
 def eq24_residual(v_prime: np.ndarray, psi_node: np.ndarray, d: float) -> np.ndarray:
-    """Eq. 24 on a block (axis 0 = i, axis 1 = eta' nodes with spacing d), interior points only:
+    """eq. (24) on a block (axis 0 = i, axis 1 = eta' nodes with spacing d), interior points only:
     ``(d_eta'^2 I_i + d_{i-} d_{i+}) v' + d_i psi``."""
     n = v_prime.shape[0]
     Iv = I_i(n) @ v_prime
@@ -56,13 +64,13 @@ def test_I_i_inverse_and_symbol():
     np.testing.assert_allclose(I_i(n) @ I_i_inv(x), x, atol=1e-13)
     k = 2 * np.pi * 5 / n
     wave = np.cos(k * np.arange(n))
-    # the symbol of eq. 23: 1 - sin^2(k/2) / 2 (interior points, away from the truncation)
+    # the symbol of eq. (23): 1 - sin^2(k/2) / 2 (interior points, away from the truncation)
     np.testing.assert_allclose((I_i(n) @ wave)[1:-1], (1 - 0.5 * np.sin(k / 2) ** 2) * wave[1:-1], atol=1e-13)
 
 
 @pytest.mark.parametrize("form", ["eq24"])
 def test_assembled_equilibrium_satisfies_eqs_22_and_24_in_the_bulk(form):
-    """The solver minimizes a lattice energy; eqs. 22 and 24 are the paper's elimination of phi
+    """The solver minimizes a lattice energy; eqs. (22) and (24) are the paper's elimination of phi
     with I_i and I_i^{-1}. On smooth fields the two agree to O(d^2) in the eta' step d."""
     sc = Scene(L=40, kt=0.1, mu=0.5)
     res = {}
@@ -88,7 +96,7 @@ def test_assembled_equilibrium_satisfies_eqs_22_and_24_in_the_bulk(form):
 
 
 def test_onset_per_depth_tends_to_minus_N0prime_as_eps_to_0():
-    """Sec. 4: with psi = 0, v' = -theta i solves eq. 24 with a flat free surface, so eq. 25 breaks
+    """Sec. 4: with psi = 0, v' = -theta i solves eq. (24) with a flat free surface, so eq. (25) breaks
     at theta_c = -N'^0 = 2 mu g_eta depth / k_t. On the triangle the surface is a staircase of slope
     h' ~ eps in (i, eta') whose risers carry the shear, so the ratio of the onset to -N'^0 tends to
     1 only as eps -> 0 at fixed mu' -- in the full model and in the reduced solver -- and the two
@@ -113,7 +121,7 @@ def test_onset_per_depth_tends_to_minus_N0prime_as_eps_to_0():
 
 
 def test_full_slip_field_tends_to_the_reduced_one_like_a_power_of_eps():
-    """The reduced loop (eqs. 24-25) against the full loop at theta = 2 theta_1, fixed mu',
+    """The reduced loop (eqs. (24)-(25)) against the full loop at theta = 2 theta_1, fixed mu',
     L = 30, on interior contacts: the error falls like eps^p with p measured near 1
     (benchmarks/results/bench_reduced_limit.csv)."""
     kts = (0.1, 0.01, 0.001)
@@ -126,7 +134,7 @@ def test_full_slip_field_tends_to_the_reduced_one_like_a_power_of_eps():
 
 def test_slip_line_field_decays_like_one_over_r_as_in_eq_29():
     """A prescribed straight slip line in the full model (no Coulomb loop): the field around its
-    tip falls like 1/r' (eq. 29), and the full model's field is the reduced solvers' (eqs. 24 and
+    tip falls like 1/r' (eq. (29)), and the full model's field is the reduced solvers' (eqs. (24) and
     27) on the same triangle."""
     sc = Scene(L=100, kt=0.1, mu=0.5)
     f = slip_line_field(sc, i0=30, j_tip=30)
@@ -142,7 +150,7 @@ def test_slip_line_field_decays_like_one_over_r_as_in_eq_29():
 
 
 def test_slip_is_screened_behind_the_tip():
-    """nu . E' < 0 where eq. 29 says (the half-plane eta' + mu' xi > 0, behind the tip) on most
+    """nu . E' < 0 where eq. (29) says (the half-plane eta' + mu' xi > 0, behind the tip) on most
     of the annulus, and the largest drive points ahead of the tip (downward)."""
     f = slip_line_field(Scene(L=100, kt=0.1, mu=0.5), i0=30, j_tip=30)
     s = screening(f, MUP, 2.0, 6.0)
@@ -152,9 +160,9 @@ def test_slip_is_screened_behind_the_tip():
 
 @pytest.mark.parametrize("mup", [1.0, MUP])
 def test_critical_state_threshold_is_eq_33_and_smallest_at_beta_c(mup):
-    """Eq. 27 solved on a doubly periodic box (FFT), the critical state perturbed by a band of
-    slope beta: the measured threshold is eq. 33's, and its minimum over beta is at beta_c with
-    value 1/beta_c^2 (eq. 34)."""
+    """eq. (27) solved on a doubly periodic box (FFT), the critical state perturbed by a band of
+    slope beta: the measured threshold is eq. (33)'s, and its minimum over beta is at beta_c with
+    value 1/beta_c^2 (eq. (34))."""
     bc = beta_c(mup)
     for b in (0.3 * mup, bc, 0.8 * mup):
         assert critical_state_threshold(b, mup) == pytest.approx(float(stability_threshold(b, mup)), rel=1e-4)

@@ -8,11 +8,11 @@ import time
 
 import pandas as pd
 import pytest
+from netwatch import is_loopback, listening_addresses, socket_inodes_of_pid
 
 from comparisons import measures as M
 from comparisons.sweep import local_client, read_table, sweep
 from linmodel import Scene, simulate
-from netwatch import is_loopback, listening_addresses, socket_inodes_of_pid
 
 TABLE = "L,mu,theta_end,dtheta\n10,0.3,5,1e-3\n10,0.5,5,1e-3\n10,0.8,5,1e-3\n"
 

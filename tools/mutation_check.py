@@ -45,7 +45,7 @@ class Mutant:
 
 M = Mutant.one
 MUTANTS = [
-    # --- contact operators (eqs. 5-7), walls, gravity ------------------------------------------
+    # --- contact operators (eqs. (5)-(7)), walls, gravity ------------------------------------------
     M("operators: rotation term of T with the wrong sign",
       "    ph = np.where(eta, 0.5, -0.5)", "    ph = np.where(eta, -0.5, 0.5)"),
     M("operators: lever arm 2a instead of a", "    ph = np.where(eta, 0.5, -0.5)", "    ph = np.where(eta, 1.0, -1.0)"),
@@ -76,7 +76,7 @@ MUTANTS = [
     M("scene: Cartesian gravity tilted the wrong way",
       "        ang = self.a0 / 2 + math.radians(self.phig)", "        ang = self.a0 / 2 - math.radians(self.phig)"),
     M("equilibrium: Psi0 with the wrong sign", "    Psi0 = -ops.sgn * (ops.BT @ q0)", "    Psi0 = ops.sgn * (ops.BT @ q0)"),
-    # --- Coulomb (eq. 14) and the onset ----------------------------------------------------------
+    # --- Coulomb (eq. (14)) and the onset ----------------------------------------------------------
     M("coulomb: slip update overshoots by 10%",
       "    return loc, T_new, sgn[loc] * (T_new - T[loc])", "    return loc, T_new, 1.1 * sgn[loc] * (T_new - T[loc])"),
     M("coulomb: slip moves T the wrong way",

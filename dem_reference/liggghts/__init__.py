@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,6 @@ LOOPBACK_ONLY = [UNSHARE, "--net", "--", "sh", "-c", 'ip link set lo up && exec 
 
 def private_network_available() -> str | None:
     """None if a private network namespace can be made here (root, or user namespaces), else why not."""
-    import subprocess
 
     if shutil.which(UNSHARE) is None or shutil.which("ip") is None:
         return "needs unshare (util-linux) and ip (iproute2)"
@@ -106,9 +106,8 @@ class LiggghtsEngine(Engine):
 
     def comparison_protocol(self, base, rate_factor, scene=None):
         # One rate throughout (the deck has no state-driven rate): the default one. With the
-        # displacement accumulators and the dither, slower rates no longer add error (the slip
-        # rebuilt before the onset, L = 10, theta = 2: 4.6e-5, 2.3e-5, 1.4e-5 at the default rate,
-        # a half and a quarter of it; benchmarks/results/liggghts_noise_L10.csv).
+        # displacement accumulators and the dither, slower rates add no accuracy
+        # (docs/dem_protocol.md).
         return base.replace(rate_elastic=None)
 
     def check(self, scene, protocol, options):

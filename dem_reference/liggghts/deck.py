@@ -48,6 +48,7 @@ from linmodel.scene import Scene
 
 from ..geometry import Geometry
 from ..protocol import Protocol
+from .datafiles import _fmt, data_text, stl_text
 from .layout import DeckGeometry
 from .options import DeckError, LiggghtsOptions
 
@@ -67,55 +68,6 @@ def check(scene: Scene, protocol: Protocol, options: LiggghtsOptions):
             raise DeckError(f"{name} is not supported by the LIGGGHTS deck (a state-driven wall needs the "
                             f"state inside the engine's loop); use {name}=None")
     DeckGeometry(Geometry(scene, protocol), options).turning_plan()
-
-
-def _fmt(x):
-    return f"{x:.17g}"
-
-
-def data_text(dg: DeckGeometry) -> str:
-    g = dg.g
-    u = g.units
-    fr = dg.frame
-    lig = fr.to_lig(g.start_positions())
-    nodes = np.vstack([fr.to_lig(dg.wall_nodes(w)) for w in ("xi", "eta")] + [lig])
-    lo, hi = nodes.min(axis=0) - 2.0 * g.D, nodes.max(axis=0) + 2.0 * g.D
-    density = u.m / (math.pi * g.a ** 2)   # 2-D: mass = density * area
-    lines = [f"LIGGGHTS data file: {g.scene.n_sites} disks of Kitsunezaki's V-container "
-             f"(dem_reference.liggghts.deck); columns: id type diameter density x y z",
-             "", f"{g.scene.n_sites} atoms", "3 atom types", "",
-             f"{_fmt(lo[0])} {_fmt(hi[0])} xlo xhi", f"{_fmt(lo[1])} {_fmt(hi[1])} ylo yhi",
-             f"{_fmt(-0.5 * g.D)} {_fmt(0.5 * g.D)} zlo zhi", "", "Atoms", ""]
-    include_diag = g.protocol.include_diagonal
-    for k, ((i, j), p) in enumerate(zip(g.sites, lig)):
-        typ = 1 if (include_diag or (i + j) % 2 == 0) else 2
-        lines.append(f"{k + 1} {typ} {_fmt(g.D)} {_fmt(density)} {_fmt(p[0])} {_fmt(p[1])} 0")
-    return "\n".join(lines) + "\n"
-
-
-def stl_text(dg: DeckGeometry, wall: str) -> str:
-    """ASCII STL of one wall: a strip of near-square triangles spanning the periodic z."""
-    fr = dg.frame
-    nodes = fr.to_lig(dg.wall_nodes(wall))
-    n_in = dg.g.wall_dirs(wall)[1] @ fr.R.T
-    z0, z1 = -0.5 * dg.g.D, 0.5 * dg.g.D
-    out = [f"solid {wall}_wall"]
-
-    def facet(p1, p2, p3):
-        out.append(f"  facet normal {_fmt(n_in[0])} {_fmt(n_in[1])} 0")
-        out.append("    outer loop")
-        for p in (p1, p2, p3):
-            out.append(f"      vertex {_fmt(p[0])} {_fmt(p[1])} {_fmt(p[2])}")
-        out.append("    endloop")
-        out.append("  endfacet")
-
-    for a, b in zip(nodes[:-1], nodes[1:]):
-        A0, A1 = (a[0], a[1], z0), (a[0], a[1], z1)
-        B0, B1 = (b[0], b[1], z0), (b[0], b[1], z1)
-        facet(A0, B0, B1)
-        facet(A0, B1, A1)
-    out.append(f"endsolid {wall}_wall")
-    return "\n".join(out) + "\n"
 
 
 def _pairs(dd, dw):
@@ -199,30 +151,12 @@ class DeckContext:
     excl: str  # the neighbour exclusion that removes the diagonal pairs
     walls: str  # how the model's walls are represented, for the header
     atom_fmt: str
-
-    @property
-    def scene(self) -> Scene:
-        return self.g.scene
-
-    @property
-    def protocol(self) -> Protocol:
-        return self.g.protocol
-
-    @property
-    def u(self):
-        return self.g.protocol.units
-
-    @property
-    def n(self) -> int:
-        return self.g.scene.n_sites
-
-    @property
-    def t0(self) -> float:
-        return self.u.t0
-
-    @property
-    def chunk(self) -> int:
-        return self.options.check_every
+    scene: Scene
+    protocol: Protocol
+    u: object  # the protocol's units
+    n: int  # disks
+    t0: float  # elastic time sqrt(m / k_n)
+    chunk: int  # history intervals per stability check
 
 
 def deck_context(dg: DeckGeometry) -> DeckContext:
@@ -243,7 +177,8 @@ def deck_context(dg: DeckGeometry) -> DeckContext:
         ke_bound=protocol.max_kinetic * u.m * u.g * u.diameter, axis="0 0 -1" if g.spin < 0 else "0 0 1",
         excl="" if protocol.include_diagonal else " exclude type 1 1 exclude type 2 2",
         walls=("rigid model walls, proxied by" if scene.kw is None else "elastic model walls,") + f" kw = {g.kw:g} kn",
-        atom_fmt="%d %d " + " ".join(["%.17g"] * 10),
+        atom_fmt="%d %d " + " ".join(["%.17g"] * 10), scene=scene, protocol=protocol, u=u, n=scene.n_sites,
+        t0=u.t0, chunk=options.check_every,
     )
 
 

@@ -12,7 +12,6 @@ import numpy as np
 from ..engine import Engine
 from ..frames import FrameError, Frames, RawFrame
 from ..geometry import Geometry
-from ..process import execute
 from ..protocol import RATE_FULL_UP_TO_L
 from .script import SCRIPT, YadeOptions, check, script_text
 
@@ -37,16 +36,9 @@ class YadeEngine(Engine):
 
     def comparison_protocol(self, base, rate_factor=None, scene=None):
         # Where contacts slide YADE must turn slower than the default to follow the model's
-        # fingers: at L = 30 the slipped-set Jaccard at theta = 14 went 0.896 -> 0.939 -> 0.982
-        # for the default rate, a half and a quarter of it (torque 0.38% -> 0.17% -> 0.11%).
+        # fingers (up to RATE_FULL_UP_TO_L; above it the default rate is already slowed with L).
         # Until the first contact nears its limit the state is elastic and the default is free.
-        # Above RATE_FULL_UP_TO_L the default rate is already slowed as 50 / L. At L = 100
-        # halving it moves 42 of the 44 measures the rate benchmark compares (up to theta = 14.6)
-        # by less than a third of their tolerance; the zone angle of the window (12, 14] moves by
-        # 18 deg (and the mean over windows with it), beyond twice the model's round-off spread
-        # there (4.1 deg): that measure is not rate-converged at this rate
-        # (benchmarks/results/yade_rate_L100.csv). A quarter of it where contacts slide would
-        # cost 4x (about an hour on one core).
+        # The rate ladders behind this: docs/dem_protocol.md.
         if rate_factor is None:
             rate_factor = SMALL_SCENE_SLIDING_FACTOR if scene is None or scene.L <= RATE_FULL_UP_TO_L else 1.0
         if rate_factor == 1.0:

@@ -1,8 +1,8 @@
 """Sec. 4's claims measured: each function returns numbers that the tests hold against the
 paper's closed forms (linmodel.reduced) and that benchmarks/bench_reduced.py tabulates.
 
-Units. The reduced variables are eq. 21's and eq. 26's; theta and psi_eta are the full
-model's own (see linmodel.reduced_solver), so the only conversions are
+Units. The reduced variables are eq. (21)'s and eq. (26)'s; theta and psi_eta are the full
+model's own (see linmodel.reduced.solver), so the only conversions are
 ``v' = V / sin a0``, ``eta' = h' j`` with ``h' = sqrt(k_t/2) / sin a0``,
 ``N'^0 = (2 mu / k_t) N^0_eta`` and ``mu' = sqrt(2/k_t) mu``. The onset at depth d (particles
 above the contact) of uniform shear is therefore ``theta_c = -N'^0 = 2 mu g_eta d / k_t``, which
@@ -15,17 +15,24 @@ import math
 
 import numpy as np
 
-from .reduced import beta_c, stability_threshold
-from .scene import Scene
+from ..coulomb import onset_per_contact
+from ..equilibrium import initial_state, linear_response
+from ..lattice import make_lattice
+from ..operators import build_operators
+from ..scene import Scene
+from ..simulate import simulate
+from ..solver import LinearSolver
+from .operators import reduced_grid, reduced_operators
+from .solver import simulate_reduced
 
 
 def h_prime(scene: Scene) -> float:
-    """One lattice step in eta' (eq. 21)."""
+    """One lattice step in eta' (eq. (21))."""
     return math.sqrt(scene.kt / 2.0) / math.sin(scene.a0)
 
 
 def scene_at(mup: float, kt: float, **kw) -> Scene:
-    """A scene with ``mu = mu' sqrt(k_t / 2)`` (eq. 26), so mu' stays fixed as k_t -> 0."""
+    """A scene with ``mu = mu' sqrt(k_t / 2)`` (eq. (26)), so mu' stays fixed as k_t -> 0."""
     return Scene(kt=kt, mu=mup * math.sqrt(kt / 2.0), **kw)
 
 
@@ -37,11 +44,7 @@ def interior_mask(i, j, L, margin=3):
 # ---------------------------------------------------------------------------- onset
 def full_onset_per_contact(scene: Scene):
     """The full model's exact onset of every eta contact if nothing slipped before it:
-    ``(i, j, depth, theta_c, N0)`` (linear response, eq. 14)."""
-    from .coulomb import onset_per_contact
-    from .equilibrium import initial_state, linear_response
-    from .operators import build_operators
-    from .solver import LinearSolver
+    ``(i, j, depth, theta_c, N0)`` (linear response, eq. (14))."""
 
     ops = build_operators(scene)
     st = initial_state(ops)
@@ -54,7 +57,7 @@ def full_onset_per_contact(scene: Scene):
 
 
 def onset_by_depth(scene: Scene, depths=(1, 2, 4, 8, 16)):
-    """Full onset against ``-N'^0`` (eq. 25 with uniform shear) contact by contact, by depth:
+    """Full onset against ``-N'^0`` (eq. (25) with uniform shear) contact by contact, by depth:
     rows of the median and extreme ratios over interior contacts at each depth, and where the
     first contact breaks (full model, all contacts) -- its depth and direction."""
     i, j, depth, th, N0, th_all = full_onset_per_contact(scene)
@@ -70,7 +73,6 @@ def onset_by_depth(scene: Scene, depths=(1, 2, 4, 8, 16)):
         rows.append(dict(depth=d, n=int(m.sum()), ratio_median=float(np.median(r)), ratio_min=float(r.min()),
                          ratio_max=float(r.max()), ratio_paper_N0=float(np.median(th[m] / paper[m]))))
     k = int(np.argmin(th_all))
-    from .lattice import make_lattice
 
     lat = make_lattice(scene.L)
     first = dict(theta=float(th_all[k]), depth=int(lat.depth()[k]), dir="eta" if lat.is_eta[k] else "xi",
@@ -85,8 +87,6 @@ def slip_field_errors(scene: Scene, fractions=(1.5, 2.0, 3.0), steps_per_unit=10
     """Reduced loop against the full loop at ``theta = f theta_1`` (``theta_1 = 2 mu g_eta / k_t``,
     the surface onset), both with ``dtheta = theta_1 / steps_per_unit``: relative L2 errors of
     psi_eta over all eta contacts and over the interior."""
-    from .reduced_solver import simulate_reduced
-    from .simulate import simulate
 
     th1 = 2 * scene.mu * scene.g_eta / scene.kt
     snaps = [f * th1 for f in fractions]
@@ -116,15 +116,13 @@ def power_law_exponent(x, y):
     return float(np.polyfit(np.log(np.asarray(x, float)), np.log(np.asarray(y, float)), 1)[0])
 
 
-# ---------------------------------------------------------------------------- eq. 29
+# ---------------------------------------------------------------------------- eq. (29)
 def slip_line_field(scene: Scene, i0: int, j_tip: int, K: float = 1.0):
     """The full model's response to a prescribed straight slip line: ``Psi_eta += K`` on the eta
     contacts ``(i0, j)``, ``j >= j_tip`` up to the free surface, at theta = 0, no Coulomb loop.
 
     Returns per site ``xi = i - i0``, ``eta' = h' (j - j_tip)`` (the tip at the origin) and
     ``E' = -(d_xi v', d_eta' v')`` from central differences of ``v' = dV / sin a0``."""
-    from .operators import build_operators
-    from .solver import LinearSolver
 
     ops = build_operators(scene)
     lat = ops.lat
@@ -140,9 +138,7 @@ def slip_line_field(scene: Scene, i0: int, j_tip: int, K: float = 1.0):
 
 
 def reduced_slip_line_field(scene: Scene, i0: int, j_tip: int, K: float = 1.0, form: str = "eq24"):
-    """The same slip line in the reduced solver (eq. 24 or 27) on the lattice's own grid."""
-    from .lattice import make_lattice
-    from .reduced_solver import reduced_grid, reduced_operators
+    """The same slip line in the reduced solver (eq. (24) or 27) on the lattice's own grid."""
 
     g = reduced_grid(scene, refine=1)
     psi = K * ((g.ec_i == i0) & (g.ec_j >= j_tip)).astype(float)
@@ -156,7 +152,6 @@ def reduced_slip_line_field(scene: Scene, i0: int, j_tip: int, K: float = 1.0, f
 def field_on_sites(scene: Scene, v_sites: np.ndarray, i0: int, j_tip: int) -> dict:
     """``E' = -(d_xi v', d_eta' v')`` by central differences of v' given per site (lattice order),
     with the tip ``(i0, j_tip)`` at the origin of ``(xi, eta')``."""
-    from .lattice import make_lattice
 
     lat = make_lattice(scene.L)
     v = np.full((scene.L + 2, scene.L + 2), np.nan)
@@ -170,7 +165,7 @@ def field_on_sites(scene: Scene, v_sites: np.ndarray, i0: int, j_tip: int) -> di
 
 def field_decay(f: dict, r_min=2.0, r_max=8.0, n_bins=8):
     """Annulus rms of ``|E'|`` against ``r'`` from the tip; the fitted exponent, and the mean of
-    ``2 pi r' |E'| / K`` (1 for eq. 29). Sites within one column of the line are left out: the
+    ``2 pi r' |E'| / K`` (1 for eq. (29)). Sites within one column of the line are left out: the
     central difference there spans the jump of v' across the line (a delta in d_xi v')."""
     r = np.hypot(f["xi"], f["eta"])
     E = np.hypot(f["Ex"], f["Ey"])
@@ -191,14 +186,14 @@ def field_decay(f: dict, r_min=2.0, r_max=8.0, n_bins=8):
 
 
 def screening(f: dict, mup: float, r_min=2.0, r_max=8.0, n_angles=24):
-    """Where ``nu . E' < 0`` (new slip screened) in the full field against eq. 29's half-plane
+    """Where ``nu . E' < 0`` (new slip screened) in the full field against eq. (29)'s half-plane
     ``eta' + mu' xi > 0`` (fraction of annulus sites whose sign agrees), and the direction of the
     largest ``nu . E'``: the angular bin (measured from -eta' toward -xi, degrees) with the largest
-    mean ``r' nu . E'`` on the annulus, against eq. 29's ``atan(mu')``."""
+    mean ``r' nu . E'`` on the annulus, against eq. (29)'s ``atan(mu')``."""
     r = np.hypot(f["xi"], f["eta"])
     drive = f["Ex"] - mup * f["Ey"]
     ok = np.isfinite(drive) & (r >= r_min) & (r <= r_max) & (np.abs(f["xi"]) >= 2)
-    pred = -(f["eta"] + mup * f["xi"])  # sign of nu . E' from eq. 29
+    pred = -(f["eta"] + mup * f["xi"])  # sign of nu . E' from eq. (29)
     agree = float(np.mean(np.sign(drive[ok]) == np.sign(pred[ok])))
     ang = np.degrees(np.arctan2(-f["xi"], -f["eta"]))
     edges = np.linspace(-180, 180, n_angles + 1)
@@ -212,7 +207,7 @@ def screening(f: dict, mup: float, r_min=2.0, r_max=8.0, n_angles=24):
                 angle_eq29=float(np.degrees(np.arctan(mup))))
 
 
-# ---------------------------------------------------------------------------- eqs. 30-34
+# ---------------------------------------------------------------------------- eqs. (30)-(34)
 def _band(nx, ny, lx, beta, width):
     """A Gaussian band ``exp(-zeta^2 / 2 w^2)`` of ``zeta = xi - beta eta'`` (periodic), on the
     doubly periodic box ``lx x lx/beta`` whose height lets the band close on itself."""
@@ -225,7 +220,7 @@ def _band(nx, ny, lx, beta, width):
 
 
 def _perturbation_drive(dpsi, dx, dy, mup):
-    """``nu . dE'`` of a slip perturbation on the doubly periodic box, from eq. 27 solved by FFT:
+    """``nu . dE'`` of a slip perturbation on the doubly periodic box, from eq. (27) solved by FFT:
     ``Delta dv' = -d_xi dpsi``."""
     nx, ny = dpsi.shape
     kx = 2 * np.pi * np.fft.fftfreq(nx, dx)[:, None]
@@ -242,9 +237,9 @@ def _perturbation_drive(dpsi, dx, dy, mup):
 def critical_state_threshold(beta, mup, nx=256, ny=256, lx=64.0, width=2.0):
     # the box must be wide enough that a band's peak-to-mean ratio can exceed the threshold
     # (it is at most lx / (width sqrt(2 pi)) for this band); callers scale lx for small mu'
-    """The critical state of eq. 27 (uniform slip, equality everywhere) perturbed by
-    ``dpsi = 1 + A band(xi - beta eta')``: the smallest A at which eq. 27's Coulomb condition
-    ``nu . dE' <= dpsi`` breaks somewhere, as the peak-to-mean ratio of dpsi (eq. 33's threshold)."""
+    """The critical state of eq. (27) (uniform slip, equality everywhere: eq. (30)'s state) perturbed by
+    ``dpsi = 1 + A band(xi - beta eta')``: the smallest A at which eq. (27)'s Coulomb condition
+    ``nu . dE' <= dpsi`` breaks somewhere, as the peak-to-mean ratio of dpsi (eq. (33)'s threshold)."""
     band, dx, dy = _band(nx, ny, lx, beta, width)
     m1 = band - _perturbation_drive(band, dx, dy, mup)  # margin per unit A (the uniform part adds 1)
     if m1.min() >= 0:
@@ -255,7 +250,7 @@ def critical_state_threshold(beta, mup, nx=256, ny=256, lx=64.0, width=2.0):
 
 def critical_state_growth(beta, mup, ratio, iterations=40, nx=128, ny=128, lx=64.0, width=2.0):
     """The paper loop at fixed theta from the perturbed critical state with peak/mean ``ratio``:
-    equilibrium (eq. 27) and slip update making eq. 27's equality hold, repeated. Returns the
+    equilibrium (eq. (27)) and slip update making eq. (27)'s equality hold, repeated. Returns the
     growth of the slip perturbation's peak over its start (1 = nothing moved)."""
     band, dx, dy = _band(nx, ny, lx, beta, width)
     bm = band.mean()
@@ -268,9 +263,3 @@ def critical_state_growth(beta, mup, ratio, iterations=40, nx=128, ny=128, lx=64
             break
         dpsi = dpsi + np.maximum(-margin, 0.0)
     return float((dpsi.max() - dpsi.mean()) / peak0)
-
-
-def threshold_scan(mup, betas, **kw):
-    """Eq. 33's threshold measured at each beta, with the closed form beside it."""
-    return [dict(mu_prime=mup, beta=float(b), threshold=critical_state_threshold(b, mup, **kw),
-                 threshold_eq33=float(stability_threshold(b, mup)), beta_c=beta_c(mup)) for b in betas]

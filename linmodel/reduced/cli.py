@@ -1,12 +1,16 @@
-"""``python -m linmodel reduced ...``: the reduced model of Sec. 4 (eqs. 22-25, or eq. 27) on a
+"""``python -m linmodel reduced ...``: the reduced model of Sec. 4 (eqs. (22)-(25), or eq. (27)) on a
 scene, with the paper's loop; writes summary.json, history.csv and one folder per snapshot
 (contacts.csv, sites.csv). Bad input: one line naming the parameter and its range, exit 2."""
 from __future__ import annotations
 
 import json
 
-from .cliargs import add_run_args, add_scene_args, float_list
-from .scene import RUN, SceneError
+from .. import infra
+from ..cliargs import add_run_args, add_scene_args, bad_input, float_list, scene_from_args
+from ..outdir import OutputFolder
+from ..result import snapshot_name
+from ..scene import RUN, SceneError
+from .solver import simulate_reduced
 
 
 def add_reduced_command(subparsers):
@@ -17,7 +21,7 @@ def add_reduced_command(subparsers):
     r.add_argument("--snapshots", type=float_list, default=[], help="comma-separated thetas with full fields")
     r.add_argument("--refine", type=int, default=1, help="eta' steps per lattice step (odd, >= 1)")
     r.add_argument("--form", choices=("eq24", "eq27"), default="eq24",
-                   help="eq24: eqs. 22-25; eq27: the long-wavelength limit")
+                   help="eq24: eqs. (22)-(25); eq27: the long-wavelength limit")
     r.add_argument("--N0", choices=("full", "paper"), default="full",
                    help="initial normal forces: the full model's, or the paper's -g_eta (L-1-i-j)")
     r.add_argument("--out", required=True, help="output folder (new, empty, or an earlier run's)")
@@ -28,11 +32,6 @@ def add_reduced_command(subparsers):
 
 def run_reduced(args) -> int:
     """Run the reduced loop for parsed ``args``; 0 on success, 2 on bad input (one line)."""
-    from . import infra
-    from .cliargs import bad_input, scene_from_args
-    from .outdir import OutputFolder
-    from .reduced_solver import simulate_reduced
-    from .simulate import snapshot_name
 
     try:
         scene = scene_from_args(args)

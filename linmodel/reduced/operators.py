@@ -1,11 +1,12 @@
-"""Sec. 4 as a solver: the reduced equations (eqs. 22-25) and their long-wavelength form
-(eq. 27) on the scene's triangle, with the paper's quasi-static loop.
+"""Sec. 4's reduced equations (eqs. (22)-(25)) and their long-wavelength form (eq. (27)) on the
+scene's triangle: the grid, the operators of eq. (23), the assembled system and the slip update.
+The loop that drives them is ``linmodel.reduced.solver``.
 
-Variables (paper, eqs. 21 and 26): the lattice in ``i``, ``eta' = sqrt(k_t/2) eta / sin a0``
+Variables (paper, eqs. (21) and (26)): the lattice in ``i``, ``eta' = sqrt(k_t/2) eta / sin a0``
 continuous, ``v' = v / sin a0`` (v the change of V), the rotation ``phi`` and the slip change
 ``psi_eta = Psi_eta - Psi_eta^0``, ``mu' = sqrt(2/k_t) mu``, ``N'^0 = (2 mu / k_t) N^0_eta``.
 The wall angle ``theta`` and ``psi_eta`` are the full model's own (to lowest order the wall
-row moves by ``v'_i(0) = -theta i`` and ``psi_eta``, ``phi`` are not rescaled by eq. 21), so a
+row moves by ``v'_i(0) = -theta i`` and ``psi_eta``, ``phi`` are not rescaled by eq. (21)), so a
 reduced run and a full run at the same theta compare field by field without conversion; ``V``
 is ``sin a0 v'``, a lattice step ``j -> j + 1`` is ``h' = sqrt(k_t/2)/sin a0`` in eta', and the
 full normal force is ``N_eta = N^0_eta + sqrt(k_t/2) d v'/d eta'``.
@@ -17,12 +18,12 @@ nodes, the eta contacts (and ``psi_eta``, ``N'^0``, the Coulomb check) between n
 are the stationarity of the reduced energy (``E / k_t`` to lowest order)
 
     E' = sum_eta d [ (dv'/deta')^2 / 4 + T_eta^2 / 2 ] + sum_xi d T_xi^2 / 2,
-    T_xi = v'_{i+1} - v'_i - (phi_i + phi_{i+1}) / 2      (eq. 15),
-    T_eta = (phi_m + phi_{m+1}) / 2 + psi_eta             (eq. 16),
+    T_xi = v'_{i+1} - v'_i - (phi_i + phi_{i+1}) / 2      (eq. (15)),
+    T_eta = (phi_m + phi_{m+1}) / 2 + psi_eta             (eq. (16)),
 
-whose bulk equations are eq. 19 (torque: ``2 I_i phi = d_i v' - psi``, eq. 22) and eq. 18
-(``(d_eta'^2 I_i + d_{i-} d_{i+}) v' = -d_i psi``, eq. 24) -- the tests check the assembled
-solution against eqs. 22 and 24 written with ``I_i`` and ``I_i^{-1}`` -- and whose boundaries
+whose bulk equations are eq. (19) (torque: ``2 I_i phi = d_i v' - psi``, eq. (22)) and eq. (18)
+(``(d_eta'^2 I_i + d_{i-} d_{i+}) v' = -d_i psi``, eq. (24)) -- the tests check the assembled
+solution against eqs. (22) and (24) written with ``I_i`` and ``I_i^{-1}`` -- and whose boundaries
 are the lattice's: a missing contact is a missing term.
 
 Boundary conditions (the paper gives the two in eta; the triangle needs all four):
@@ -31,7 +32,7 @@ Boundary conditions (the paper gives the two in eta; the triangle needs all four
 * free surface ``i + j = L - 1``: column i's top particle sits at ``j_top = L - 1 - i`` and its
   eta contact above is missing, so the column is free (``d v'/d eta' = 0``) at
   ``eta'_s(i) = h' (j_top + 1/2)``: every node carries a cell of height d, and the top cell ends
-  half a lattice step above the top particle, where the load ``N^0_eta`` of eq. 4 vanishes
+  half a lattice step above the top particle, where the load ``N^0_eta`` of eq. (4) vanishes
   (``N^0 = -g_eta (L - 1 - i - j)`` at the lattice contact ``(i, j)``). In eta' the surface is
   a staircase of slope ``-h'`` per column: its risers are free too (no xi contact to a column
   that ends lower), which in the long-wavelength limit is a zero normal flux on the slanted
@@ -48,11 +49,11 @@ along its wall and the stiff xi rows follow it. Both are O(1) in ``v'`` when ``L
 (measured in docs/reduced_model.md); the reduced model keeps the paper's conditions for either
 wall type, and the checks say which scene they are run on.
 
-Coulomb (eq. 25 before eliminating phi, i.e. eq. 20 in primed variables):
+Coulomb (eq. (25) before eliminating phi, i.e. eq. (20) in primed variables):
 ``|2 T_eta| <= C' = -(N'^0 + mu' dv'/deta')``; where broken, ``psi_eta`` changes with ``v'``,
 ``phi`` held (the full loop holds U, V, Phi) so that ``2 T_eta = sign(T_eta) max(C', 0)``. The
-paper writes the branch ``T_eta < 0`` (eq. 25); the other sign and tension (``C' < 0``) follow
-eq. 14 as in the full model, and are counted.
+paper writes the branch ``T_eta < 0`` (eq. (25)); the other sign and tension (``C' < 0``) follow
+eq. (14) as in the full model, and are counted.
 
 Long-wavelength form (``form='eq27'``): ``I_i -> 1``, phi eliminated,
 ``Delta v' = -d_xi psi`` (energy ``sum d [ (dv'/deta')^2 + (d_xi v' + psi)^2 ] / 2``, psi moved
@@ -63,25 +64,24 @@ and sets the equality, so it changes psi by the whole violation.
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .infra import finite
-from .scene import RUN, Scene, SceneError
+from ..equilibrium import initial_state
+from ..operators import build_operators
+from ..scene import Scene, SceneError
 
 FORMS = ("eq24", "eq27")
 N0_SOURCES = ("full", "paper")
 
 
-# ---------------------------------------------------------------------------- eq. 23
+# ---------------------------------------------------------------------------- eq. (23)
 def I_i(n: int, periodic: bool = False) -> sp.csr_matrix:
-    """Eq. 23: ``I_i = 1 + (1/8) d_{i-} d_{i+}`` on ``n`` columns (zero outside unless periodic)."""
+    """eq. (23): ``I_i = 1 + (1/8) d_{i-} d_{i+}`` on ``n`` columns (zero outside unless periodic)."""
     main = np.full(n, 1.0 - 2.0 / 8.0)
     off = np.full(n - 1, 1.0 / 8.0)
     M = sp.diags([off, main, off], [-1, 0, 1], format="lil")
@@ -91,7 +91,7 @@ def I_i(n: int, periodic: bool = False) -> sp.csr_matrix:
 
 
 def I_i_inv(x: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Eq. 23's inverse applied along ``axis`` (columns i), zero outside: a tridiagonal solve.
+    """eq. (23)'s inverse applied along ``axis`` (columns i), zero outside: a tridiagonal solve.
     The symbol of I_i is ``1 - sin^2(k/2)/2 >= 1/2``, so it is always invertible."""
     x = np.moveaxis(np.asarray(x, float), axis, 0)
     n = x.shape[0]
@@ -103,7 +103,7 @@ def I_i_inv(x: np.ndarray, axis: int = 0) -> np.ndarray:
 
 
 def d_i(n: int, periodic: bool = False) -> sp.csr_matrix:
-    """Eq. 23: ``d_i v_i = (v_{i+1} - v_{i-1}) / 2``."""
+    """eq. (23): ``d_i v_i = (v_{i+1} - v_{i-1}) / 2``."""
     M = sp.diags([np.full(n - 1, -0.5), np.full(n - 1, 0.5)], [-1, 1], format="lil")
     if periodic and n > 2:
         M[0, n - 1], M[n - 1, 0] = -0.5, 0.5
@@ -138,7 +138,7 @@ class ReducedGrid:
     xc_a: np.ndarray  # xi contacts (i, m)-(i+1, m)
     xc_b: np.ndarray
     N0_eta: np.ndarray  # N^0_eta per eta contact (full units)
-    N0p: np.ndarray  # N'^0 = (2 mu / k_t) N^0_eta per eta contact (eq. 26)
+    N0p: np.ndarray  # N'^0 = (2 mu / k_t) N^0_eta per eta contact (eq. (26))
     mu_p: float
 
     @property
@@ -156,9 +156,6 @@ class ReducedGrid:
 
 def _full_N0_eta(scene: Scene) -> np.ndarray:
     """The full model's initial N^0 on eta contacts as an (L, L) array over lower sites (i, j)."""
-    from .equilibrium import initial_state
-    from .operators import build_operators
-
     ops = build_operators(scene)
     N0 = initial_state(ops).N0
     lat = ops.lat
@@ -172,7 +169,7 @@ def _full_N0_eta(scene: Scene) -> np.ndarray:
 def reduced_grid(scene: Scene, refine: int = 1, N0: str = "full") -> ReducedGrid:
     """The triangle of ``scene`` in (i, eta') with ``refine`` eta'-steps per lattice step (odd).
 
-    ``N0='full'``: ``N'^0`` from the full model's frictionless initial state (eq. 26), which
+    ``N0='full'``: ``N'^0`` from the full model's frictionless initial state (eq. (26)), which
     carries the walls' extra load (column 0 and row 0 are far more compressed than the bulk);
     ``'paper'``: ``N^0_eta = -g_eta (L - 1 - i - j)`` everywhere (Sec. 4). Between lattice
     contacts N^0 is interpolated in proportion to the depth.
@@ -256,7 +253,7 @@ class ReducedOperators:
     n_solves: int = 0
 
     def solve(self, theta: float, psi: np.ndarray) -> np.ndarray:
-        """Equilibrium (eqs. 22, 24 or 27) at wall angle theta with slips psi: the full y."""
+        """Equilibrium (eqs. (22), (24) or (27)) at wall angle theta with slips psi: the full y."""
         rhs = -(self.P.T @ (theta * (self.Kfull @ self.w) + self.Bpsi @ psi))
         x = self.lu.solve(rhs)
         self.n_solves += 1
@@ -267,17 +264,19 @@ class ReducedOperators:
         return (y[:n], y[n:]) if self.form == "eq24" else (y, None)
 
     def two_T(self, y: np.ndarray, psi: np.ndarray) -> np.ndarray:
-        """``2 T_eta`` on eta contacts (eq. 20's right side over k_t/2; eq. 27: ``d_xi v' + psi``)."""
+        """``2 T_eta`` on eta contacts (eq. (20)'s right side over k_t/2; eq. (27): ``d_xi v' + psi``)."""
         return self.T2 @ y + self.c2 * psi
 
     def capacity(self, y: np.ndarray) -> np.ndarray:
-        """``C' = -(N'^0 + mu' dv'/deta')``: the Coulomb bound on ``|2 T_eta|`` (eqs. 20, 25, 27)."""
+        """``C' = -(N'^0 + mu' dv'/deta')``: the Coulomb bound on ``|2 T_eta|`` (eqs. (20), (25), (27))."""
         g = self.grid
         return -(g.N0p + g.mu_p * (self.Dv @ y))
 
 
 def reduced_operators(grid: ReducedGrid, form: str = "eq24") -> ReducedOperators:
-    """Assemble and factorize the reduced equilibrium of ``form`` ('eq24' or 'eq27') once."""
+    """Assemble and factorize the reduced equilibrium of ``form`` once: 'eq24' is the stationarity
+    of the reduced energy with eqs. (15)-(16), whose bulk equations are eqs. (18)-(19) and so
+    eqs. (22) and (24); 'eq27' is the long-wavelength limit, eq. (27)."""
     if form not in FORMS:
         raise SceneError(f"form must be one of {FORMS}, got {form!r}")
     g = grid
@@ -289,10 +288,10 @@ def reduced_operators(grid: ReducedGrid, form: str = "eq24") -> ReducedOperators
     xr = np.arange(nx)
     if form == "eq24":
         P_phi = n  # phi offset in y
-        # T_xi = v'_b - v'_a - (phi_a + phi_b)/2 (eq. 15)
+        # T_xi = v'_b - v'_a - (phi_a + phi_b)/2 (eq. (15))
         Bx = _rows(nx, ny, [xr] * 4, [g.xc_b, g.xc_a, P_phi + g.xc_a, P_phi + g.xc_b],
                    [np.ones(nx), -np.ones(nx), np.full(nx, -0.5), np.full(nx, -0.5)])
-        # T_eta = (phi_lo + phi_hi)/2 (+ psi) (eq. 16)
+        # T_eta = (phi_lo + phi_hi)/2 (+ psi) (eq. (16))
         rows, cols, vals = [er, er], [P_phi + g.ec_lo, P_phi + g.ec_hi], [np.full(ne, 0.5), np.full(ne, 0.5)]
         Bt = _rows(ne, ny, rows, cols, vals)
         Kfull = (d * (0.5 * (Dv.T @ Dv) + Bt.T @ Bt + Bx.T @ Bx)).tocsr()
@@ -347,173 +346,10 @@ def project_null_phi(grid: ReducedGrid, phi: np.ndarray) -> np.ndarray:
 
 
 def reduced_slip_update(ro: ReducedOperators, y: np.ndarray, psi: np.ndarray):
-    """The Coulomb check and slip update (eq. 25 / 27 with eq. 14's rule): where ``|2T| > max(C', 0)``,
+    """The Coulomb check and slip update (eq. (25) / 27 with eq. (14)'s rule): where ``|2T| > max(C', 0)``,
     change psi with v' and phi held so that ``2T = sign(T) max(C', 0)``. Returns (broken, new psi)."""
     t2 = ro.two_T(y, psi)
     lim = np.maximum(ro.capacity(y), 0.0)
     broken = np.abs(t2) > lim
     dpsi = np.where(broken, (np.sign(t2) * lim - t2) / ro.c2, 0.0)
     return broken, psi + dpsi
-
-
-# ---------------------------------------------------------------------------- the loop
-@dataclass
-class ReducedSnapshot:
-    theta: float
-    v_prime: np.ndarray
-    phi: np.ndarray | None
-    psi_eta: np.ndarray  # after this step's update (fine eta contacts)
-    slipped: np.ndarray
-    two_T: np.ndarray  # after the update
-    capacity: np.ndarray
-
-
-@dataclass
-class ReducedResult:
-    scene: Scene
-    grid: ReducedGrid
-    ops: ReducedOperators
-    onset_theta: float | None
-    onset_theta_exact: float
-    summary: dict
-    history: pd.DataFrame
-    snapshots: dict = field(default_factory=dict)
-
-    def state(self, theta: float) -> ReducedSnapshot:
-        if not self.snapshots:
-            raise KeyError("this run stored no snapshots (pass snapshots=[...])")
-        key = min(self.snapshots, key=lambda t: abs(t - theta))
-        if abs(key - theta) > 0.5 * self.summary["dtheta"] + 1e-9 * max(1.0, abs(theta)):
-            raise KeyError(f"no snapshot at theta = {theta}; stored: {sorted(self.snapshots)}")
-        return self.snapshots[key]
-
-    def psi_eta(self, theta: float) -> np.ndarray:
-        """psi_eta per lattice eta contact, in the full model's order of eta contacts
-        (``lat.is_eta``): the mean over the contact's fine sub-contacts."""
-        return lattice_average(self.grid, self.state(theta).psi_eta)
-
-    def snapshot(self, theta: float):
-        """``(contacts, sites)`` DataFrames on the lattice, named like the full model's tables:
-        contacts ``i, j, dir, N, T, psi_eta, slipped, tension`` (eta contacts; N and T in the full
-        model's units), sites ``i, j, v_prime, V, phi``."""
-        s = self.state(theta)
-        g = self.grid
-        sc = self.scene
-        from .lattice import make_lattice
-
-        lat = make_lattice(sc.L)
-        ci, cj = lat.contact_ij()
-        e = lat.is_eta
-        dv = self.ops.Dv @ _y(self.ops, s)
-        N = lattice_average(g, g.N0_eta + math.sqrt(sc.kt / 2) * dv)
-        T = lattice_average(g, 0.5 * s.two_T)
-        slipped = lattice_average(g, s.slipped.astype(float)) > 0
-        contacts = pd.DataFrame({"i": ci[e], "j": cj[e], "dir": "eta", "N": N, "T": T,
-                                 "psi_eta": lattice_average(g, s.psi_eta), "slipped": slipped, "tension": N > 0})
-        on_site = g.node_m % g.refine == 0
-        nd = np.nonzero(on_site & (g.node_m // g.refine <= sc.L - 1 - g.node_i))[0]
-        sites = pd.DataFrame({"i": g.node_i[nd], "j": g.node_m[nd] // g.refine, "v_prime": s.v_prime[nd],
-                              "V": math.sin(sc.a0) * s.v_prime[nd]})
-        if s.phi is not None:
-            sites["phi"] = s.phi[nd]
-        return contacts, sites.sort_values(["j", "i"]).reset_index(drop=True)
-
-
-def _y(ops, s):
-    return np.concatenate([s.v_prime, s.phi]) if s.phi is not None else s.v_prime
-
-
-def lattice_average(grid: ReducedGrid, values: np.ndarray) -> np.ndarray:
-    """Fine eta-contact values averaged onto the lattice's eta contacts, in the full model's
-    contact order (lower site row-major in j then i, as linmodel.lattice numbers them)."""
-    from .lattice import make_lattice
-
-    lat = make_lattice(grid.scene.L)
-    ci, cj = lat.contact_ij()
-    e = lat.is_eta
-    key = -np.ones((grid.scene.L, grid.scene.L), dtype=np.int64)
-    key[ci[e], cj[e]] = np.arange(int(e.sum()))
-    k = grid.ec_j >= 0
-    tgt = key[grid.ec_i[k], grid.ec_j[k]]
-    out = np.zeros(int(e.sum()))
-    np.add.at(out, tgt, np.asarray(values, float)[k])
-    return out / grid.refine
-
-
-def reduced_onset(ro: ReducedOperators):
-    """Exact onset before any slip: the state is ``theta y1`` (psi = 0), so contact c breaks at
-    ``theta_c = -N'^0 / (|2 T1| + mu' dv1/deta')`` (uniform shear gives ``-N'^0``, Sec. 4)."""
-    y1 = ro.solve(1.0, np.zeros(ro.grid.ec_lo.size))
-    slope = np.abs(ro.two_T(y1, 0.0)) + ro.grid.mu_p * (ro.Dv @ y1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        th = np.where(slope > 0, -ro.grid.N0p / slope, np.inf)
-    th = np.where(ro.grid.N0p >= 0, 0.0, th)
-    return np.maximum(th, 0.0), y1
-
-
-def simulate_reduced(scene: Scene, theta_end: float, dtheta: float, snapshots=(), refine: int = 1,
-                     form: str = "eq24", N0: str = "full",
-                     history_dtheta: float = RUN.history_dtheta) -> ReducedResult:
-    """The paper's loop on the reduced equations, mu' its only material parameter: (1)
-    equilibrium (eq. 24, or 27), (2) Coulomb check and update (eq. 25, or 27), (3) theta += dtheta.
-    Nothing slips before the exact onset, so the loop starts two steps below it."""
-    t0 = time.perf_counter()
-    theta_end, dtheta = finite("theta_end", theta_end), finite("dtheta", dtheta)
-    if dtheta <= 0:
-        raise SceneError(f"dtheta must be > 0, got {dtheta}")
-    if theta_end < 0:
-        raise SceneError(f"theta_end must be >= 0, got {theta_end}")
-    if theta_end / dtheta > 5e7:
-        raise SceneError(f"theta_end / dtheta must be <= 5e7 steps, got {theta_end / dtheta:.3g}")
-    snapshots = sorted(float(s) for s in snapshots)
-    for s in snapshots:
-        if not (math.isfinite(s) and 0 <= s <= theta_end + 1e-12):
-            raise SceneError(f"snapshots must lie in [0, theta_end = {theta_end}], got {s}")
-    grid = reduced_grid(scene, refine, N0)
-    ro = reduced_operators(grid, form)
-    ne = grid.ec_lo.size
-    th_c, y1 = reduced_onset(ro)
-    onset_exact = float(th_c.min())
-    K = int(math.floor(theta_end / dtheta + 1e-9))
-    snap_k = {min(int(round(s / dtheta)), K): s for s in snapshots}
-    hist_every = max(1, int(round(history_dtheta / dtheta)))
-    k_start = K + 1 if onset_exact > (K + 1) * dtheta else max(0, int(math.floor(onset_exact / dtheta)) - 2)
-    psi = np.zeros(ne)
-    snaps, rows = {}, []
-    onset = None
-    ever = np.zeros(ne, bool)
-
-    def keep(k, y, psi, broken):
-        th = k * dtheta
-        v, ph = ro.split(y)
-        t2, cap = ro.two_T(y, psi), ro.capacity(y)
-        if k % hist_every == 0 or k == K:
-            rows.append(dict(theta=th, n_slipping=int(broken.sum()), n_slipped_total=int(ever.sum()),
-                             total_slip=float(np.abs(psi).sum() / grid.refine), n_tension=int((cap < 0).sum()),
-                             n_positive_T=int((t2 > 0).sum())))
-        if k in snap_k:
-            snaps[th] = ReducedSnapshot(theta=th, v_prime=v.copy(), phi=None if ph is None else project_null_phi(grid, ph),
-                                        psi_eta=psi.copy(), slipped=broken.copy(), two_T=t2, capacity=cap)
-
-    none = np.zeros(ne, bool)
-    for k in sorted(set(list(range(0, min(k_start, K + 1), hist_every)) + [kk for kk in snap_k if kk < k_start]
-                        + ([K] if k_start > K else []))):
-        keep(k, k * dtheta * y1, psi, none)
-    for k in range(k_start, K + 1):
-        y = ro.solve(k * dtheta, psi)
-        broken, psi = reduced_slip_update(ro, y, psi)
-        if broken.any():
-            ever |= broken
-            if onset is None:
-                onset = k * dtheta
-        keep(k, y, psi, broken)
-    hist = pd.DataFrame(rows).drop_duplicates("theta", keep="last").sort_values("theta").reset_index(drop=True)
-    summary = dict(scene=scene.to_dict(), form=form, refine=grid.refine, N0=N0,
-                   mu_prime=grid.mu_p, dtheta=dtheta, theta_end=K * dtheta,
-                   onset_theta=None if onset is None else round(onset, 12), onset_theta_exact=onset_exact,
-                   n_nodes=grid.n_nodes, n_eta_contacts=ne, solves=ro.n_solves,
-                   n_tension_end=int(hist["n_tension"].iloc[-1]) if len(hist) else 0,
-                   n_positive_T_end=int(hist["n_positive_T"].iloc[-1]) if len(hist) else 0,
-                   wall_seconds=time.perf_counter() - t0, snapshots=sorted(snaps))
-    return ReducedResult(scene=scene, grid=grid, ops=ro, onset_theta=summary["onset_theta"],
-                         onset_theta_exact=onset_exact, summary=summary, history=hist, snapshots=snaps)

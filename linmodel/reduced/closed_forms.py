@@ -1,0 +1,46 @@
+"""Sec. 4: the reduced equations in the limit of small tangential interactions
+(``k_t ~ eps^2``, ``mu ~ eps``), and the closed-form results derived from them.
+
+These are small pure functions; the tests hold the full lattice model against them.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def mu_prime(mu: float, kt: float) -> float:
+    """eq. (26): ``mu' = sqrt(2 / k_t) mu``, the one parameter of the reduced problem."""
+    return float(np.sqrt(2.0 / kt) * mu)
+
+
+
+
+
+def uniform_shear_onset(scene) -> float:
+    """Onset of slip in the reduced model under uniform shear ``v'_i = -theta i``.
+
+    eq. (25) with ``psi = 0`` gives ``N'^0 + theta <= 0``; the least compressed eta contact is
+    the one just below the free surface, ``N^0_eta = -g_eta`` (one particle above it, Sec. 4:
+    ``N^0_eta = -g_eta (L - 1 - i - j)``), so ``theta_c = 2 mu g_eta / k_t``.
+    """
+    return 2.0 * scene.mu * scene.g_eta / scene.kt
+
+
+def beta_c(mup: float) -> float:
+    """Slope of the most unstable straight zones (after eq. (33)): ``(sqrt(1 + mu'^2) - 1)/mu'``."""
+    return float((np.sqrt(1.0 + mup**2) - 1.0) / mup)
+
+
+def stability_threshold(beta, mup: float):
+    """eq. (33) as an upper threshold on ``delta psi / <delta psi>`` for ``0 < beta < mu'``:
+    ``(1 + mu' beta) / (beta (mu' - beta))``; its minimum over beta is ``1 / beta_c^2`` (eq. (34))."""
+    beta = np.asarray(beta, float)
+    return (1.0 + mup * beta) / (beta * (mup - beta))
+
+
+def zone_field(xi, etap, K: float = 1.0):
+    """eq. (29): the 'electric field' ``E' = (K / 2 pi r'^2)(-eta', xi)`` of a semi-infinite straight
+    zone ``psi = K delta(xi) Theta(eta')`` in the long-wavelength limit (eq. (27))."""
+    xi, etap = np.asarray(xi, float), np.asarray(etap, float)
+    r2 = xi**2 + etap**2
+    return K / (2 * np.pi * r2) * np.stack([-etap, xi])
