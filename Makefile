@@ -3,22 +3,26 @@ PY      ?= python3
 VENV    := .venv
 VPY     := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
-ENGINE  ?= yade
-L       ?= 30
-MU      ?= 0.5
-KT      ?= 0.1
-ALPHA0  ?= 60
-PHIG    ?= -15
-THETA_END ?= 20
+# Scene and run: only what is set here reaches the command; everything else is the CLI's own
+# default (linmodel.Scene, linmodel.scene.RUN, the first registered engine). make compare L=100 MU=0.1
+ENGINE  ?=
+L       ?=
+MU      ?=
+KT      ?=
+ALPHA0  ?=
+PHIG    ?=
+THETA_END ?=
 # empty: each engine's own sliding-phase rate (dem_reference: Engine.comparison_protocol)
 RATE_FACTOR ?=
-OUT     ?= reports/compare
-ENSEMBLE ?= 0
+OUT     ?=
+ENSEMBLE ?=
 # DEM results are cached (by scene, protocol, inputs and code) here; make clean removes them
 CACHE   ?= $(CURDIR)/.cache/dem
 export DEM_CACHE ?= $(CACHE)
 # OVERWRITE=1 lets compare write into a folder that already holds a report (docs/results/...)
 OVERWRITE ?=
+# --NAME VALUE for each variable that is set
+opt = $(if $(2),$(1) $(2))
 
 .PHONY: setup setup-cholmod test test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-dem-cost engines engines-all clean
 
@@ -42,25 +46,30 @@ setup-cholmod: $(STAMP)
 # The DEM engines' Debian packages (each engine names its own in dem_reference), installed
 # with apt-get only when missing (the machine runs as root). ENGINE=yade, liggghts or all.
 engines: $(STAMP)
-	$(VPY) -m dem_reference install --engine $(ENGINE)
+	$(VPY) -m dem_reference install $(call opt,--engine,$(ENGINE))
 
 engines-all: $(STAMP)
 	$(VPY) -m dem_reference install --engine all
 
+# the linter, then the default suite
 test: $(STAMP) engines-all
+	$(VPY) -m ruff check .
 	$(VPY) -m pytest -q
 
 validate: $(STAMP) engines-all
 	$(VPY) -m pytest -q -m validate -o addopts=''
 
 compare: $(STAMP) engines
-	$(VPY) -m comparisons run --engine $(ENGINE) --L $(L) --mu $(MU) --kt $(KT) --alpha0 $(ALPHA0) --phig $(PHIG) --theta-end $(THETA_END) $(if $(RATE_FACTOR),--rate-factor $(RATE_FACTOR)) --ensemble $(ENSEMBLE) --cache $(CACHE) --out $(OUT) $(if $(OVERWRITE),--overwrite)
+	$(VPY) -m comparisons run $(call opt,--engine,$(ENGINE)) $(call opt,--L,$(L)) $(call opt,--mu,$(MU)) \
+	  $(call opt,--kt,$(KT)) $(call opt,--alpha0,$(ALPHA0)) $(call opt,--phig,$(PHIG)) \
+	  $(call opt,--theta-end,$(THETA_END)) $(call opt,--rate-factor,$(RATE_FACTOR)) \
+	  $(call opt,--ensemble,$(ENSEMBLE)) $(call opt,--out,$(OUT)) --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
 
 # The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, into
 # docs/results/ (Fig. 4's scene with the model's round-off ensemble for its chaotic late measures)
 paper-results: $(STAMP) engines-all
-	$(MAKE) compare L=100 MU=0.5 ENGINE=$(ENGINE) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
-	$(MAKE) compare L=100 MU=0.1 ENGINE=$(ENGINE) ENSEMBLE=4 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
+	$(MAKE) compare L=100 MU=0.5 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
+	$(MAKE) compare L=100 MU=0.1 ENGINE=$(or $(ENGINE),all) ENSEMBLE=4 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
 
 # by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts that every
 # row of every pair passes or fails with a measured reason (pytest marker `paper`)

@@ -89,7 +89,7 @@ def _parser():
     pv.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
     sub.add_parser("engines", help="the registered engines and whether they are installed")
     i = sub.add_parser("install", help="install missing engines from Debian's packages (apt-get, as root)")
-    i.add_argument("--engine", default="all", help=f"'all' or a comma-separated list of {sorted(ENGINES)}")
+    i.add_argument("--engine", default=DEFAULT_ENGINE, help=f"'all' or a comma-separated list of {sorted(ENGINES)}")
     return ap
 
 
