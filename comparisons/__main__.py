@@ -13,7 +13,7 @@ from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
 from linmodel.simulate import check_run
 
-from .driver import SLIDING_RATE_FACTOR, run_compare
+from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
 from .figures import verdict_figure
 from .report import replace_readme_block, summary_label, verdict_markdown
 from .sweep import read_table, sweep
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
 
         check_run(a.theta_end, a.dtheta, [], "fast", "splu")
 
-        OutputFolder(a.out, "comparisons run", overwrite=a.overwrite)  # checks the place, writes nothing
+        OutputFolder(a.out, "comparisons run", overwrite=a.overwrite, outputs=REPORT_OUTPUTS)  # checks, writes nothing
     except (SceneError, dem_reference.ProtocolError) as e:
         return cliargs.bad_input(PROG, e)
     if a.dry_run:

@@ -33,6 +33,10 @@ from .sides import dem_side, model_side
 SLIDING_RATE_FACTOR = None
 
 
+# what a comparison writes into its folder
+REPORT_OUTPUTS = ("report.md", "summary.json", "rows.csv") + F.REPORT_FIGURES
+
+
 def snapshot_thetas(theta_end: float):
     return [float(t) for t in range(1, int(np.floor(theta_end)) + 1)]
 
@@ -164,7 +168,8 @@ def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.th
     t0 = time.perf_counter()
     cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
     engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)
-    with OutputFolder(out, "comparisons run", overwrite=overwrite) as folder:  # checked and locked before any run
+    # checked (a user's file where an output goes is refused) and locked before any run
+    with OutputFolder(out, "comparisons run", overwrite=overwrite, outputs=REPORT_OUTPUTS) as folder:
         futures = start_engines(scene, engines, protocols, options, cache, progress, parallel)
         try:
             models = model_sides(scene, kw, theta_end, dtheta, snaps, progress)

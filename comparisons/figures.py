@@ -136,11 +136,14 @@ def orientation(per_side, path, names):
     plt.close(fig)
 
 
+REPORT_FIGURES = ("slip_maps.png", "N_maps.png", "histories.png", "orientation.png")
+
+
 def report_figures(folder, sides, results, snaps) -> dict:
     """The report's PNG files in the output folder (``linmodel.outdir``): name -> file name."""
     figs = {}
     out = folder.path
-    for name in ("slip_maps.png", "N_maps.png", "histories.png", "orientation.png"):
+    for name in REPORT_FIGURES:
         folder.record(name)
     sel = [t for t in (2, 4, 8, 12, 16, 20) if t in snaps] or snaps[-3:]
     slip_maps(sides, sel, out / "slip_maps.png")

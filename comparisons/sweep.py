@@ -234,8 +234,8 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
     rows = read_table(table) if not isinstance(table, list) else table
     own_client = client is None
     with OutputFolder(out, "comparisons sweep", overwrite=overwrite, keep=("cache",)) as folder:
-        cache = folder.record("cache")
-        folder.record("scenes")
+        cache = folder.record_dir("cache")
+        folder.record_dir("scenes")
         (folder.path / "scenes").mkdir(exist_ok=True)
         client = local_client(workers) if own_client else client
         try:

@@ -152,7 +152,9 @@ def main(argv=None) -> int:
         engine, scene, protocol, options = _request(a)
         folder = None
         if a.out is not None:
-            folder = OutputFolder(a.out, f"dem_reference {a.cmd}", overwrite=a.overwrite)
+            # a run copies the result's files (names known once it ran); the writers know theirs now
+            names = [] if a.cmd == "run" else list(engine.inputs(scene, protocol, options))
+            folder = OutputFolder(a.out, f"dem_reference {a.cmd}", overwrite=a.overwrite, outputs=names)
             cache = Path(getattr(a, "cache", a.out)).resolve()
             out = Path(a.out).resolve()
             if a.cmd == "run" and (out == cache or out in cache.parents or cache in out.parents):

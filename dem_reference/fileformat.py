@@ -71,7 +71,8 @@ def _digest(path: Path) -> str:
 def write_manifest(path):
     """Size and hash of every file of the result; written last, it marks the result complete."""
     path = Path(path)
-    files = sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST and not p.name.endswith(".part"))
+    files = sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST
+                   and not p.name.startswith(infra.TEMP_PREFIX))
     write_json(path / MANIFEST, {str(p.relative_to(path)): dict(size=p.stat().st_size, sha256=_digest(p))
                                  for p in files})
 

@@ -40,7 +40,8 @@ def write_series(run, out, overwrite: bool = False) -> Path:
     ops = build_operators(run.scene)
     b0 = run.bodies(0.0)
     written = []
-    with OutputFolder(out, "dem_reference paraview", overwrite=overwrite) as folder:
+    outputs = ["run.pvd"] + [snapshot_name(t) for t in run.thetas]
+    with OutputFolder(out, "dem_reference paraview", overwrite=overwrite, outputs=outputs) as folder:
         for theta in run.thetas:
             name = snapshot_name(theta)
             with folder.folder(name) as d:

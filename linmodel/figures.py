@@ -142,8 +142,11 @@ def make_figures(out: Path, L: int = RUN.paper_L, dtheta: float = RUN.dtheta, th
 
     scenes = paper_scene(0.5, L), paper_scene(0.1, L)  # bad input is found before anything is written
     check_run(theta, dtheta, [theta], "fast", "splu")
-    with OutputFolder(out, "linmodel figures", overwrite=overwrite) as folder:
+    with OutputFolder(out, "linmodel figures", overwrite=overwrite, outputs=[f"{n}.png" for n in FIGURES]) as folder:
         return _make_figures(folder, scenes, dtheta, theta, progress, simulate)
+
+
+FIGURES = ("fig3a_friction_angle", "fig3b_deformation", "fig3c_slip", "fig4_slip_mu0.1")
 
 
 def _make_figures(folder, scenes, dtheta, theta, progress, simulate):

@@ -22,13 +22,18 @@ class InputError(ValueError):
 
 
 # --- files that appear whole or not at all ------------------------------------------------------
+# a file being written: a name no user would choose, so that what a killed run leaves is known to
+# be the project's (linmodel.outdir removes these and nothing else)
+TEMP_PREFIX = ".kitsunezaki-part-"
+
+
 def atomic_write(path, write, fsync: bool = False):
     """Write ``path`` through ``write(fh)`` into a temporary file beside it, then rename it into
     place: an interrupted run never leaves half a file. ``fsync`` also waits for the disk (for
     results that must survive a crash of the machine, not only of the process)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".part")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TEMP_PREFIX + path.name + "-")
     try:
         with os.fdopen(fd, "wb") as fh:
             write(fh)

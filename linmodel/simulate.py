@@ -242,7 +242,9 @@ def simulate(scene: Scene, theta_end: float = RUN.theta_end, dtheta: float = RUN
     if out is None:
         return _simulate(scene, theta_end, dtheta, snapshots, method, solver, None, progress, history_dtheta,
                          skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
-    with OutputFolder(out, "linmodel run", overwrite=overwrite) as folder:
+    outputs = ["history.csv", "summary.json"] + (["run.pvd"] if paraview else []) + [
+        snapshot_name(s) for s in snapshots]
+    with OutputFolder(out, "linmodel run", overwrite=overwrite, outputs=outputs) as folder:
         return _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
                          skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
 

@@ -87,7 +87,7 @@ def test_interrupted_run_keeps_finished_snapshots(tmp_path, monkeypatch):
         simulate(Scene(L=12), theta_end=6, dtheta=1e-3, snapshots=[1, 4, 6], out=out)
     done = sorted(p.name for p in out.iterdir() if p.is_dir())
     assert done == ["theta_1.0000", "theta_4.0000"]
-    assert not list(out.rglob("*.part"))
+    assert not list(out.rglob(".kitsunezaki-part-*"))
     for d in done:
         assert len(pd.read_csv(out / d / "contacts.csv")) == 12 * 11
     assert not (out / "summary.json").exists()

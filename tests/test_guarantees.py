@@ -126,7 +126,7 @@ def test_sigint_leaves_only_complete_snapshots_and_no_summary(tmp_path):
     _start_and_signal(out, signal.SIGINT)
     assert len(snapshot_folders(out)) >= 2
     assert_complete_snapshots(out)
-    assert not list(out.rglob("*.part")) and not list(out.glob(".tmp-*"))
+    assert not list(out.rglob(".kitsunezaki-part-*")) and not list(out.glob(".kitsunezaki-tmp-*"))
     assert not (out / "summary.json").exists()  # the run did not finish: nothing claims it did
 
 
@@ -134,10 +134,10 @@ def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path):
     out = tmp_path / "run"
     _start_and_signal(out, signal.SIGKILL, after_snapshots=3)
     assert_complete_snapshots(out)
-    (out / ".tmp-theta_9.0000").mkdir()  # what a kill during a snapshot's write leaves
-    (out / ".history.csv.abc.part").write_text("half")
+    (out / ".kitsunezaki-tmp-theta_9.0000").mkdir()  # what a kill during a snapshot's write leaves
+    (out / ".kitsunezaki-part-history.csv-abc").write_text("half")
     assert cli(*RUN, "--theta-end", "1", "--out", str(out)).returncode == 0
-    assert not list(out.rglob("*.part")) and not list(out.glob(".tmp-*"))
+    assert not list(out.rglob(".kitsunezaki-part-*")) and not list(out.glob(".kitsunezaki-tmp-*"))
     assert snapshot_folders(out) == ["theta_1.0000"]
 
 

@@ -35,7 +35,8 @@ def run_reduced(args) -> int:
 
     try:
         scene = scene_from_args(args)
-        folder = OutputFolder(args.out, "linmodel reduced", overwrite=args.overwrite)
+        folder = OutputFolder(args.out, "linmodel reduced", overwrite=args.overwrite,
+                              outputs=["history.csv", "summary.json"] + [snapshot_name(t) for t in args.snapshots])
         res = simulate_reduced(scene, theta_end=args.theta_end, dtheta=args.dtheta, snapshots=args.snapshots,
                                refine=args.refine, form=args.form, N0=args.N0)
     except SceneError as e:
