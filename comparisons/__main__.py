@@ -3,22 +3,27 @@ DEM engines on one scene, with a report. Bad input gets one line and exit status
 model or engine runs; a missing engine is reported the same way."""
 import json
 import math
+import os
+import re
 import sys
 from pathlib import Path
 
 import dem_reference
 from dem_reference.options import add_option_args, options_from_args
 from linmodel import cliargs, infra
+from linmodel.memory import check_memory
 from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
 from linmodel.simulate import check_run
+from linmodel.solver import SolverError
 
 from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
 from .figures import verdict_figure
-from .report import replace_readme_block, summary_label, verdict_markdown
-from .sweep import read_table, sweep
+from .report import README_BEGIN, README_END, replace_readme_block, summary_label, verdict_markdown
+from .sweep import check_rows, read_table, sweep
 
 PROG = "python -m comparisons"
+SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$|^[\w.\-]+:\d+$")
 
 
 def engines_from(name: str):
@@ -39,41 +44,85 @@ def run_sweep(a) -> int:
         if a.workers is not None and a.workers < 1:
             raise SceneError(f"workers must be >= 1, got {a.workers}")
         OutputFolder(a.out, "comparisons sweep", overwrite=a.overwrite, keep=("cache",))  # checks, writes nothing
+        check_rows(rows)
+        if a.scheduler is not None and not SCHEDULER_RE.match(a.scheduler):
+            raise SceneError(f"--scheduler must be a Dask scheduler address such as tcp://HOST:PORT, got "
+                             f"{a.scheduler!r}")
     except (OSError, SceneError) as e:
         return cliargs.bad_input(PROG, e)
     client = None
     if a.scheduler:
         from distributed import Client  # distributed (Dask) takes a second to import: only a sweep needs it
 
-        client = Client(a.scheduler)
-    df = sweep(rows, a.out, client=client, progress=not a.quiet, workers=a.workers, overwrite=a.overwrite)
+        try:
+            client = Client(a.scheduler, timeout=a.scheduler_timeout)
+        except (OSError, TimeoutError, ValueError) as e:
+            print(f"{PROG}: no Dask scheduler answers at {a.scheduler} ({type(e).__name__}: {e})", file=sys.stderr)
+            return cliargs.EXIT_FAILED
+    try:
+        df = sweep(rows, a.out, client=client, progress=not a.quiet, workers=a.workers, overwrite=a.overwrite)
+    except SceneError as e:
+        return cliargs.bad_input(PROG, e)
     failed = df[df["error"].notna()]["row"].nunique() if "error" in df else 0
     print(f"{df['row'].nunique()} scenes, {failed} failed: {a.out}/results.csv, {a.out}/summary.md")
+    if failed:
+        print(f"{PROG}: {failed} of {df['row'].nunique()} scenes failed (their errors are in results.csv)",
+              file=sys.stderr)
+        return cliargs.EXIT_FAILED
     return 0
 
 
-def verdicts(folders, out, readme=None) -> int:
-    """The verdict figure of several comparisons (figures.verdict_figure)."""
+FIGURE_FORMATS = (".png", ".pdf", ".svg")
 
 
+def _verdict_inputs(folders, out, readme):
+    """The summaries by label, checked: SceneError naming the argument that cannot be used."""
     summaries = {}
     for f in folders:
         label, _, path = f.rpartition("=") if "=" in f else (None, None, f)
+        if label is not None and not label.strip():
+            raise SceneError(f"{f!r}: LABEL=FOLDER needs a label before '='")
         try:
             s = json.loads((Path(path) / "summary.json").read_text())
         except (OSError, ValueError) as e:
-            return cliargs.bad_input(PROG, f"{path}: no readable summary.json ({e})")
-        summaries[label or summary_label(s)] = s
+            raise SceneError(f"{path}: no readable summary.json ({e})") from None
+        if not (isinstance(s, dict) and isinstance(s.get("comparisons"), list) and isinstance(s.get("scene"), dict)):
+            raise SceneError(f"{path}/summary.json is not a comparison's summary (python -m comparisons run writes one)")
+        key = label or summary_label(s)
+        if key in summaries:
+            raise SceneError(f"two folders would be labelled {key!r}: give one a label as LABEL={path}")
+        summaries[key] = s
+    o = Path(out)
+    if o.suffix.lower() not in FIGURE_FORMATS:
+        raise SceneError(f"--out must end in one of {', '.join(FIGURE_FORMATS)}, got {out!r}")
+    if o.is_dir() or not o.parent.is_dir() or not os.access(o.parent, os.W_OK):
+        raise SceneError(f"--out {out}: not a file in a writable folder")
+    text = None
+    if readme:
+        try:
+            text = Path(readme).read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            raise SceneError(f"--readme {readme}: {getattr(e, 'strerror', None) or e}") from None
+        if README_BEGIN not in text or README_END not in text:
+            raise SceneError(f"--readme {readme} has no verdict block (the lines {README_BEGIN!r} ... {README_END!r})")
+    return summaries, text
+
+
+def verdicts(folders, out, readme=None) -> int:
+    """The verdict figure of several comparisons (figures.verdict_figure), and the README's table."""
+    try:
+        summaries, text = _verdict_inputs(folders, out, readme)
+    except SceneError as e:
+        return cliargs.bad_input(PROG, e)
     verdict_figure(summaries, Path(out))
     print(out)
     if readme:
-
-
-        infra.write_text(readme, replace_readme_block(Path(readme).read_text(), verdict_markdown(summaries)))
+        infra.write_text(readme, replace_readme_block(text, verdict_markdown(summaries)))
         print(readme)
     return 0
 
 
+@cliargs.entry_point(PROG)
 def main(argv=None) -> int:
     p = cliargs.ArgumentParser(prog=PROG, description=__doc__)
     cliargs.add_version(p)
@@ -106,6 +155,7 @@ def main(argv=None) -> int:
                                  f"{', '.join(names)}, or names joined by +)")
     w.add_argument("--out", required=True, help="folder for results.csv, summary.md, the figures and scenes/")
     w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
+    w.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for that scheduler")
     w.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
     w.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -133,6 +183,7 @@ def main(argv=None) -> int:
             raise SceneError("; ".join(missing))
 
         check_run(a.theta_end, a.dtheta, [], "fast", "splu")
+        check_memory(scene)
 
         OutputFolder(a.out, "comparisons run", overwrite=a.overwrite, outputs=REPORT_OUTPUTS)  # checks, writes nothing
     except (SceneError, dem_reference.ProtocolError) as e:
@@ -146,10 +197,13 @@ def main(argv=None) -> int:
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
                         parallel=not a.serial, ensemble=a.ensemble)
-    except dem_reference.ProtocolError as e:
+    except SceneError as e:  # a protocol, an engine's option, the output folder (taken by another run)
         return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:
         print(f"{PROG}: a DEM run failed: {e}", file=sys.stderr)
+        return cliargs.EXIT_FAILED
+    except SolverError as e:
+        print(f"{PROG}: the model stopped: {e}", file=sys.stderr)
         return cliargs.EXIT_FAILED
     for c in s["comparisons"]:
         print(f"{c['a']} vs {c['b']}: {c['passed']}/{c['asserted']} pass")

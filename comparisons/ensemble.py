@@ -20,13 +20,14 @@ from pathlib import Path
 import numpy as np
 
 import linmodel
-from linmodel import infra
+from linmodel import cache, infra
 
 from . import measures as M
 from .compare import TOL, orientation_windows
 from .sides import model_side
 
 PERTURBATION = 1e-12
+SPREAD = "spread.json"
 
 
 @dataclasses.dataclass
@@ -110,33 +111,40 @@ def _key(scene, theta_end, dtheta, snaps, members, perturbation) -> str:
     return hashlib.sha256(blob).hexdigest()[:20]
 
 
-def ensemble_spread(reference, theta_end, dtheta, snaps, members, cache=None, perturbation=PERTURBATION,
+def ensemble_spread(reference, theta_end, dtheta, snaps, members, cache_dir=None, perturbation=PERTURBATION,
                     progress=False) -> Spread:
     """The spread of ``reference`` (a model side) from ``members`` perturbed runs, kept in
     ``cache`` (a folder) under a key of everything it depends on: the model is deterministic, so
     a rerun of the same comparison reuses it."""
 
 
-    path = None
-    if cache is not None:
-        path = Path(cache).resolve() / f"model-ensemble-L{reference.scene.L}-" \
-            f"{_key(reference.scene, theta_end, dtheta, snaps, members, perturbation)}.json"
-        if path.exists():
-            d = json.loads(path.read_text())
-            if progress:
-                print(f"[compare] model ensemble: cached {path}", flush=True)
-            return Spread(total_slip={float(k): v for k, v in d["total_slip"].items()},
-                          torque=(np.array(d["torque_theta"]), np.array(d["torque_std"])),
-                          zone_angle_mean=d["zone_angle_mean"], members=d["members"],
-                          perturbation=d["perturbation"], seconds=d["seconds"])
+    label = "compare"
+    if cache_dir is None:
+        return _measure(reference, theta_end, dtheta, snaps, members, perturbation, progress)
+    entry = Path(cache_dir).resolve() / (f"model-ensemble-L{reference.scene.L}-"
+                                        f"{_key(reference.scene, theta_end, dtheta, snaps, members, perturbation)}")
+    made = {}
+
+    def make(work):
+        made["spread"] = sp = _measure(reference, theta_end, dtheta, snaps, members, perturbation, progress)
+        infra.write_json(work / SPREAD, dict(total_slip={f"{k!r}": v for k, v in sp.total_slip.items()},
+                                             torque_theta=sp.torque[0].tolist(), torque_std=sp.torque[1].tolist(),
+                                             zone_angle_mean=sp.zone_angle_mean, members=sp.members,
+                                             perturbation=sp.perturbation, seconds=sp.seconds))
+
+    entry, reused = cache.get(entry, make, label=label, quiet=not progress)
+    if not reused:
+        return made["spread"]
+    d = json.loads((entry / SPREAD).read_text())
+    return Spread(total_slip={float(k): v for k, v in d["total_slip"].items()},
+                  torque=(np.array(d["torque_theta"]), np.array(d["torque_std"])),
+                  zone_angle_mean=d["zone_angle_mean"], members=d["members"],
+                  perturbation=d["perturbation"], seconds=d["seconds"])
+
+
+def _measure(reference, theta_end, dtheta, snaps, members, perturbation, progress) -> Spread:
     t0 = time.perf_counter()
     sides = run_members(reference.scene, theta_end, dtheta, snaps, members, perturbation, progress)
     sp = spread_of(reference, sides, perturbation)
     sp.seconds = time.perf_counter() - t0
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        infra.write_json(path, dict(total_slip={f"{k!r}": v for k, v in sp.total_slip.items()},
-                                 torque_theta=sp.torque[0].tolist(), torque_std=sp.torque[1].tolist(),
-                                 zone_angle_mean=sp.zone_angle_mean, members=sp.members,
-                                 perturbation=sp.perturbation, seconds=sp.seconds))
     return sp

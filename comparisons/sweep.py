@@ -20,7 +20,6 @@ import hashlib
 import json
 import math
 import os
-import shutil
 import time
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from tqdm import tqdm
 
 import dem_reference
 import linmodel
+from linmodel import cache as cache_mod
 from linmodel import infra
 from linmodel.cliargs import version
 from linmodel.outdir import OutputFolder
@@ -61,7 +61,13 @@ def _value(name, text):
 def read_table(path) -> list[dict]:
     """Rows of a sweep table as dicts of every column (defaults filled in); a row's value that is
     not a number where one belongs becomes that row's ``error``."""
-    lines = [ln for ln in Path(path).read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"sweep table {path} is not UTF-8 text (byte {e.start}): save it as UTF-8 CSV") from None
+    except OSError as e:
+        raise SceneError(f"sweep table {path}: {e.strerror}") from None
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise SceneError(f"sweep table {path} has no header")
     sep = "," if "," in lines[0] else None  # a yade-batch table is whitespace separated
@@ -113,18 +119,10 @@ def model_task(scene_dict: dict, theta_end, dtheta, method, cache_dir: str) -> d
     snaps = [0.0] + [float(t) for t in range(1, int(math.floor(theta_end)) + 1)]
     key = _key(dict(scene=scene.to_dict(), theta_end=theta_end, dtheta=dtheta, method=method,
                     version=version()))
-    path = Path(cache_dir) / f"model-L{scene.L}-{key}"
-    if (path / "summary.json").exists():
-        return dict(path=str(path), cached=True)
-    work = path.with_name(path.name + f".tmp-{os.getpid()}")
-    shutil.rmtree(work, ignore_errors=True)
-    linmodel.simulate(scene, theta_end=theta_end, dtheta=dtheta, snapshots=snaps, method=method, out=work,
-                      paraview=False)
-    if path.exists():  # a retried task finished first
-        shutil.rmtree(work)
-    else:
-        os.replace(work, path)
-    return dict(path=str(path), cached=False)
+    path, reused = cache_mod.get(Path(cache_dir) / f"model-L{scene.L}-{key}", lambda work: linmodel.simulate(
+        scene, theta_end=theta_end, dtheta=dtheta, snapshots=snaps, method=method, out=work, paraview=False),
+        label="sweep", quiet=True)
+    return dict(path=str(path), cached=reused)
 
 
 def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str) -> dict:
@@ -226,12 +224,37 @@ def submit_row(client, row, cache: Path, out: Path):
     return models + dems, cmp
 
 
+def row_problem(row) -> str | None:
+    """Why ``row`` cannot run (its scene, engines or run parameters), or None."""
+    try:
+        if row["error"]:
+            raise SceneError(row["error"])
+        row_scene(row), row_engines(row)
+        check_run(row["theta_end"], row["dtheta"], [], row["method"], "splu")
+    except SceneError as e:
+        return str(e)
+    return None
+
+
+def check_rows(rows):
+    """SceneError when no row of the table can run (nothing would be computed), naming each one's
+    first problem; otherwise the rows that cannot run are recorded as failed rows."""
+    problems = [(r["index"], row_problem(r)) for r in rows]
+    bad = [(i, why) for i, why in problems if why]
+    if rows and len(bad) == len(rows):
+        shown = "; ".join(f"row {i}: {why}" for i, why in bad[:3]) + (" ..." if len(bad) > 3 else "")
+        raise SceneError(f"no row of the sweep table can run ({shown})")
+    if not rows:
+        raise SceneError("the sweep table has no rows")
+
+
 def sweep(table, out, client=None, progress: bool = True, workers: int | None = None, overwrite: bool = False):
     """Run every row of ``table`` (a path or a list of row dicts as ``read_table`` gives), write
     ``out/results.csv``, ``out/summary.md`` and the trend figures; the results as a DataFrame."""
     from distributed import as_completed  # distributed (Dask) takes a second to import: only a running sweep needs it
 
     rows = read_table(table) if not isinstance(table, list) else table
+    check_rows(rows)
     own_client = client is None
     with OutputFolder(out, "comparisons sweep", overwrite=overwrite, keep=("cache",)) as folder:
         cache = folder.record_dir("cache")
@@ -240,12 +263,12 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
         client = local_client(workers) if own_client else client
         try:
             done, futures = [], {}
+            cache_mod.remove_dead_builds(cache)
             for row in rows:
                 try:
-                    if row["error"]:
-                        raise SceneError(row["error"])
-                    row_scene(row), row_engines(row)
-                    check_run(row["theta_end"], row["dtheta"], [], row["method"], "splu")
+                    why = row_problem(row)
+                    if why:
+                        raise SceneError(why)
                     deps, cmp = submit_row(client, row, cache, folder.path)
                     futures[cmp] = row
                 except Exception as e:

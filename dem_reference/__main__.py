@@ -15,15 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from linmodel.cliargs import (
-    EXIT_FAILED,
-    ArgumentParser,
-    add_scene_args,
-    add_version,
-    bad_input,
-    float_list,
-    scene_from_args,
-)
+from linmodel import cliargs
+from linmodel.memory import check_memory
 from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
 
@@ -49,7 +42,7 @@ PROG = "python -m dem_reference"
 def _protocol_args(p):
     d = Protocol()
     p.add_argument("--theta-end", type=float, default=d.theta_end, help="last wall angle theta")
-    p.add_argument("--snapshots", type=float_list, default=None,
+    p.add_argument("--snapshots", type=cliargs.float_list, default=None,
                    help="comma-separated thetas with full snapshots (default: the protocol's, up to theta-end)")
     p.add_argument("--rate", type=float, default=None,
                    help="wall rate where contacts slide, rad per time unit (default: the protocol's for this L)")
@@ -62,12 +55,12 @@ def _protocol_args(p):
 
 
 def _parser():
-    ap = ArgumentParser(prog=PROG, description=__doc__)
-    add_version(ap)
-    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
+    ap = cliargs.ArgumentParser(prog=PROG, description=__doc__)
+    cliargs.add_version(ap)
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=cliargs.ArgumentParser)
     r = sub.add_parser("run", help="run an engine on a scene (cached) and print a summary")
     r.add_argument("--engine", choices=sorted(ENGINES), default=DEFAULT_ENGINE, help="which DEM engine")
-    add_scene_args(r)
+    cliargs.add_scene_args(r)
     _protocol_args(r)
     r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
     add_option_args(r, ENGINES)
@@ -78,7 +71,7 @@ def _parser():
     for eng in ENGINES.values():
         w = sub.add_parser(eng.write_command, help=f"write the {eng.title} input files into a folder")
         w.set_defaults(engine=eng.name)
-        add_scene_args(w)
+        cliargs.add_scene_args(w)
         _protocol_args(w)
         add_option_args(w, ENGINES, only=eng.name)
         w.add_argument("--out", type=Path, required=True, help="folder for the input files")
@@ -105,16 +98,16 @@ def install(names) -> int:
     for cmd in (["apt-get", "update"], ["apt-get", "install", "-y", *pkgs]):
         if subprocess.run(cmd, env=env).returncode != 0:
             print(f"{PROG}: {' '.join(cmd)} failed", file=sys.stderr)
-            return EXIT_FAILED
+            return cliargs.EXIT_FAILED
     still = [e.title for e in missing if not e.available()]
     if still:
         print(f"{PROG}: still not available after the install: {', '.join(still)}", file=sys.stderr)
-        return EXIT_FAILED
+        return cliargs.EXIT_FAILED
     return 0
 
 
 def _request(a):
-    scene = scene_from_args(a)
+    scene = cliargs.scene_from_args(a)
     kw = dict(theta_end=a.theta_end, include_diagonal=a.include_diagonal, history_dtheta=a.history_dtheta,
               wall_time_limit=a.wall_time_limit)
     kw["snapshots"] = (tuple(a.snapshots) if a.snapshots is not None
@@ -124,25 +117,27 @@ def _request(a):
             kw[name] = getattr(a, name)
     engine = get_engine(a.engine)
     options = options_from_args(a, ENGINES, [engine.name])[engine.name]
+    check_memory(scene)  # every engine's run starts from the model's frictionless state
     protocol = default_protocol(scene, **kw)
     engine.check(scene, protocol, options)
     return engine, scene, protocol, options
 
 
+@cliargs.entry_point(PROG)
 def main(argv=None) -> int:
     a = _parser().parse_args(argv)
     if a.cmd == "install":
         names = list(ENGINES) if a.engine == "all" else [n.strip() for n in a.engine.split(",") if n.strip()]
         bad = [n for n in names if n not in ENGINES]
         if bad or not names:
-            return bad_input(PROG, f"--engine must be 'all' or names from {sorted(ENGINES)}, got {a.engine!r}")
+            return cliargs.bad_input(PROG, f"--engine must be 'all' or names from {sorted(ENGINES)}, got {a.engine!r}")
         return install(names)
     if a.cmd == "paraview":
 
         try:
             print(write_series(load(a.result), a.out, overwrite=a.overwrite))
         except (SceneError, ResultError) as e:
-            return bad_input(PROG, e)
+            return cliargs.bad_input(PROG, e)
         return 0
     if a.cmd == "engines":
         for e in ENGINES.values():
@@ -173,7 +168,7 @@ def main(argv=None) -> int:
         if not engine.available():
             raise ProtocolError(engine.missing())
     except (SceneError, ProtocolError) as e:
-        return bad_input(PROG, e)
+        return cliargs.bad_input(PROG, e)
     try:
         path = run(engine, scene, protocol, options, a.cache, force=a.force)
         if folder is not None:
@@ -185,7 +180,7 @@ def main(argv=None) -> int:
         r = load(path)
     except (DEMError, ResultError) as e:
         print(f"{PROG}: {engine.name} failed: {e}", file=sys.stderr)
-        return EXIT_FAILED
+        return cliargs.EXIT_FAILED
     print(json.dumps({"engine": engine.name, "path": str(path), "onset_theta": r.onset(),
                       "wall_seconds": r.meta.get("wall_seconds"), "settle_seconds": r.meta.get("settle_seconds"),
                       "rotation_iterations": r.meta.get("rotation_iterations")}, indent=1))

@@ -13,13 +13,12 @@ Wall rows: ``id1`` the wall, ``id2`` the disk, the normal from the wall into the
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 
-from linmodel import infra
+from linmodel import cache, infra
 
 KIND = {"xi": 0, "eta": 1, "diag": 2, "xi-wall": 3, "eta-wall": 4, "other": 5}
 WALL_BODY = {"xi": 0, "eta": 1}
@@ -60,21 +59,10 @@ def write_history(path, rows):
                                                    comments="", fmt="%.10g"), fsync=True)
 
 
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def write_manifest(path):
-    """Size and hash of every file of the result; written last, it marks the result complete."""
-    path = Path(path)
-    files = sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST
-                   and not p.name.startswith(infra.TEMP_PREFIX))
-    write_json(path / MANIFEST, {str(p.relative_to(path)): dict(size=p.stat().st_size, sha256=_digest(p))
-                                 for p in files})
+    """Size and hash of every file of the result; written last, it marks the result complete
+    (``linmodel.cache``: the one cache layer)."""
+    cache.write_manifest(Path(path))
 
 
 def read_json(path: Path, name: str) -> dict:
@@ -90,18 +78,12 @@ def read_json(path: Path, name: str) -> dict:
     return obj
 
 
-def check_manifest(path):
-    """ResultError unless every file listed in the manifest is there with its size and hash."""
-    path = Path(path)
-    listed = read_json(path, MANIFEST)
-    for name, entry in listed.items():
-        f = path / name
-        if not f.is_file():
-            raise ResultError(f"{f} is missing")
-        if f.stat().st_size != entry["size"]:
-            raise ResultError(f"{f} has {f.stat().st_size} bytes, the manifest says {entry['size']}")
-        if _digest(f) != entry["sha256"]:
-            raise ResultError(f"{f} does not match its hash in the manifest")
+def check_manifest(path, strict: bool = True):
+    """ResultError unless the result is intact: its manifest lists its files (exactly, if
+    ``strict``: a cache entry), each with its size and hash (``linmodel.cache.damage``)."""
+    why = cache.damage(Path(path), strict=strict)
+    if why is not None:
+        raise ResultError(f"{path}: {why}")
 
 
 def check_result(path, snapshot_thetas, theta_end) -> dict:

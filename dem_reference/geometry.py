@@ -12,6 +12,7 @@ import numpy as np
 
 from linmodel.equilibrium import initial_state, wall_reactions
 from linmodel.lattice import cartesian_displacement
+from linmodel.memory import check_memory
 from linmodel.operators import build_operators
 from linmodel.scene import Scene
 
@@ -29,6 +30,11 @@ class Geometry:
 
     scene: Scene
     protocol: Protocol
+
+    def __post_init__(self):
+        # every engine's inputs start from this geometry, which builds the model's frictionless
+        # state: a scene too large for it is refused here, before any allocation
+        check_memory(self.scene)
 
     @property
     def units(self):

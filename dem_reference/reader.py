@@ -172,7 +172,7 @@ class DemRun:
 def load(path) -> DemRun:
     """A finished result directory; ``fileformat.ResultError`` if it is incomplete or damaged."""
     path = Path(path)
-    check_manifest(path)
+    check_manifest(path, strict=False)  # a result may be read from a copy beside other files
     meta = json.loads((path / META).read_text())
     p = meta["params"]
     kw_scene = p["kw"] if p.get("kw_from_scene") else None

@@ -17,6 +17,7 @@ from .simulate import METHODS, SOLVERS, check_run, simulate
 from .solver import SolverError
 
 
+@cliargs.entry_point("python -m linmodel")
 def main(argv=None) -> int:
     p = cliargs.ArgumentParser(prog="python -m linmodel", description=__doc__)
     cliargs.add_version(p)

@@ -3,6 +3,7 @@ shown in ``--help``, ``--version``, and bad input as one line with exit status 2
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 
 from .scene import ROTATING, RUN, WALL_BCS, Scene
@@ -29,6 +30,24 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+EXIT_INTERRUPTED = 130  # the shell's convention for a run stopped by Ctrl-C (SIGINT)
+
+
+def entry_point(prog: str):
+    """Wrap a CLI's ``main``: Ctrl-C is one line and exit 130 (what a run had finished stays, its
+    output folder says so), not a traceback."""
+    def wrap(main):
+        @functools.wraps(main)
+        def run(argv=None) -> int:
+            try:
+                return main(argv)
+            except KeyboardInterrupt:
+                print(f"{prog}: interrupted (finished snapshots and cached runs are kept)", file=sys.stderr)
+                return EXIT_INTERRUPTED
+        return run
+    return wrap
 
 
 def add_version(p: argparse.ArgumentParser):

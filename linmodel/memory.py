@@ -21,13 +21,16 @@ class MemoryLimitError(SceneError):
     """A scene whose estimated memory exceeds what this machine (or this process) may use."""
 
 
+def factorization_bytes(unknowns: float, sites: float) -> float:
+    """Peak memory of assembling and factorizing a lattice problem of this many unknowns."""
+    nnz = FACTOR_NNZ_PER_UNKNOWN * unknowns * (unknowns / FACTOR_REF_UNKNOWNS) ** FACTOR_GROWTH
+    return BASE_BYTES + BYTES_PER_FACTOR_NNZ * nnz + BYTES_PER_SITE * sites
+
+
 def estimate_bytes(scene) -> float:
     """Peak memory of a run's fixed part (operators and factorization; the fast stepper's
     response columns come on top and are checked as they grow)."""
-    n = scene.n_sites
-    unknowns = 3 * n
-    nnz = FACTOR_NNZ_PER_UNKNOWN * unknowns * (unknowns / FACTOR_REF_UNKNOWNS) ** FACTOR_GROWTH
-    return BASE_BYTES + BYTES_PER_FACTOR_NNZ * nnz + BYTES_PER_SITE * n
+    return factorization_bytes(3 * scene.n_sites, scene.n_sites)
 
 
 def available_bytes() -> float:
@@ -54,9 +57,11 @@ def available_bytes() -> float:
     return avail
 
 
-def check_memory(scene, force: bool = False):
-    """MemoryLimitError naming the estimate and the available memory, unless ``force``."""
-    need, have = estimate_bytes(scene), available_bytes()
+def check_memory(scene, force: bool = False, need: float | None = None, what: str | None = None):
+    """MemoryLimitError naming the estimate (of the full model, or ``need`` bytes for ``what``) and
+    the available memory, unless ``force``: before anything is allocated."""
+    need = estimate_bytes(scene) if need is None else need
+    have = available_bytes()
     if need > have and not force:
-        raise MemoryLimitError(f"L = {scene.L} needs about {need / 1e9:.3g} GB, this machine has {have / 1e9:.3g} GB "
-                               "available (pass force to try anyway)")
+        raise MemoryLimitError(f"{what or f'L = {scene.L}'} needs about {need / 1e9:.3g} GB, this machine has "
+                               f"{have / 1e9:.3g} GB available (pass force to try anyway)")

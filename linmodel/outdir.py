@@ -71,7 +71,7 @@ def read_record(out: Path) -> dict:
     """The folder's record as ``{"tool", "files": {path: [sha256, ...]}, "dirs": [...]}``; an empty
     record where there is none. OutputError for a record that is unreadable or names a path
     outside the folder (it was damaged or edited: acting on it could delete anything)."""
-    empty = dict(tool=None, files={}, dirs=[])
+    empty = dict(tool=None, files={}, dirs=[], pending=[])
     path = out / MARKER
     if not path.exists():
         return empty
@@ -83,12 +83,14 @@ def read_record(out: Path) -> dict:
             return dict(empty, tool=rec.get("tool"))
         files = {safe_relative(k): [str(h) for h in v] for k, v in dict(rec.get("files", {})).items()}
         dirs = [safe_relative(d) for d in rec.get("dirs", [])]
+        # files a killed run had recorded and was writing (atomically: each is whole), not yet hashed
+        pending = [safe_relative(f) for f in rec.get("pending", [])]
         root = out.resolve()
-        for name in list(files) + dirs:
+        for name in list(files) + dirs + pending:
             target = (out / name).resolve()
             if root != target and root not in target.parents:
                 raise ValueError(f"{name!r} leads outside the folder")
-        return dict(tool=rec.get("tool"), files=files, dirs=dirs)
+        return dict(tool=rec.get("tool"), files=files, dirs=dirs, pending=pending)
     except (OSError, ValueError, TypeError, AttributeError) as e:
         raise OutputError(f"out {out}: its record {MARKER} is damaged or was edited ({e}); nothing was deleted. "
                           f"Remove {MARKER} if nothing in the folder is the project's to replace") from None
@@ -111,7 +113,7 @@ class OutputFolder:
         self.overwrite = overwrite
         self.keep = set(keep)  # the project's own directories that outlive a rerun (a cache)
         self._lock = None
-        self.rec = dict(tool=tool, files={}, dirs=[])
+        self.rec = dict(tool=tool, files={}, dirs=[], pending=[])
         self.pending: list[str] = []
         if self.path.is_dir():
             self.rec = read_record(self.path)
@@ -120,12 +122,14 @@ class OutputFolder:
     # --- what is whose ---------------------------------------------------------------------------
     def _own_file(self, rel: str) -> bool:
         p = self.path / rel
-        return p.is_file() and not p.is_symlink() and file_digest(p) in self.rec["files"].get(rel, ())
+        if not p.is_file() or p.is_symlink():
+            return False
+        return rel in self.rec["pending"] or file_digest(p) in self.rec["files"].get(rel, ())
 
     def _foreign(self, rel: str) -> list:
         """The paths at or under ``rel`` that the record does not prove to be the project's."""
         p = self.path / rel
-        if not os.path.lexists(p):
+        if not os.path.lexists(p) or rel in self.pending:  # this run's own, written since it recorded it
             return []
         if rel in self.rec["dirs"] and p.is_dir() and not p.is_symlink():
             return []
@@ -135,7 +139,8 @@ class OutputFolder:
 
     def _check_contents(self, outputs):
         tool = self.rec["tool"]
-        own_top = {PurePosixPath(f).parts[0] for f in self.rec["files"]} | set(self.rec["dirs"])
+        own_top = ({PurePosixPath(f).parts[0] for f in list(self.rec["files"]) + self.rec["pending"]}
+                   | set(self.rec["dirs"]))
         others = [p.name for p in self.path.iterdir()
                   if p.name not in (MARKER, LOCK) and not _is_leftover(p.name) and p.name not in own_top]
         if others and not self.overwrite:
@@ -168,11 +173,20 @@ class OutputFolder:
             os.close(fd)
             raise OutputError(f"out {self.path} is in use by another run") from None
         self._lock = fd
-        # the lock is ours: the project's temporary files and the previous run's own files go
+        # the lock is ours: the project's temporary files go now, the previous run's own files
+        # with the first new output (a run that fails before writing anything keeps them all)
         for p in self.path.iterdir():
             if _is_leftover(p.name):
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() and not p.is_symlink() else p.unlink(missing_ok=True)
-        for rel in sorted(self.rec["files"], key=lambda r: -len(PurePosixPath(r).parts)):
+        self._cleaned = False
+        self._save()
+        return self
+
+    def _clean(self):
+        if self._cleaned:
+            return
+        self._cleaned = True
+        for rel in sorted(set(self.rec["files"]) | set(self.rec["pending"]), key=lambda r: -len(PurePosixPath(r).parts)):
             if PurePosixPath(rel).parts[0] in self.keep:
                 continue
             if self._own_file(rel):
@@ -180,9 +194,9 @@ class OutputFolder:
                 self._prune(rel)
         self.rec["files"] = {k: v for k, v in self.rec["files"].items()
                              if PurePosixPath(k).parts[0] in self.keep or os.path.lexists(self.path / k)}
+        self.rec["pending"] = []
         self.rec["tool"] = self.tool
         self._save()
-        return self
 
     def _prune(self, rel: str):
         """Remove the now empty folders above a deleted file of ours (never a folder with anything in it)."""
@@ -226,6 +240,7 @@ class OutputFolder:
         blocked = self._foreign(rel)
         if blocked:
             self._refuse(blocked)
+        self._clean()
         self._settle()
         if rel not in self.pending:
             self.pending.append(rel)
@@ -236,6 +251,7 @@ class OutputFolder:
         """A directory the project manages itself (a cache, folders of nested runs): never deleted
         by a rerun; what is inside has its own record or manifest."""
         rel = safe_relative(name)
+        self._clean()
         if rel not in self.rec["dirs"]:
             self.rec["dirs"].append(rel)
             self._save()
@@ -249,6 +265,7 @@ class OutputFolder:
         blocked = self._foreign(rel)
         if blocked:
             self._refuse(blocked)
+        self._clean()
         tmp = self.path / (TMP_PREFIX + rel.replace("/", "-"))
         if tmp.exists():
             shutil.rmtree(tmp)

@@ -29,7 +29,7 @@ from .record import Recorder
 from .result import Result, load_run, snapshot_name
 from .result import write_snapshot as _write_snapshot
 from .scene import RUN, Scene, SceneError
-from .solver import LinearSolver, SolverError
+from .solver import LinearSolver, SolverError, have_cholmod
 from .stepping import FastStepper, StepContext, step_at
 
 METHODS = ("fast", "direct", "cg", "graded")
@@ -70,6 +70,9 @@ def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta
             raise SceneError(f"snapshots must lie in [0, theta_end = {theta_end}], got {s}")
     if solver not in SOLVERS:
         raise SceneError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    if solver == "cholmod" and not have_cholmod():
+        raise SceneError("solver 'cholmod' needs scikit-sparse, which is not installed (make setup-cholmod); "
+                         "use 'splu'")
     if finite("history_dtheta", history_dtheta) <= 0:
         raise SceneError(f"history_dtheta must be > 0, got {history_dtheta}")
     if finite("psi0_perturbation", psi0_perturbation) < 0:

@@ -72,6 +72,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..equilibrium import initial_state
+from ..memory import check_memory, estimate_bytes, factorization_bytes
 from ..operators import build_operators
 from ..scene import Scene, SceneError
 
@@ -180,6 +181,11 @@ def reduced_grid(scene: Scene, refine: int = 1, N0: str = "full") -> ReducedGrid
         raise SceneError(f"refine must be an odd integer >= 1, got {refine!r}")
     if N0 not in N0_SOURCES:
         raise SceneError(f"N0 must be one of {N0_SOURCES}, got {N0!r}")
+    # v' and phi on about refine nodes per site, and the full model's initial state for N'^0: both
+    # are checked before anything is allocated
+    nodes = float(scene.n_sites) * refine
+    check_memory(scene, need=max(estimate_bytes(scene), factorization_bytes(2 * nodes, nodes)),
+                 what=f"the reduced model at L = {scene.L} with refine = {refine}")
     if scene.kw is not None or scene.rotating != "xi":
         raise SceneError("the reduced model is set up for rigid walls with the xi-wall rotating "
                          "(kw=None, rotating='xi')")
