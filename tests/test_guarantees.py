@@ -123,7 +123,9 @@ def _start_and_signal(out, sig, after_snapshots=2, L=24):
 
 def test_sigint_leaves_only_complete_snapshots_and_no_summary(tmp_path):
     out = tmp_path / "run"
-    _start_and_signal(out, signal.SIGINT)
+    proc = _start_and_signal(out, signal.SIGINT)
+    lines = [ln for ln in proc.stderr_text.splitlines() if ln.strip()]
+    assert proc.returncode == 130 and len(lines) == 1 and "interrupted" in lines[0], proc.stderr_text
     assert len(snapshot_folders(out)) >= 2
     assert_complete_snapshots(out)
     assert not list(out.rglob(".kitsunezaki-part-*")) and not list(out.glob(".kitsunezaki-tmp-*"))
