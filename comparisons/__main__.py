@@ -21,6 +21,7 @@ from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
 from .figures import verdict_figure
 from .report import README_BEGIN, README_END, replace_readme_block, summary_label, verdict_markdown
 from .sweep import check_rows, read_table, sweep
+from .variants import DIRECTION_PERTURBATION
 
 PROG = "python -m comparisons"
 SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$|^[\w.\-]+:\d+$")
@@ -138,9 +139,12 @@ def main(argv=None) -> int:
     r.add_argument("--cache", default=str(dem_reference.DEFAULT_CACHE),
                    help="cache of DEM results (environment variable DEM_CACHE)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
-    r.add_argument("--ensemble", type=int, default=0,
-                   help="round-off ensemble of the model (that many perturbed runs): the late, chaotic measures "
-                        "are asserted against max(tolerance, 2 ensemble std)")
+    r.add_argument("--perturbed", "--ensemble", dest="perturbed", type=int, default=2,
+                   help="model runs with every contact's line turned at random by "
+                        f"{DIRECTION_PERTURBATION:g} rad, among the variants that measure the model's uncertainty")
+    r.add_argument("--no-variants", action="store_true",
+                   help="run no variants: every side's uncertainty is then not measured (u = 0), the targets alone "
+                        "decide")
     r.add_argument("--serial", action="store_true",
                    help="run the engines one after another (default: side by side, one process each)")
     r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
@@ -175,8 +179,8 @@ def main(argv=None) -> int:
             raise SceneError(f"theta_end must be in [1, 1e4), got {a.theta_end}")
         if a.rate_factor is not None and not (math.isfinite(a.rate_factor) and 0 < a.rate_factor <= 100):
             raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
-        if not 0 <= a.ensemble <= 50:
-            raise SceneError(f"ensemble must be in [0, 50] members, got {a.ensemble}")
+        if not 0 <= a.perturbed <= 50:
+            raise SceneError(f"perturbed must be in [0, 50] runs, got {a.perturbed}")
         options = options_from_args(a, dem_reference.ENGINES, engines)
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
@@ -196,7 +200,7 @@ def main(argv=None) -> int:
     try:
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
-                        parallel=not a.serial, ensemble=a.ensemble)
+                        parallel=not a.serial, variants=not a.no_variants, perturbed=a.perturbed)
     except SceneError as e:  # a protocol, an engine's option, the output folder (taken by another run)
         return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:

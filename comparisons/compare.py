@@ -1,54 +1,119 @@
-"""Side against side: every measure, its tolerance, pass or fail.
+"""Side against side: every measure, its comparison error, each side's measured uncertainty, and
+the verdict of ASME V&V 20.
 
-The tolerances come from trial runs of YADE against an independent implementation of the
-model on the default scene (L = 30, paper parameters); they are targets, not knobs.
+For each asserted measure E is the comparison error (the difference of the two sides' values,
+relative where the measure is a size), T its target (a fixed tolerance, the floor), and
+``u = sqrt(u_a^2 + u_b^2)`` the validation uncertainty: ``u_a``, ``u_b`` the standard
+uncertainties of each side's value, measured from that side's variants (``Side.variants``:
+physically equivalent runs, the model's wall stiffness, step and a perturbation, each engine's
+rate and damping). The rule, ``decide``:
+
+* **not determined** if ``u > T`` (the sides themselves do not fix the measure to its target:
+  ``2 u`` exceeds twice it), whatever E is; never counted as passing;
+* **pass** if ``|E| <= max(T, 2 u)``;
+* **fail** otherwise: the sides disagree beyond their combined uncertainty, a finding.
+
+A side without variants has ``u = 0``: its uncertainty is not measured, and the target alone
+decides. The paper's claims about each side ("the first slip at the free surface", "slip on eta
+contacts", "zones within 25 degrees of eta") are no agreement between sides: they are checked
+per side (``claims``) and reported apart.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import measures as M
 
-# a late, chaotic measure is asserted against max(tolerance, this many ensemble standard deviations)
-ENSEMBLE_SIGMAS = 2.0
+PASS, FAIL, UNDETERMINED, REPORTED = "pass", "fail", "not determined", "reported"
+COVERAGE = 2.0  # k of the expanded uncertainty k u (about 95% for a normal error)
 
 TOL = dict(
-    onset_rel=0.01,  # onset theta within 1%
-    onset_depth=2,  # first slip at the free surface
+    onset_rel=0.01,  # onset theta within 1% (first contact and robust)
+    onset_depth=2,  # claim: first slip at the free surface
     jaccard_early=0.97, jaccard_early_until=8.0,
     jaccard_mid=0.90, jaccard_mid_until=14.0,
-    eta_share=0.99,
+    eta_share=0.99,  # claim; the agreement row asks the shares to differ by at most 1 - this
     total_slip_rel=0.05, torque_rel=0.01, slip_torque_until=16.0,
-    orient_max=25.0, orient_from=14.0, orient_mean_diff=10.0, orient_window=2.0,
+    orient_max=25.0,  # claim: zones within this of eta
+    orient_from=14.0, orient_mean_diff=10.0, orient_window=2.0,
     field_rel=0.01,  # initial and pre-onset N, T (relative L2)
 )
 
 
+def decide(E, target: float, u: float) -> str:
+    """The verdict of one measure (module doc): not determined, pass or fail."""
+    if E is None or not np.isfinite(E):
+        return FAIL
+    if u > target:
+        return UNDETERMINED
+    return PASS if abs(E) <= max(target, COVERAGE * u) else FAIL
+
+
 @dataclass
 class Row:
-    """One measure of one pair. ``score`` is the number the tolerance is applied to and
-    ``width`` the tolerance's size on that number (how far the score may move before the row
-    could change its verdict): they make rows of different pairs comparable (rate benchmarks,
-    ensembles)."""
+    """One measure of one pair: both values, the comparison error ``diff`` (E), the target, each
+    side's standard uncertainty and the verdict (``status``). A reported row has no target."""
 
     measure: str
     a: object
     b: object
     diff: object
     tolerance: str
-    ok: bool | None  # None: reported, not asserted
+    status: str
     theta: float | None = None
-    score: float | None = None
-    width: float | None = None
-    spread: float | None = None  # the model's round-off ensemble std of the score, when one was given
-    widened: bool = False  # the tolerance was max(target, ENSEMBLE_SIGMAS x spread) and the spread won
+    target: float | None = None
+    u_a: float = 0.0
+    u_b: float = 0.0
+
+    @property
+    def asserted(self) -> bool:
+        return self.status != REPORTED
+
+    @property
+    def ok(self) -> bool | None:
+        """True for pass, False for fail or not determined, None for a reported row."""
+        return None if not self.asserted else self.status == PASS
+
+    @property
+    def u(self) -> float:
+        return math.hypot(self.u_a or 0.0, self.u_b or 0.0)
+
+    @property
+    def bound(self) -> float | None:
+        return None if self.target is None else max(self.target, COVERAGE * self.u)
+
+    # the names the rate benchmarks read
+    @property
+    def score(self):
+        return self.diff if isinstance(self.diff, (int, float, np.floating)) else None
+
+    @property
+    def width(self):
+        return self.bound
 
     def as_dict(self):
         return dict(measure=self.measure, theta=self.theta, a=self.a, b=self.b, diff=self.diff,
-                    tolerance=self.tolerance, ok=self.ok, score=self.score, width=self.width,
-                    spread=self.spread, widened=self.widened)
+                    tolerance=self.tolerance, status=self.status, ok=self.ok, target=self.target,
+                    u_a=self.u_a, u_b=self.u_b, u=self.u, bound=self.bound)
+
+
+@dataclass
+class Claim:
+    """One of the paper's claims checked on one side."""
+
+    side: str
+    claim: str
+    value: object
+    limit: str
+    holds: bool
+    theta: float | None = None
+
+    def as_dict(self):
+        return dict(side=self.side, claim=self.claim, value=self.value, limit=self.limit, holds=self.holds,
+                    theta=self.theta)
 
 
 def _fmt(x, nd=4):
@@ -59,28 +124,64 @@ def _fmt(x, nd=4):
     return str(x)
 
 
-def _rel_tol(t):
-    return f"abs(rel) <= {t:.0%}"
+# --- each side's uncertainty, from its variants ------------------------------------------------
+def runs(side) -> list:
+    """The side and its variants (physically equivalent runs of it)."""
+    return [side] + list(getattr(side, "variants", []) or [])
 
 
-def widen(target: float, spread: float | None):
-    """``(bound, spread, widened)``: the target, or ``ENSEMBLE_SIGMAS`` ensemble standard
-    deviations where the model's own round-off spread is larger (a chaotic late measure)."""
-    if spread is None or not np.isfinite(spread):
-        return target, None, False
-    w = ENSEMBLE_SIGMAS * spread
-    return (w, spread, True) if w > target else (target, spread, False)
+def u_value(side, f, relative: bool) -> float:
+    """Sample standard deviation of ``f`` over the side's runs (relative to the side's own value
+    for a relative measure); 0 with fewer than two finite values."""
+    vals = [f(s) for s in runs(side)]
+    vals = [float(v) for v in vals if v is not None and np.isfinite(v)]
+    if len(vals) < 2:
+        return 0.0
+    sd = float(np.std(vals, ddof=1))
+    if relative:
+        ref = f(side)
+        return sd / abs(ref) if ref not in (None, 0) and np.isfinite(ref) else 0.0
+    return sd
 
 
-def _widened_text(target_text: str, bound: float, spread, widened: bool, pct=True) -> str:
-    if spread is None:
-        return target_text
-    fmt = (lambda x: f"{x:.2%}") if pct else (lambda x: f"{x:.3g}")
-    if widened:
-        return f"{target_text.split('<=')[0]}<= {fmt(bound)} ({ENSEMBLE_SIGMAS:g} ensemble std; target {target_text.split('<=')[1].strip()})"
-    return f"{target_text} (ensemble std {fmt(spread)})"
+def u_distance(side, dist) -> float:
+    """For a field or a set, the RMS distance of each variant to the side, over sqrt(2): the
+    standard deviation of one run about the mean if the runs scatter alike."""
+    d = [dist(v, side) for v in runs(side)[1:]]
+    d = [x for x in d if x is not None and np.isfinite(x)]
+    return float(np.sqrt(np.mean(np.square(d)) / 2.0)) if d else 0.0
 
 
+def _rel(a, b):
+    return None if a in (None, 0) or b is None or not (np.isfinite(a) and np.isfinite(b)) else b / a - 1
+
+
+def _tol_text(target, relative=True, unit=""):
+    return f"abs(E) <= max({target:.0%}, 2u)" if relative else f"abs(E) <= max({target:g}{unit}, 2u)"
+
+
+def value_row(name, a, b, f, target, relative=True, theta=None, unit="", asserted=True) -> Row:
+    """A row of a scalar measure ``f(side)``: E = b/a - 1 (relative) or b - a."""
+    va, vb = f(a), f(b)
+    E = _rel(va, vb) if relative else (None if va is None or vb is None else vb - va)
+    if not asserted:
+        return Row(name, va, vb, E, "reported", REPORTED, theta)
+    ua, ub = u_value(a, f, relative), u_value(b, f, relative)
+    return Row(name, va, vb, E, _tol_text(target, relative, unit), decide(E, target, math.hypot(ua, ub)), theta,
+               target, ua, ub)
+
+
+def distance_row(name, a, b, dist, target, theta=None, values=(None, None), asserted=True) -> Row:
+    """A row of a field or set measure: E = ``dist(b, a)``, each side's u from its variants."""
+    E = dist(b, a)
+    if not asserted:
+        return Row(name, values[0], values[1], E, "reported", REPORTED, theta)
+    ua, ub = u_distance(a, dist), u_distance(b, dist)
+    return Row(name, values[0], values[1], E, f"E <= max({target:.3g}, 2u)", decide(E, target, math.hypot(ua, ub)),
+               theta, target, ua, ub)
+
+
+# --- the measures ------------------------------------------------------------------------------
 def common_thetas(a, b):
     return sorted(set(round(t, 9) for t in a.thetas) & set(round(t, 9) for t in b.thetas))
 
@@ -98,7 +199,8 @@ def first_slip_depth(side) -> int | None:
 
 
 def orientation_windows(side, thetas, width):
-    """Per window ``(theta - width, theta]``: clusters, weighted mean angle to eta, anisotropy."""
+    """Per window ``(theta - width, theta]``: clusters, the zones' weighted mean angle to eta (the
+    surface-parallel front left out, ``measures.zone_population``), the front's share, anisotropy."""
     out = {}
     have = set(round(t, 9) for t in side.thetas)
     for th in thetas:
@@ -106,49 +208,52 @@ def orientation_windows(side, thetas, width):
         if round(lo, 9) not in have or round(th, 9) not in have:
             continue
         inc = side.at(th)["dPsi"] - side.at(lo)["dPsi"]
-        clusters, mean = M.zone_orientation(side.ops.lat, side.scene.a0, inc)
-        out[th] = dict(clusters=clusters, mean=mean, anisotropy=M.correlation_anisotropy(side.ops.lat, inc))
+        clusters, mean_all = M.zone_orientation(side.ops.lat, side.scene.a0, inc)
+        mean, front = M.zone_population(clusters)
+        out[th] = dict(clusters=clusters, mean=mean, mean_all=mean_all, front_share=front,
+                       anisotropy=M.correlation_anisotropy(side.ops.lat, inc))
     return out
 
 
+def _window_angle(side, t, w, cache):
+    key = (id(side), t)
+    if key not in cache:
+        cache[key] = orientation_windows(side, [t], w).get(t, {}).get("mean")
+    return cache[key]
+
+
 def onset_rows(a, b, tol):
-    """Onset of slip within ``onset_rel``; the first slip at the free surface on both sides."""
-    if a.onset is not None and b.onset is not None and np.isfinite(a.onset) and np.isfinite(b.onset):
-        rel = b.onset / a.onset - 1
-        yield Row("onset theta", a.onset, b.onset, rel, _rel_tol(tol["onset_rel"]), abs(rel) <= tol["onset_rel"],
-                  score=rel, width=tol["onset_rel"])
-    else:
-        yield Row("onset theta", a.onset, b.onset, None, "both finite", False)
-    da, db = first_slip_depth(a), first_slip_depth(b)
-    yield Row("depth of first slip (L-1-i-j)", da, db, None, f"<= {tol['onset_depth']} in both",
-              da is not None and db is not None and da <= tol["onset_depth"] and db <= tol["onset_depth"],
-              score=None if db is None else float(db), width=float(tol["onset_depth"]))
+    """The first contact's onset and the robust onset (a tenth of the first slip's row), each
+    within onset_rel."""
+    yield value_row("onset theta", a, b, lambda s: s.onset, tol["onset_rel"])
+    if getattr(a, "robust_onset", None) is not None and getattr(b, "robust_onset", None) is not None:
+        yield value_row("robust onset theta (a tenth of the first slip's row)", a, b, lambda s: s.robust_onset,
+                        tol["onset_rel"])
 
 
 def field_rows(a, b, common, tol):
     """N at theta = 0, and N and T at the last common snapshot before either onset."""
-    lim = f"<= {tol['field_rel']:.0%}"
+    def field(q, t):
+        return lambda x, y: M.relative_l2(x.at(t)[q], y.at(t)[q])
     if 0.0 in common:
-        e = M.relative_l2(b.at(0.0)["N"], a.at(0.0)["N"])
-        yield Row("initial N (rel. L2)", None, None, e, lim, e <= tol["field_rel"], 0.0, e, tol["field_rel"])
+        yield distance_row("initial N (rel. L2)", a, b, field("N", 0.0), tol["field_rel"], 0.0)
     pre = [t for t in common if 0 < t < min(a.onset or np.inf, b.onset or np.inf)]
     if pre:
         t = pre[-1]
-        fa, fb = a.at(t), b.at(t)
         for q in ("N", "T"):
-            e = M.relative_l2(fb[q], fa[q])
-            yield Row(f"pre-onset {q} at theta={t:g} (rel. L2)", None, None, e, lim, e <= tol["field_rel"], t, e,
-                      tol["field_rel"])
+            yield distance_row(f"pre-onset {q} at theta={t:g} (rel. L2)", a, b, field(q, t), tol["field_rel"], t)
 
 
-def slip_rows(a, b, t, tol, exceptions, spread=None):
+def slip_rows(a, b, t, tol, exceptions):
     """At one snapshot: slipped-set Jaccard, total slip, eta share, zone depth."""
     lat = a.ops.lat
-    fa, fb = a.at(t), b.at(t)
-    sa, sb = M.slipped_set(fa["dPsi"], a.scene), M.slipped_set(fb["dPsi"], b.scene)
+
+    def sset(s):
+        return M.slipped_set(s.at(t)["dPsi"], s.scene)
+
+    sa, sb = sset(a), sset(b)
     if not (sa.any() or sb.any()):
         return
-    J = M.jaccard(sa, sb)
     if t <= tol["jaccard_early_until"]:
         lim = tol["jaccard_early"]
     elif t <= tol["jaccard_mid_until"]:
@@ -156,98 +261,129 @@ def slip_rows(a, b, t, tol, exceptions, spread=None):
     else:
         lim = None
     exceptions[t] = M.set_exceptions(lat, sa, sb)
-    yield Row(f"slipped set Jaccard, theta={t:g}", int(sa.sum()), int(sb.sum()), J,
-              f">= {lim}" if lim else "reported", (J >= lim) if lim else None, t, J, (1 - lim) if lim else None)
-    ta, tb = M.total_slip(fa["dPsi"], a.scene), M.total_slip(fb["dPsi"], b.scene)
-    rel = tb / ta - 1 if ta > 0 else None
+    yield distance_row(f"slipped set Jaccard distance, theta={t:g}", a, b,
+                       lambda x, y: 1.0 - M.jaccard(sset(x), sset(y)), 1 - lim if lim else None, t,
+                       (int(sa.sum()), int(sb.sum())), asserted=lim is not None)
     chk = t <= tol["slip_torque_until"]
-    bound, sd, wide = widen(tol["total_slip_rel"], None if spread is None else spread.total_slip.get(float(t)))
-    text = _widened_text(_rel_tol(tol["total_slip_rel"]), bound, sd, wide) if chk else "reported"
-    yield Row(f"total slip, theta={t:g}", ta, tb, rel, text,
-              (rel is not None and abs(rel) <= bound) if chk else None, t, rel, bound, sd, wide and chk)
-    ea, eb = M.eta_share(lat, fa["dPsi"], a.scene), M.eta_share(lat, fb["dPsi"], b.scene)
-    yield Row(f"eta share of slip, theta={t:g}", ea, eb, None, f">= {tol['eta_share']} in both",
-              ea >= tol["eta_share"] and eb >= tol["eta_share"], t, eb, 1 - tol["eta_share"])
+    yield value_row(f"total slip, theta={t:g}", a, b, lambda s: M.total_slip(s.at(t)["dPsi"], s.scene),
+                    tol["total_slip_rel"], theta=t, asserted=chk)
+    yield value_row(f"eta share of slip, theta={t:g}", a, b, lambda s: M.eta_share(lat, s.at(t)["dPsi"], s.scene),
+                    1 - tol["eta_share"], relative=False, theta=t, asserted=chk)
     yield Row(f"zone depth reached, theta={t:g}", M.zone_depth(lat, sa), M.zone_depth(lat, sb), None,
-              "reported", None, t)
+              "reported", REPORTED, t)
 
 
-def torque_rows(a, b, tol, spread=None):
-    """The wall torque against theta: the largest relative difference up to slip_torque_until
-    (with an ensemble spread: the largest difference measured in its own bound, theta by theta)."""
+def _torque(side, th):
+    return np.interp(th, side.history["theta"].to_numpy(), side.history["wall_torque"].to_numpy())
+
+
+def torque_rows(a, b, tol):
+    """The wall torque theta by theta up to slip_torque_until, each theta with its own u; the row
+    is the theta whose error is largest in its own bound (and fails if any theta fails)."""
     th = b.history["theta"].to_numpy()
     th = th[(th > 0) & (th <= min(tol["slip_torque_until"], a.history["theta"].max()))]
     if not th.size:
         return
-    ta = np.interp(th, a.history["theta"].to_numpy(), a.history["wall_torque"].to_numpy())
-    tb = np.interp(th, b.history["theta"].to_numpy(), b.history["wall_torque"].to_numpy())
-    # a zero model torque is no scale: infinitely off unless the other is zero too (never a 0/0 NaN)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(ta != 0, np.abs(tb / np.where(ta != 0, ta, 1.0) - 1), np.where(tb == 0, 0.0, np.inf))
-    sd = spread.torque_at(th) if spread is not None else None
-    bounds = np.full(th.shape, tol["torque_rel"]) if sd is None else np.maximum(tol["torque_rel"], ENSEMBLE_SIGMAS * sd)
-    k = int(np.argmax(rel / bounds))
-    bound, s_k, wide = widen(tol["torque_rel"], None if sd is None else float(sd[k]))
-    text = _widened_text(f"<= {tol['torque_rel']:.0%}", bound, s_k, wide)
-    yield Row(f"wall torque, max rel. diff theta<={min(tol['slip_torque_until'], float(th.max())):g}",
-              float(ta[k]), float(tb[k]),
-              float(rel[k]), text, float(rel[k]) <= bound, float(th[k]), float(rel[k]), bound, s_k, wide)
+    ta, tb = _torque(a, th), _torque(b, th)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a zero model torque is no scale: never a 0/0
+        E = np.where(ta != 0, tb / np.where(ta != 0, ta, 1.0) - 1, np.where(tb == 0, 0.0, np.inf))
+
+    def u_of(side):
+        rs = runs(side)
+        if len(rs) < 2:
+            return np.zeros(th.shape)
+        v = np.array([_torque(s, th) for s in rs])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(v[0] != 0, np.std(v, axis=0, ddof=1) / np.abs(v[0]), 0.0)
+
+    ua, ub = u_of(a), u_of(b)
+    target = tol["torque_rel"]
+    status = [decide(float(e), target, float(np.hypot(x, y))) for e, x, y in zip(E, ua, ub)]
+    bounds = np.maximum(target, COVERAGE * np.hypot(ua, ub))
+    k = int(np.argmax(np.abs(E) / bounds))
+    verdict = FAIL if FAIL in status else UNDETERMINED if UNDETERMINED in status else PASS
+    if verdict == FAIL:
+        k = max((i for i, s in enumerate(status) if s == FAIL), key=lambda i: abs(E[i]) / bounds[i])
+    elif verdict == UNDETERMINED:
+        k = next(i for i, s in enumerate(status) if s == UNDETERMINED)
+    yield Row(f"wall torque, theta<={min(tol['slip_torque_until'], float(th.max())):g} (the worst theta)",
+              float(ta[k]), float(tb[k]), float(E[k]), _tol_text(target), verdict, float(th[k]), target,
+              float(ua[k]), float(ub[k]))
 
 
-def orientation_rows(a, b, common, tol, details, spread=None):
-    """Zone angle to eta per window from orient_from on, and the mean over the windows."""
+def orientation_rows(a, b, common, tol, details):
+    """The zones' angle to eta per window from orient_from on, and its mean over the windows:
+    differences between the sides, with the variants' uncertainty."""
     ends = [t for t in common if t >= tol["orient_from"]]
     w = tol["orient_window"]
     oa, ob = orientation_windows(a, ends, w), orientation_windows(b, ends, w)
     details["orientation"] = dict(a=oa, b=ob)
-    ma, mb = [], []
-    for t in ends:
-        if t not in oa or t not in ob:
-            continue
-        xa, xb = oa[t]["mean"], ob[t]["mean"]
-        ok = xa is not None and xb is not None and xa < tol["orient_max"] and xb < tol["orient_max"]
-        yield Row(f"zone angle to eta, window ({t - w:g}, {t:g}]", xa, xb,
-                  None if (xa is None or xb is None) else xb - xa, f"< {tol['orient_max']:g} deg in both", ok, t,
-                  xb, tol["orient_max"])
-        ma += [xa] if xa is not None else []
-        mb += [xb] if xb is not None else []
+    cache = {(id(a), t): oa[t]["mean"] for t in oa} | {(id(b), t): ob[t]["mean"] for t in ob}
+    windows = [t for t in ends if t in oa and t in ob and oa[t]["mean"] is not None and ob[t]["mean"] is not None]
+    for t in windows:
+        yield value_row(f"zone angle to eta, window ({t - w:g}, {t:g}]", a, b,
+                        lambda s, t=t: _window_angle(s, t, w, cache), tol["orient_mean_diff"], relative=False,
+                        theta=t, unit=" deg")
         an_a, an_b = oa[t]["anisotropy"], ob[t]["anisotropy"]
         yield Row(f"increment correlation eta/xi/surface, window ending {t:g}",
                   "/".join(f"{an_a[k]:.2f}" for k in ("eta", "xi", "surface")),
                   "/".join(f"{an_b[k]:.2f}" for k in ("eta", "xi", "surface")), None,
-                  "reported (eta largest = zones along eta)", None, t)
-    if ma and mb:
-        d = float(np.mean(mb) - np.mean(ma))
-        bound, sd, wide = widen(tol["orient_mean_diff"], None if spread is None else spread.zone_angle_mean)
-        text = _widened_text(f"abs(diff) <= {tol['orient_mean_diff']:g}", bound, sd, wide, pct=False) + " deg"
-        yield Row(f"mean zone angle over windows ending {tol['orient_from']:g}-{ends[-1]:g}", float(np.mean(ma)),
-                  float(np.mean(mb)), d, text, abs(d) <= bound, score=d, width=bound, spread=sd, widened=wide)
+                  "reported (eta largest = zones along eta)", REPORTED, t)
+        yield Row(f"surface-parallel front's share of the slip increment, window ending {t:g}",
+                  oa[t]["front_share"], ob[t]["front_share"], None, "reported", REPORTED, t)
+    if windows:
+        def mean_angle(s):
+            vals = [_window_angle(s, t, w, cache) for t in windows]
+            vals = [v for v in vals if v is not None]
+            return float(np.mean(vals)) if vals else None
+        yield value_row(f"mean zone angle over windows ending {windows[0]:g}-{windows[-1]:g}", a, b, mean_angle,
+                        tol["orient_mean_diff"], relative=False, unit=" deg")
 
 
 def tension_row(a, b, common):
     """Reported: past the first tension the linear model has left its validity."""
     ta = next((float(t) for t in common if (a.at(t)["N"] > 0).any()), None)
     tb = next((float(t) for t in common if (~b.at(t)["present"]).any() or (b.at(t)["N"] > 0).any()), None)
-    return Row("first theta with tension (model N>0) / opened contact (DEM)", ta, tb, None, "reported", None)
+    return Row("first theta with tension (model N>0) / opened contact (DEM)", ta, tb, None, "reported", REPORTED)
 
 
-def compare_sides(a, b, tol=TOL, spread=None):
-    """Rows of the comparison of side ``a`` (reference, usually the model) with side ``b``.
+def claims(side, tol=TOL) -> list:
+    """The paper's claims on one side: the first slip at the free surface, slip on eta contacts,
+    the zones along eta (within orient_max from orient_from on)."""
+    out = []
+    d = first_slip_depth(side)
+    out.append(Claim(side.name, "first slip at the free surface (depth L-1-i-j)", d, f"<= {tol['onset_depth']}",
+                     d is not None and d <= tol["onset_depth"]))
+    lat = side.ops.lat
+    for t in side.thetas:
+        if 0 < t <= tol["slip_torque_until"] and M.slipped_set(side.at(t)["dPsi"], side.scene).any():
+            e = M.eta_share(lat, side.at(t)["dPsi"], side.scene)
+            out.append(Claim(side.name, "share of the slip on eta contacts", e, f">= {tol['eta_share']}",
+                             e >= tol["eta_share"], t))
+    ends = [t for t in side.thetas if t >= tol["orient_from"]]
+    for t, o in orientation_windows(side, ends, tol["orient_window"]).items():
+        if o["mean"] is not None:
+            out.append(Claim(side.name, "zones along eta: their angle to eta (deg)", o["mean"],
+                             f"< {tol['orient_max']:g}", o["mean"] < tol["orient_max"], t))
+    return out
 
-    ``spread``: an ``ensemble.Spread`` of the model on this scene; the late, chaotic measures
-    (total slip, wall torque, mean zone angle) are then asserted against
-    ``max(tolerance, 2 ensemble std)``, every other row keeps its tolerance."""
+
+def compare_sides(a, b, tol=TOL):
+    """Rows of the comparison of side ``a`` (reference, usually the model) with side ``b``, each
+    with its verdict; ``a.variants`` and ``b.variants`` give the uncertainty."""
     common = common_thetas(a, b)
     details = dict(exceptions={}, orientation={})
     rows = list(onset_rows(a, b, tol)) + list(field_rows(a, b, common, tol))
     for t in common:
-        rows += slip_rows(a, b, t, tol, details["exceptions"], spread)
-    rows += torque_rows(a, b, tol, spread)
-    rows += orientation_rows(a, b, common, tol, details, spread)
+        rows += slip_rows(a, b, t, tol, details["exceptions"])
+    rows += torque_rows(a, b, tol)
+    rows += orientation_rows(a, b, common, tol, details)
     rows.append(tension_row(a, b, common))
     return rows, details
 
 
-def verdict(rows) -> tuple[int, int]:
-    asserted = [r for r in rows if r.ok is not None]
-    return sum(1 for r in asserted if r.ok), len(asserted)
+def verdict(rows) -> dict:
+    """Counts of a pair's asserted rows: passed, failed, not determined, asserted."""
+    asserted = [r for r in rows if r.asserted]
+    return dict(passed=sum(r.status == PASS for r in asserted), failed=sum(r.status == FAIL for r in asserted),
+                undetermined=sum(r.status == UNDETERMINED for r in asserted), asserted=len(asserted))

@@ -7,7 +7,6 @@ against each engine (like with like), and engine against engine when there are t
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
 import itertools
 import platform
 import time
@@ -24,17 +23,17 @@ from linmodel.provenance import environment
 from linmodel.scene import RUN
 
 from . import figures as F
-from .compare import compare_sides, verdict
-from .ensemble import ensemble_spread
-from .report import report_text, rows_csv
-from .sides import dem_side, model_side
+from . import variants as V
+from .compare import claims, compare_sides, verdict
+from .report import claims_csv, report_text, rows_csv
+from .sides import model_side
 
 # None: each engine's own choice of the sliding-phase rate (``Engine.comparison_protocol``)
 SLIDING_RATE_FACTOR = None
 
 
 # what a comparison writes into its folder
-REPORT_OUTPUTS = ("report.md", "summary.json", "rows.csv") + F.REPORT_FIGURES
+REPORT_OUTPUTS = ("report.md", "summary.json", "rows.csv", "claims.csv") + F.REPORT_FIGURES
 
 
 def snapshot_thetas(theta_end: float):
@@ -42,24 +41,15 @@ def snapshot_thetas(theta_end: float):
 
 
 def model_variants(scene, kw):
-    """The paper's rigid-wall model and the model with the DEM's wall stiffness (sliding walls;
-    a fixed wall holds its particles itself, so it has no stiffness to match): [(label, scene)]."""
-    variants = [("model, rigid walls", dataclasses.replace(scene, kw=None))]
-    if scene.walls == "sliding":
-        variants.append((f"model, k_w = {kw:g}", dataclasses.replace(scene, kw=kw)))
-    return variants
+    """The compared model sides: [(label, scene)] (the paper's rigid walls; the DEM's walls for
+    sliding scenes: a fixed wall holds its particles itself, so it has no stiffness to match)."""
+    return [(r.label, r.scene) for r in V.model_runs(scene, kw, 1.0, variants=False)]
 
 
 def model_run(label, scene, theta_end, dtheta, snaps, progress=False):
-    """One model variant (a ``model_variants`` entry) run and made a comparison side."""
-    if progress:
-        print(f"[compare] {label}: L = {scene.L}, theta 0..{theta_end}, dtheta = {dtheta}", flush=True)
+    """One model run made a comparison side (not cached: for a quick look and the benchmarks)."""
     res = linmodel.simulate(scene, theta_end=theta_end, dtheta=dtheta, snapshots=[0.0] + list(snaps), progress=progress)
     return model_side(res, label)
-
-
-def model_sides(scene, kw, theta_end, dtheta, snaps, progress):
-    return [model_run(label, sc, theta_end, dtheta, snaps, progress) for label, sc in model_variants(scene, kw)]
 
 
 def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=None):
@@ -70,20 +60,23 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
     return {e.name: e.comparison_protocol(base, rate_factor, scene) for e in engines}
 
 
-def start_engines(scene, engines, protocols, options, cache, progress, parallel=True):
-    """Start every engine's run (or find it cached); a dict name -> future of its result path.
+def start_engines(scene, engines, protocols, options, cache, progress, parallel=True, variants=True):
+    """Start every engine's runs (or find them cached): a dict name -> future of
+    ``[(label, protocol, path, seconds)]``, the engine's run first, then its uncertainty variants.
 
     Side by side, one thread per engine around ``dem_reference.run`` (each engine is its own
-    subprocess on one core), so ``ENGINE=all`` costs the slowest engine, not the sum; the
-    model runs meanwhile in the calling thread. ``parallel=False`` runs them one after another
-    (for timing an engine alone on a shared machine)."""
+    subprocess on one core, its runs one after another), so ``ENGINE=all`` costs the slowest
+    engine, not the sum; the model runs meanwhile. ``parallel=False`` runs the engines one after
+    another (for timing an engine alone on a shared machine)."""
     def one(eng):
-        prot = protocols[eng.name]
-        if progress:
-            print(f"[compare] {eng.name}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
-        t0 = time.perf_counter()
-        path = dem_reference.run(eng, scene, prot, options.get(eng.name), cache, progress=progress)
-        return path, time.perf_counter() - t0
+        out = []
+        for label, prot, opts in V.engine_runs(eng, protocols[eng.name], options.get(eng.name), variants):
+            if progress:
+                print(f"[compare] {label}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
+            t0 = time.perf_counter()
+            path = dem_reference.run(eng, scene, prot, opts, cache, progress=progress)
+            out.append((label, prot, path, time.perf_counter() - t0))
+        return out
 
     if not parallel:
         out = {}
@@ -98,18 +91,16 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
     return futures
 
 
-def dem_sides(engines, protocols, futures, ops):
-    """The DEM sides, once every engine has finished; the first engine failure is raised after
-    the others have been stopped (a half-run comparison is no comparison)."""
+def dem_sides(engines, futures, ops):
+    """The DEM sides (each with its variants), once every engine has finished; the first engine
+    failure is raised after the others have been stopped (a half-run comparison is no comparison)."""
     sides = []
     try:
         for eng in engines:
-            path, waited = futures[eng.name].result()
-            prot = protocols[eng.name]
-            side = dem_side(dem_reference.load(path), ops, eng.title, eng.name)
-            side.info.update(version=eng.version(), rate=prot.rate, rate_elastic=prot.rate_elastic,
-                             waited_seconds=waited)
-            sides.append(side)
+            runs = [V.dem_run_side(eng, label, path, ops, prot, waited)
+                    for label, prot, path, waited in futures[eng.name].result()]
+            runs[0].variants = runs[1:]
+            sides.append(runs[0])
     except BaseException:
         kill_running()
         for f in futures.values():
@@ -139,56 +130,59 @@ def plan(scene, engines, theta_end, rate_factor=SLIDING_RATE_FACTOR, protocol=No
     return engines, options, protocols, kws.pop(), snaps
 
 
-def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0, spread=None,
-                      extra=None):
-    """Every pair compared (late, chaotic measures against ``spread``, the model's round-off
-    ensemble, if given), the figures, rows.csv, the report and summary.json in ``folder``."""
+def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0, extra=None):
+    """Every pair compared (each side's uncertainty from its variants), the paper's claims on each
+    side, the figures, rows.csv, claims.csv, the report and summary.json in ``folder``."""
     pairs = [(m, d) for d in dem for m in models] + list(itertools.combinations(dem, 2))
-    results = [(a, b, *compare_sides(a, b, spread=spread)) for a, b in pairs]
+    results = [(a, b, *compare_sides(a, b)) for a, b in pairs]
+    side_claims = [c for side in models + dem for c in claims(side)]
     figs = F.report_figures(folder, [models[0]] + dem, results, snaps) if dem else {}
     summary = _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs,
                        time.perf_counter() - t0)
-    summary.update(extra or {}, ensemble=spread.to_dict() if spread is not None else None)
+    summary.update(extra or {}, claims=[c.as_dict() for c in side_claims],
+                   variants={s.name: [v.name for v in s.variants] for s in models + dem})
     infra.write_text(folder.record("rows.csv"), rows_csv(results))
+    infra.write_text(folder.record("claims.csv"), claims_csv(side_claims))
     if dem:
         infra.write_text(folder.record("report.md"), report_text(scene, protocols, dtheta, models, dem, results, figs,
-                                                               summary))
+                                                               summary, side_claims))
     infra.write_json(folder.record("summary.json"), summary)
     return summary, results
 
 
 def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.theta_end, dtheta=RUN.dtheta,
-                out="reports/compare",
-                cache=None, progress=True, protocol=None, options=None, rate_factor=SLIDING_RATE_FACTOR,
-                overwrite=False, parallel=True, ensemble=0):
-    """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv`` and the
-    figures. ``engines``: names in ``dem_reference.ENGINES``; ``options``: engine name -> its options;
-    ``ensemble``: that many round-off perturbed runs of the rigid-wall model, whose spread widens
-    the tolerance of the late, chaotic measures to ``max(tolerance, 2 std)`` (``ensemble.py``)."""
+                out="reports/compare", cache=None, progress=True, protocol=None, options=None,
+                rate_factor=SLIDING_RATE_FACTOR, overwrite=False, parallel=True, variants=True, perturbed=2,
+                client=None):
+    """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv``,
+    ``out/claims.csv`` and the figures. ``engines``: names in ``dem_reference.ENGINES``;
+    ``options``: engine name -> its options; ``variants``: also run each side's uncertainty
+    variants (``comparisons.variants``; ``perturbed`` runs of the model with perturbed radii);
+    ``client``: a Dask client for the model runs (default: one after another)."""
     t0 = time.perf_counter()
     cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
     engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)
     # checked (a user's file where an output goes is refused) and locked before any run
     with OutputFolder(out, "comparisons run", overwrite=overwrite, outputs=REPORT_OUTPUTS) as folder:
-        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel)
+        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel, variants)
         try:
-            models = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
-            spread = (ensemble_spread(models[0], theta_end, dtheta, snaps, ensemble, cache, progress=progress)
-                      if ensemble else None)
+            runs = V.model_runs(scene, kw, dtheta, perturbed, variants)
+            all_models = V.model_sides(runs, theta_end, snaps, cache, progress, client)
         except BaseException:
             kill_running()
             raise
-        dem = dem_sides(engines, protocols, futures, models[0].ops)
+        models = [s for s, r in zip(all_models, runs) if r.compared]
+        V.attach_variants(models, [s for s, r in zip(all_models, runs) if not r.compared])
+        dem = dem_sides(engines, futures, models[0].ops)
         summary, _ = compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0,
-                                       spread, dict(engines_side_by_side=bool(parallel and len(engines) > 1)))
+                                       dict(engines_side_by_side=bool(parallel and len(engines) > 1)))
     return summary
 
 
 def _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs, seconds):
     comps = []
     for a, b, rows, det in results:
-        npass, n = verdict(rows)
-        comps.append(dict(a=a.name, b=b.name, walls_a=a.walls, walls_b=b.walls, passed=npass, asserted=n,
+        comps.append(dict(a=a.name, b=b.name, walls_a=a.walls, walls_b=b.walls, **verdict(rows),
                           rows=[r.as_dict() for r in rows]))
     sides = models + dem
     return dict(

@@ -117,7 +117,9 @@ def zone_orientation(lat, alpha0_rad, increment, rel: float = ZONE_REL, min_size
     included); for each cluster of at least ``min_size`` contacts take the increment-weighted
     principal axis of the contact midpoints in the real (oblique) geometry and its angle to the
     eta axis (0 to 90 degrees). Returns ``(clusters, weighted_mean_angle)``, clusters as dicts
-    with ``size``, ``weight``, ``angle``, ``depth``.
+    with ``size``, ``weight``, ``angle``, ``depth`` and ``population``: 'front' for a cluster
+    closer in angle to the free surface than to eta (a front parallel to the surface, which
+    advances as a whole), 'zone' otherwise (``zone_population``).
     """
     inc = np.abs(np.asarray(increment, float))
     eta = lat.is_eta
@@ -140,12 +142,34 @@ def zone_orientation(lat, alpha0_rad, increment, rel: float = ZONE_REL, min_size
         axis = vec[:, -1]
         ang = float(np.degrees(np.arccos(min(1.0, abs(axis @ e)))))
         out.append(dict(size=int(comp.size), weight=float(w.sum()), angle=ang,
-                        depth=int(lat.depth()[comp].max())))
+                        depth=int(lat.depth()[comp].max()),
+                        population="front" if ang > 0.5 * surface_angle(alpha0_rad) else "zone"))
     if not out:
         return [], None
     W = np.array([c["weight"] for c in out])
     A = np.array([c["angle"] for c in out])
     return out, float((W * A).sum() / W.sum())
+
+
+def surface_angle(alpha0_rad: float) -> float:
+    """Angle in degrees (0 to 90) between the free surface ``i + j = const`` (direction
+    ``xi - eta``) and the eta axis: 60 at alpha0 = 60."""
+    e = np.array([np.cos(alpha0_rad), np.sin(alpha0_rad)])
+    s = np.array([1.0, 0.0]) - e
+    return float(np.degrees(np.arccos(min(1.0, abs(s @ e) / np.linalg.norm(s)))))
+
+
+def zone_population(clusters) -> tuple:
+    """``(weighted mean angle of the zones, share of the weight in surface-parallel fronts)`` of a
+    window's clusters: the zone angle without the front, whose presence would otherwise flip the
+    mean between two populations (None when no zone cluster is left)."""
+    W = sum(c["weight"] for c in clusters)
+    zones = [c for c in clusters if c.get("population", "zone") == "zone"]
+    wz = sum(c["weight"] for c in zones)
+    front = (W - wz) / W if W > 0 else 0.0
+    if not zones or wz <= 0:
+        return None, front
+    return float(sum(c["weight"] * c["angle"] for c in zones) / wz), float(front)
 
 
 def correlation_anisotropy(lat, increment):

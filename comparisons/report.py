@@ -8,34 +8,41 @@ from __future__ import annotations
 import csv
 import io as _io
 import json
+import math
 import re
 from pathlib import Path
 
 from linmodel.provenance import describe
 
 from . import measures as M
-from .compare import ENSEMBLE_SIGMAS, TOL, _fmt
+from .compare import COVERAGE, FAIL, PASS, TOL, UNDETERMINED, _fmt
 
-ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "score",
-              "tolerance", "pass"]
+ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "target", "u_a",
+              "u_b", "u", "bound", "status", "tolerance", "pass"]
+CLAIM_FIELDS = ["side", "claim", "theta", "value", "limit", "holds"]
 
-# Measured reasons for rows that fail, as data (explanations.json): which pairs, the scene (L, mu)
-# they were measured on, a pattern of the measure's name, and the text citing the measurement
+# Measured explanations of rows, as data (explanations.json): which pairs, the scene (L, mu) they
+# were measured on, a pattern of the measure's name, the range of the comparison error E they were
+# measured over, and the text citing the measurement. An explanation is shown beside a row whose
+# E lies in its range; it never changes a verdict.
 EXPLANATIONS = Path(__file__).with_name("explanations.json")
-KNOWN_REASONS: list[tuple[str, int, float, str, str]] = [
-    (pair, e["L"], e["mu"], e["measure"], e["text"])
-    for e in json.loads(EXPLANATIONS.read_text())["explanations"] for pair in e["pairs"]]
+
+
+def explanations() -> list:
+    return json.loads(EXPLANATIONS.read_text())["explanations"]
 
 
 def side_key(side) -> str:
-    """A side's name in KNOWN_REASONS: its engine, or "model"."""
+    """A side's name in the explanations: its engine, or "model"."""
     return side.info.get("engine") or "model"
 
 
-def reason_for(pair: str, L: int, mu: float, measure: str) -> str | None:
-    for p, size, friction, pattern, why in KNOWN_REASONS:
-        if p == pair and size == L and abs(friction - mu) < 1e-12 and re.search(pattern, measure):
-            return why
+def explanation_for(pair: str, L: int, mu: float, measure: str, E) -> str | None:
+    for e in explanations():
+        lo, hi = e.get("range", (-math.inf, math.inf))
+        if (pair in e["pairs"] and e["L"] == L and abs(e["mu"] - mu) < 1e-12 and re.search(e["measure"], measure)
+                and isinstance(E, (int, float)) and lo <= E <= hi):
+            return e["text"]
     return None
 
 
@@ -51,31 +58,48 @@ def rows_csv(results) -> str:
     for a, b, rows, _ in results:
         for r in rows:
             w.writerow(dict(pair=f"{a.name} vs {b.name}", measure=r.measure, theta=r.theta, side_a=a.name,
-                            side_b=b.name, value_a=r.a, value_b=r.b, difference=r.diff, score=r.score,
-                            tolerance=r.tolerance, **{"pass": "" if r.ok is None else r.ok}))
+                            side_b=b.name, value_a=r.a, value_b=r.b, difference=r.diff, target=r.target,
+                            u_a=r.u_a if r.asserted else None, u_b=r.u_b if r.asserted else None,
+                            u=r.u if r.asserted else None, bound=r.bound, status=r.status, tolerance=r.tolerance,
+                            **{"pass": "" if r.ok is None else r.ok}))
+    return buf.getvalue()
+
+
+def claims_csv(claims) -> str:
+    buf = _io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CLAIM_FIELDS)
+    w.writeheader()
+    for c in claims:
+        w.writerow(dict(side=c.side, claim=c.claim, theta=c.theta, value=c.value, limit=c.limit, holds=c.holds))
     return buf.getvalue()
 
 
 def _headline_names(rows) -> list:
-    """About a dozen rows that say the most: onset and where, the fields before it, the slipped
-    sets at the end of each window, slip and torque at the last asserted theta, orientation."""
+    """About a dozen rows that say the most: the onsets, the fields before them, the slipped sets
+    at the end of each window, slip and torque at the last asserted theta, the zones' angle."""
     names = [r.measure for r in rows]
-    pick = ["onset theta", "depth of first slip (L-1-i-j)", "initial N (rel. L2)"]
+    pick = ["onset theta", "robust onset theta (a tenth of the first slip's row)", "initial N (rel. L2)"]
     pick += [n for n in names if n.startswith("pre-onset T")]
     for until in (TOL["jaccard_early_until"], TOL["jaccard_mid_until"]):
         j = [r for r in rows if r.measure.startswith("slipped set Jaccard") and r.theta is not None and r.theta <= until]
         pick += [j[-1].measure] if j else []
     for prefix in ("total slip", "eta share of slip"):
-        c = [r for r in rows if r.measure.startswith(prefix) and r.ok is not None]
+        c = [r for r in rows if r.measure.startswith(prefix) and r.asserted]
         pick += [c[-1].measure] if c else []
     pick += [n for n in names if n.startswith("wall torque") or n.startswith("mean zone angle")
              or n.startswith("first theta with tension")]
     return list(dict.fromkeys(n for n in pick if n in names))
 
 
+def _status_cell(r) -> str:
+    if not r.asserted:
+        return ""
+    return {PASS: " pass", FAIL: " **FAIL**", UNDETERMINED: " *not determined*"}[r.status]
+
+
 def headline_table(results) -> str:
     names = _headline_names(results[0][2])
-    head = "| measure | tolerance | " + " | ".join(f"{a.name} vs {b.name}" for a, b, _, _ in results) + " |"
+    head = "| measure | target | " + " | ".join(f"{a.name} vs {b.name}" for a, b, _, _ in results) + " |"
     out = [head, "|---|---|" + "---|" * len(results)]
     for n in names:
         cells, tol = [], ""
@@ -84,74 +108,86 @@ def headline_table(results) -> str:
             if r is None:
                 cells.append("")
                 continue
-            tol = r.tolerance
+            tol = _cell(r.target) if r.target is not None else "reported"
             val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
-            cells.append(val + ("" if r.ok is None else (" pass" if r.ok else " **FAIL**"))
-                         + (" (ensemble)" if r.widened else ""))
+            if r.asserted and r.u > 0:
+                val += f" (2u {_cell(COVERAGE * r.u)})"
+            cells.append(val + _status_cell(r))
         out.append(f"| {n} | {tol} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
 def verdict_section(summary) -> list:
-    lines = ["## Verdict", ""]
+    lines = ["## Verdict", "",
+             f"Each asserted measure: its comparison error E against max(target, {COVERAGE:g} u), u the root sum of "
+             "squares of both sides' measured standard uncertainties (ASME V&V 20); *not determined* where u exceeds "
+             "the target (the sides themselves do not fix the measure), never counted as passing.", ""]
     for c in summary["comparisons"]:
-        lines.append(f"- **{c['a']}** against **{c['b']}**: {c['passed']} of {c['asserted']} asserted measures pass.")
+        lines.append(f"- **{c['a']}** against **{c['b']}**: {c['passed']} pass, {c['failed']} fail, "
+                     f"{c['undetermined']} not determined, of {c['asserted']} asserted measures.")
     model_pairs = [c for c in summary["comparisons"] if c["a"].startswith("model")]
-    ok = all(c["passed"] == c["asserted"] for c in model_pairs)
-    lines += ["", ("The paper's claim that the linearized model is consistent with DEM holds on this scene: "
-                   "every asserted measure of every model-DEM pair is within its tolerance." if ok else
-                   "The paper's claim of consistency is **not** fully confirmed on this scene: the failing rows "
-                   "are listed below, with the reason where it was measured."), ""]
+    fails = sorted({r["measure"] for c in model_pairs for r in c["rows"] if r["status"] == FAIL})
+    lines += ["", ("On this scene the model agrees with every engine within the combined uncertainty on every "
+                   "measure that the sides determine." if not fails else
+                   "**Finding**: the model disagrees with DEM beyond the combined uncertainty on "
+                   + "; ".join(fails) + " (the rows below)."), ""]
     return lines
 
 
-def ensemble_section(summary) -> list:
-    """What the model's round-off ensemble was and which tolerances it widened."""
-
-    e = summary.get("ensemble")
-    if not e:
-        return []
-    widened = {}
-    for c in summary["comparisons"]:
-        for r in c["rows"]:
-            if r.get("widened"):
-                widened.setdefault(r["measure"], []).append(f"{c['a']} vs {c['b']}: {r['tolerance']}")
-    slip = e["total_slip"]
-    late = ", ".join(f"theta = {k}: {v:.2%}" for k, v in slip.items() if float(k) in (4, 8, 12, 16, 20))
-    lines = ["## The model's own spread (round-off ensemble)", "",
-             f"The rigid-wall model was run {e['members'] - 1} more times with Psi^0 x (1 + {e['perturbation']:g} xi) "
-             f"(seeds 1 to {e['members'] - 1}; {e['seconds']:.0f} s). Standard deviation over the {e['members']} runs, "
-             f"relative to their mean: total slip {late}; wall torque up to {e['torque_max']:.2%} "
-             f"({', '.join(f'theta = {k}: {v:.2%}' for k, v in e['torque_at'].items())}); mean zone angle "
-             + (f"{e['zone_angle_mean']:.2f} deg." if e["zone_angle_mean"] is not None else "-."),
-             "",
-             f"Total slip, wall torque and the mean zone angle are asserted against max(tolerance, "
-             f"{ENSEMBLE_SIGMAS:g} ensemble std) in every pair; every other row keeps its tolerance. Rows where the "
-             "spread is the larger are marked '(ensemble)':", ""]
-    lines += [f"- {m}: " + "; ".join(v) for m, v in widened.items()] or ["- none: the spread stays below every tolerance."]
+def uncertainty_section(summary) -> list:
+    """Which variants measured each side's uncertainty."""
+    v = summary.get("variants") or {}
+    lines = ["## Each side's uncertainty", "",
+             "Each side's standard uncertainty of a measure is the sample standard deviation of its value over "
+             "the side and its variants (for fields and slipped sets: the RMS distance of each variant to the "
+             "side, over sqrt(2)); a side without variants has u = 0 (not measured).", ""]
+    for side, names in v.items():
+        lines.append(f"- {side}: " + (", ".join(names) if names else "no variants (u = 0)"))
     return lines + [""]
 
 
 def failures_section(results) -> list:
-    """The failing rows, each with its measured reason: a reason shared by several rows is
-    written once below the table and referred to by its number."""
-    bad = [(a, b, r) for a, b, rows, _ in results for r in rows if r.ok is False]
+    """The rows that fail or are not determined, with the value tested against its bound and the
+    measured explanation where one was measured over that value (written once, by number)."""
+    bad = [(a, b, r) for a, b, rows, _ in results for r in rows if r.status in (FAIL, UNDETERMINED)]
     if not bad:
         return []
-    lines = ["## Failing rows", "", "| pair | measure | value | tolerance | reason |", "|---|---|---|---|---|"]
-    reasons: list[str] = []
+    lines = ["## Rows that fail or are not determined", "",
+             "| pair | measure | side a | side b | E | target | u_a | u_b | max(target, 2u) | verdict | note |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    notes: list[str] = []
     for a, b, r in bad:
-        why = reason_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, b.scene.mu, r.measure)
-        if why is None:
-            cell = "not established"
-        else:
-            if why not in reasons:
-                reasons.append(why)
-            cell = f"[{reasons.index(why) + 1}]"
-        val = _cell(r.diff) if r.diff is not None else f"{_cell(r.a)} / {_cell(r.b)}"
-        lines.append(f"| {a.name} vs {b.name} | {r.measure} | {val} | {r.tolerance} | {cell} |")
-    if reasons:
-        lines += ["", "Reasons:", ""] + [f"{k}. {why}" for k, why in enumerate(reasons, 1)]
+        why = explanation_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, b.scene.mu, r.measure, r.diff)
+        cell = ""
+        if why is not None:
+            if why not in notes:
+                notes.append(why)
+            cell = f"[{notes.index(why) + 1}]"
+        lines.append(f"| {a.name} vs {b.name} | {r.measure} | {_cell(r.a)} | {_cell(r.b)} | {_cell(r.diff)} | "
+                     f"{_cell(r.target)} | {_cell(r.u_a)} | {_cell(r.u_b)} | {_cell(r.bound)} | {r.status} | {cell} |")
+    if notes:
+        lines += ["", "Measured explanations (each measured over the range of E it is shown for; none changes a "
+                  "verdict):", ""] + [f"{k}. {why}" for k, why in enumerate(notes, 1)]
+    return lines + [""]
+
+
+def claims_section(claims) -> list:
+    """The paper's claims on each side, apart from the agreement between sides."""
+    if not claims:
+        return []
+    by_side: dict = {}
+    for c in claims:
+        by_side.setdefault(c.side, []).append(c)
+    lines = ["## The paper's claims, side by side", "",
+             "Claims about each side, not an agreement between them: the first slip at the free surface, the slip "
+             f"on eta contacts (share >= {TOL['eta_share']}), the zones along eta (within {TOL['orient_max']:g} "
+             f"deg from theta = {TOL['orient_from']:g}). Every check is in claims.csv.", "",
+             "| side | holds | does not hold | where it does not hold |", "|---|---|---|---|"]
+    for side, cs in by_side.items():
+        no = [c for c in cs if not c.holds]
+        where = "; ".join(f"{c.claim}{'' if c.theta is None else f' at theta = {c.theta:g}'}: {_cell(c.value)}"
+                          for c in no[:4]) + (" ..." if len(no) > 4 else "")
+        lines.append(f"| {side} | {len(cs) - len(no)} | {len(no)} | {where or '-'} |")
     return lines + [""]
 
 
@@ -192,13 +228,17 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
         f"{TOL['jaccard_mid_until']:g}. Total slip and the share on eta contacts sum abs(Psi - Psi0) over the "
         "slipped set (a DEM's slip rebuilt from positions has a noise floor on every contact). Total slip within "
         f"{TOL['total_slip_rel']:.0%} and wall torque within "
-        f"{TOL['torque_rel']:.0%} to theta = {TOL['slip_torque_until']:g}; at least {TOL['eta_share']:.0%} of the "
-        f"slip on eta contacts; onset within {TOL['onset_rel']:.0%}.",
+        f"{TOL['torque_rel']:.0%} to theta = {TOL['slip_torque_until']:g}; the shares of the slip on eta contacts "
+        f"within {1 - TOL['eta_share']:.2g} (and at least {TOL['eta_share']:.0%} on each side, a claim); the onset "
+        f"of the first contact and the robust onset (a tenth of the first slip's row) within {TOL['onset_rel']:.0%}.",
         f"- Zone orientation: slip increments over (theta - {TOL['orient_window']:g}, theta], eta contacts with at "
         f"least {M.ZONE_REL:g} of the window's largest increment, 8-neighbour clusters of at least "
         f"{M.ZONE_MIN_SIZE}, increment-weighted principal axis of the contact midpoints in the real geometry; "
-        f"below {TOL['orient_max']:g} deg to eta on both sides from theta = {TOL['orient_from']:g}, means within "
-        f"{TOL['orient_mean_diff']:g} deg.",
+        "clusters closer in angle to the free surface than to eta (a front parallel to the surface) are left out "
+        "of the zones' angle and their share reported. From theta = "
+        f"{TOL['orient_from']:g} the two sides' zone angles agree within {TOL['orient_mean_diff']:g} deg per window "
+        f"and in the mean; the paper's claim, zones within {TOL['orient_max']:g} deg of eta, is checked on each side "
+        "(claims).",
         "- Before the zones compete the model is deterministic and fields are compared contact by contact; "
         "later round-off alone moves individual fingers, so the late comparison uses robust measures. Past the "
         "first tension (model) or opened contact (DEM) the linear model has left its validity.",
@@ -226,13 +266,15 @@ def closing_sections(summary, figs) -> list:
     return lines
 
 
-def report_text(scene, protocols, dtheta, models, dem, results, figs, summary) -> str:
+def report_text(scene, protocols, dtheta, models, dem, results, figs, summary, claims=()) -> str:
     lines = [f"# Model against DEM: {', '.join(s.name for s in dem)} (L = {scene.L}, mu = {scene.mu:g})", ""]
     lines += verdict_section(summary)
-    lines += ["## Headline measures", "", "Difference (or the two values) and the verdict per pair; "
-              "`-` where a row is reported only.", "", headline_table(results), ""]
-    lines += ensemble_section(summary)
+    lines += ["## Headline measures", "", "The comparison error E (or the two values), the expanded uncertainty 2u "
+              "where it was measured, and the verdict per pair; no verdict where a row is reported only.", "",
+              headline_table(results), ""]
+    lines += uncertainty_section(summary)
     lines += failures_section(results)
+    lines += claims_section(claims)
     lines += what_was_compared(scene, protocols, dtheta, summary, models, dem)
     lines += closing_sections(summary, figs)
     return "\n".join(lines)
@@ -250,12 +292,14 @@ def summary_label(s: dict) -> str:
 
 def verdict_markdown(summaries: dict) -> str:
     """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown."""
-    out = ["| scene | pair | asserted measures passing | run time of each side (s) |", "|---|---|---|---|"]
+    out = ["| scene | pair | pass | fail | not determined | of asserted | run time of each side (s) |",
+           "|---|---|---|---|---|---|---|"]
     for label, s in summaries.items():
         for c in s["comparisons"]:
             secs = [s.get("run_seconds", {}).get(side.lower()) for side in (c["a"], c["b"])]
             t = " / ".join(f"{x:.0f}" for x in secs if isinstance(x, (int, float)))
-            out.append(f"| {label} | {c['a']} vs {c['b']} | {c['passed']} / {c['asserted']} | {t} |")
+            out.append(f"| {label} | {c['a']} vs {c['b']} | {c['passed']} | {c.get('failed', c['asserted'] - c['passed'])}"
+                       f" | {c.get('undetermined', 0)} | {c['asserted']} | {t} |")
     return "\n".join(out)
 
 

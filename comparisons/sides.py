@@ -22,6 +22,8 @@ class Side:
     onset: float | None
     seconds: float
     info: dict = field(default_factory=dict)
+    robust_onset: float | None = None  # when a tenth of the first slip's row has slipped
+    variants: list = field(default_factory=list)  # equivalent runs of this side: its uncertainty
     _cache: dict = field(default_factory=dict)
 
     def at(self, theta: float) -> dict:
@@ -41,6 +43,7 @@ def model_side(res, name: str) -> Side:
     return Side(name=name, walls=walls, scene=sc, ops=res.ops, thetas=sorted(res.snapshots),
                 fields=lambda th: model_fields(res, th), history=h,
                 onset=res.onset_theta_exact, seconds=res.summary["wall_seconds"],
+                robust_onset=res.summary.get("onset_theta_robust"),
                 info=dict(onset_stepped=res.onset_theta, dtheta=res.summary["dtheta"],
                           method=res.summary["method"]))
 

@@ -16,6 +16,7 @@ its scheduler (and dashboard, if bokeh is installed) bound to the loopback inter
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import json
 import math
@@ -32,24 +33,25 @@ import dem_reference
 import linmodel
 from linmodel import cache as cache_mod
 from linmodel import infra
-from linmodel.cliargs import version
 from linmodel.outdir import OutputFolder
 from linmodel.scene import RUN, Scene, SceneError
 from linmodel.simulate import check_run
 
 from . import driver
 from . import measures as M
-from .sides import dem_side, model_side
+from . import variants as V
+from .sides import model_side
+from .variants import ModelRun, model_entry, run_model
 
 SCENE_COLUMNS = ("L", "mu", "kt", "alpha0", "phig", "walls", "rotating", "kw")
-RUN_DEFAULTS = dict(theta_end=RUN.theta_end, dtheta=RUN.dtheta, method="fast", engines="none")
+RUN_DEFAULTS = dict(theta_end=RUN.theta_end, dtheta=RUN.dtheta, method="fast", engines="none", variants="yes")
 COLUMNS = SCENE_COLUMNS + tuple(RUN_DEFAULTS)
 
 
 # --- the table ----------------------------------------------------------------------------------
 def _value(name, text):
     text = str(text).strip()
-    if name in ("walls", "rotating", "method", "engines"):
+    if name in ("walls", "rotating", "method", "engines", "variants"):
         return text
     if name == "kw":
         return None if text.lower() in ("", "none", "rigid") else float(text)
@@ -114,33 +116,37 @@ def _key(obj) -> str:
 
 # --- the tasks (plain functions: they run on the workers) -----------------------------------------
 def model_task(scene_dict: dict, theta_end, dtheta, method, cache_dir: str) -> dict:
-    """One model run into the model cache (a finished folder is reused); its folder."""
-    scene = Scene(**scene_dict)
-    snaps = [0.0] + [float(t) for t in range(1, int(math.floor(theta_end)) + 1)]
-    key = _key(dict(scene=scene.to_dict(), theta_end=theta_end, dtheta=dtheta, method=method,
-                    version=version()))
-    path, reused = cache_mod.get(Path(cache_dir) / f"model-L{scene.L}-{key}", lambda work: linmodel.simulate(
-        scene, theta_end=theta_end, dtheta=dtheta, snapshots=snaps, method=method, out=work, paraview=False),
-        label="sweep", quiet=True)
-    return dict(path=str(path), cached=reused)
+    """One model run into the model cache (``comparisons.variants.run_model``: an intact entry is
+    reused, a damaged one rebuilt); its folder."""
+    return run_task(ModelRun("model", Scene(**scene_dict), dtheta, method=method), theta_end, str(Path(cache_dir).parent))
 
 
-def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str) -> dict:
+def run_task(run, theta_end, cache_dir: str) -> dict:
+    """A ``comparisons.variants.ModelRun`` into the cache; its folder, and whether it was there."""
+    snaps = [float(t) for t in range(1, int(math.floor(theta_end)) + 1)]
+    cached = cache_mod.damage(model_entry(run, theta_end, snaps, cache_dir)) is None
+    return dict(path=run_model(run, theta_end, snaps, cache_dir), cached=cached, label=run.label,
+                compared=run.compared)
+
+
+def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str, options_dict=None,
+             label: str = "") -> dict:
     """One DEM run (dem_reference's cache); its result folder."""
     scene = Scene(**scene_dict)
     d = dict(protocol_dict)
     d["units"] = dem_reference.Units(**d["units"])
     prot = dem_reference.Protocol(**d)
     eng = dem_reference.get_engine(engine)
-    cached = dem_reference.cached_result(eng, scene, prot, None, cache_dir) is not None
-    path = dem_reference.run(eng, scene, prot, cache_dir=cache_dir, progress=False)
-    return dict(path=str(path), cached=cached)
+    opts = eng.make_options(**(options_dict or {}))
+    cached = dem_reference.cached_result(eng, scene, prot, opts, cache_dir) is not None
+    path = dem_reference.run(eng, scene, prot, opts, cache_dir=cache_dir, progress=False)
+    return dict(path=str(path), cached=cached, engine=engine, label=label or eng.title, protocol=prot.to_dict())
 
 
 def compare_task(row: dict, models: list, dems: list, out_dir: str) -> dict:
-    """A row's comparison from its (cached) runs: the tidy measure rows and the scene's own
-    report in ``out_dir``. Never raises: an upstream failure is this row's error."""
-
+    """A row's comparison from its (cached) runs, each side with its variants: the tidy measure
+    rows and the scene's own report in ``out_dir``. Never raises: an upstream failure is this
+    row's error."""
     errors = [m["error"] for m in models + dems if "error" in m]
     if errors:
         return dict(row=row, error="; ".join(errors), measures=[])
@@ -148,13 +154,15 @@ def compare_task(row: dict, models: list, dems: list, out_dir: str) -> dict:
         t0 = time.perf_counter()
         scene = row_scene(row)
         engines, options, protocols, kw, snaps = driver.plan(scene, row_engines(row), row["theta_end"])
-        labels = [label for label, _ in driver.model_variants(scene, kw)][: len(models)]
-        msides = [model_side(linmodel.load_run(m["path"]), label) for m, label in zip(models, labels)]
+        sides = [model_side(linmodel.load_run(m["path"]), m["label"]) for m in models]
+        msides = [s for s, m in zip(sides, models) if m["compared"]]
+        V.attach_variants(msides, [s for s, m in zip(sides, models) if not m["compared"]])
         dsides = []
-        for eng, d in zip(engines, dems):
-            side = dem_side(dem_reference.load(d["path"]), msides[0].ops, eng.title, eng.name)
-            side.info.update(version=eng.version(), rate=protocols[eng.name].rate)
-            dsides.append(side)
+        for eng in engines:
+            runs = [V.dem_run_side(eng, d["label"], d["path"], msides[0].ops, protocols[eng.name], None)
+                    for d in dems if d["engine"] == eng.name]
+            runs[0].variants = runs[1:]
+            dsides.append(runs[0])
         with OutputFolder(out_dir, "comparisons sweep row", overwrite=True) as folder:
             summary, results = driver.compare_and_write(folder, scene, protocols, options, row["dtheta"],
                                                         row["theta_end"], msides, dsides, snaps, t0)
@@ -207,18 +215,23 @@ def local_client(workers: int | None = None):
 
 
 def submit_row(client, row, cache: Path, out: Path):
-    """The row's tasks: model runs and DEM runs (independent), then the comparison."""
+    """The row's tasks: model runs and DEM runs, each side's variants among them (independent),
+    then the comparison."""
     scene = row_scene(row)
-    engines, _, protocols, kw, _ = driver.plan(scene, row_engines(row), row["theta_end"])
+    engines, options, protocols, kw, _ = driver.plan(scene, row_engines(row), row["theta_end"])
     label = row_label(row)
-    variants = driver.model_variants(scene, kw)
+    with_variants = str(row.get("variants", "yes")).strip().lower() not in ("no", "none", "0", "false")
+    runs = [dataclasses.replace(r, method=row["method"])
+            for r in V.model_runs(scene, kw, row["dtheta"], variants=with_variants and bool(engines))]
     if not engines:
-        variants = variants[:1]
-    models = [client.submit(guarded, model_task, sc.to_dict(), row["theta_end"], row["dtheta"], row["method"],
-                            str(cache / "model"), key=f"model-{label}-{k}", pure=False)
-              for k, (_, sc) in enumerate(variants)]
-    dems = [client.submit(guarded, dem_task, e.name, scene.to_dict(), protocols[e.name].to_dict(),
-                          str(cache / "dem"), key=f"dem-{label}-{e.name}", pure=False) for e in engines]
+        runs = runs[:1]
+    models = [client.submit(guarded, run_task, r, row["theta_end"], str(cache), key=f"model-{label}-{k}", pure=False)
+              for k, r in enumerate(runs)]
+    dems = [client.submit(guarded, dem_task, e.name, scene.to_dict(), prot.to_dict(), str(cache / "dem"),
+                          opts.to_dict(), run_label, key=f"dem-{label}-{e.name}-{k}", pure=False)
+            for e in engines
+            for k, (run_label, prot, opts) in enumerate(V.engine_runs(e, protocols[e.name], options[e.name],
+                                                                       with_variants))]
     cmp = client.submit(compare_task, row, models, dems, str(out / "scenes" / label), key=f"compare-{label}",
                         pure=False)
     return models + dems, cmp

@@ -83,6 +83,14 @@ class Engine:
         otherwise says so by overriding this."""
         return base.replace(rate=(1.0 if rate_factor is None else rate_factor) * base.rate)
 
+    def uncertainty_variants(self, protocol: Protocol, options) -> list:
+        """``[(label, protocol, options)]``: runs of the same scene that are physically equivalent
+        to ``(protocol, options)``, whose spread is this engine's uncertainty in a comparison.
+        Every engine: half the wall rate (a quasi-static result must not depend on it)."""
+        half = protocol.replace(rate=0.5 * protocol.rate,
+                                rate_elastic=None if protocol.rate_elastic is None else 0.5 * protocol.rate_elastic)
+        return [("half the rate", half, options)]
+
     def make_options(self, **given):
         """The engine's options from keyword values (None: the default); RequestError for an
         option this engine does not have."""

@@ -2,6 +2,8 @@
 the onset of slip. Every stepper, the history and the DEM side use these functions."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # A DEM contact counts as at its Coulomb limit once |F_t| >= (1 - AT_LIMIT) mu F_n: LIGGGHTS'
@@ -96,3 +98,21 @@ def onset_from_ratio_history(theta, max_ratio, tol: float = AT_LIMIT) -> float |
     slope = (r[k - 1] - r[k - 2]) / (th[k - 1] - th[k - 2])
     est = th[k - 1] + (1 - r[k - 1]) / slope if slope > 0 else th[k]
     return float(min(max(est, th[k - 1]), th[k]))
+
+
+# the robust onset: the wall angle at which this share of the first slip's row has slipped
+ROBUST_SHARE = 0.1
+
+
+def first_slip_row(lat, onset_contact: int) -> np.ndarray:
+    """The row of the first slip: the contacts of the first contact's direction at its depth below
+    the free surface (at the paper's scenes, the surface row of eta contacts)."""
+    depth = lat.depth()
+    return (depth == depth[onset_contact]) & (lat.is_eta == lat.is_eta[onset_contact])
+
+
+def robust_count(row: np.ndarray) -> int:
+    """How many contacts of the first slip's row make the robust onset: ``ROBUST_SHARE`` of them.
+    Unlike the first contact's onset, which is the earliest of many nearly equal values (each
+    side's noise picks its earliest), this count is a quantile of the row."""
+    return max(1, math.ceil(ROBUST_SHARE * int(np.asarray(row).sum())))

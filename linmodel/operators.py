@@ -29,9 +29,14 @@ from .lattice import Lattice, make_lattice
 from .scene import Scene
 
 
-def contact_operators(lat: Lattice, alpha0_rad: float):
+def contact_operators(lat: Lattice, alpha0_rad: float, angles: np.ndarray | None = None):
     """``B_N``, ``B_T`` (each ``nc x 3n``) and ``sgn`` so that N = B_N q (eq. (5)) and
-    T = B_T q + sgn Psi (eqs. (6)-(7), 2a = 1, counter-clockwise Phi)."""
+    T = B_T q + sgn Psi (eqs. (6)-(7), 2a = 1, counter-clockwise Phi).
+
+    ``angles``: each contact's line of centres turned by that small angle (radians, counter-
+    clockwise) from the lattice's, as disks placed off their sites would have it; to first order
+    the normal spring then also sees ``angle`` times the tangential displacement, and the
+    tangential spring minus ``angle`` times the normal one."""
     n, nc = lat.n_sites, lat.n_contacts
     c, s = np.cos(alpha0_rad), np.sin(alpha0_rad)
     rows = np.arange(nc)
@@ -56,6 +61,12 @@ def contact_operators(lat: Lattice, alpha0_rad: float):
     cols = np.r_[a_hi, a_lo, b_hi, b_lo, P1, P2]
     BT = sp.csr_matrix((data, (r6, cols)), shape=(nc, 3 * n))
     sgn = np.where(eta, 1.0, -1.0)
+    if angles is not None:
+        # the tangent of an eta contact is minus its normal turned by +90 degrees, of a xi contact plus
+        turn = sp.diags(np.where(eta, -1.0, 1.0) * np.asarray(angles, float))
+        r4 = np.tile(rows, 4)
+        BTg = sp.csr_matrix((data[: 4 * nc], (r4, cols[: 4 * nc])), shape=(nc, 3 * n))  # translations only
+        BN, BT = (BN + turn @ BTg).tocsr(), (BT - turn @ BN).tocsr()
     return BN, BT, sgn
 
 
@@ -246,10 +257,20 @@ def energy_gradient(ops: Operators, q: np.ndarray, Psi: np.ndarray, theta: float
     return g
 
 
-def build_operators(scene: Scene) -> Operators:
-    """Assemble the lattice, contact operators and the reduced system for ``scene``."""
+def contact_angles(n_contacts: int, perturbation: float, seed: int) -> np.ndarray | None:
+    """Each contact's line of centres turned by ``perturbation xi`` radians (xi standard normal,
+    from ``seed``), or None for the paper's perfect lattice: the model's physically equivalent
+    variants (a DEM's disks sit off their sites by their overlaps)."""
+    if not perturbation:
+        return None
+    return perturbation * np.random.default_rng(seed).standard_normal(n_contacts)
+
+
+def build_operators(scene: Scene, angles: np.ndarray | None = None) -> Operators:
+    """Assemble the lattice, contact operators and the reduced system for ``scene`` (``angles``:
+    ``contact_angles``; None for the paper's perfect lattice)."""
     lat = make_lattice(scene.L)
-    BN, BT, sgn = contact_operators(lat, scene.a0)
+    BN, BT, sgn = contact_operators(lat, scene.a0, angles)
     prescribed = prescribed_contacts(lat, scene)
     if prescribed.any():
         BT = (sp.diags((~prescribed).astype(float)) @ BT).tocsr()

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .coulomb import coulomb_ratio, coulomb_violation
+from .coulomb import coulomb_ratio, coulomb_violation, robust_count
 from .equilibrium import site_force_operator, wall_reactions, wall_torque
 
 
@@ -60,7 +60,7 @@ class Recorder:
     """Collects history rows and snapshots; ``on_snapshot(snapshot, history_rows)`` is called
     as soon as a snapshot is known (the output folder writes it there)."""
 
-    def __init__(self, ops, Psi0, on_snapshot=None, progress=None):
+    def __init__(self, ops, Psi0, on_snapshot=None, progress=None, first_row=None):
         self.ops, self.Psi0 = ops, Psi0
         self.scene = ops.scene
         self.A = site_force_operator(ops)
@@ -75,6 +75,10 @@ class Recorder:
         self.last_broken = 0
         self.coulomb = 0.0
         self.steps = 0
+        # the robust onset (linmodel.coulomb.robust_count): when that many of the first slip's row have slipped
+        self.first_row = first_row
+        self.robust_k = robust_count(first_row) if first_row is not None else None
+        self.robust_onset = None
 
     def observe(self, theta, hist, snap, q, N, T, Psi, broken_idx, Psi_eq):
         """A history row and/or a snapshot of a complete state at ``theta``."""
@@ -106,6 +110,9 @@ class Recorder:
             if self.onset_theta is None:
                 self.onset_theta = theta
                 self.onset_broken = np.asarray(broken).copy()
+            if (self.robust_onset is None and self.first_row is not None
+                    and int(self.slipped_ever[self.first_row].sum()) >= self.robust_k):
+                self.robust_onset = theta
         self.last_broken = len(broken)
         if info["exact"]:
             sc = self.scene

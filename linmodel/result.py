@@ -13,7 +13,7 @@ import pandas as pd
 from . import infra, paraview
 from .equilibrium import initial_state
 from .observables import contact_table, site_table
-from .operators import build_operators
+from .operators import build_operators, contact_angles
 from .outdir import OutputFolder
 from .record import RunOutcome, Snapshot
 from .scene import Scene, SceneError
@@ -65,7 +65,9 @@ def load_run(path) -> Result:
     except (OSError, ValueError) as e:
         raise SceneError(f"{path} holds no finished run ({e})") from None
     scene = Scene(**summary["scene"])
-    ops = build_operators(scene)
+    # the turned contacts of a variant run, drawn again from its seed (the fields need its operators)
+    ops = build_operators(scene, contact_angles(scene.L * (scene.L - 1), summary.get("direction_perturbation", 0.0),
+                                                summary.get("seed", 0)))
     snaps, Psi0 = {}, None
     for theta in summary["snapshots"]:
         with np.load(path / snapshot_name(theta) / "state.npz") as z:
@@ -73,7 +75,6 @@ def load_run(path) -> Result:
             snaps[float(theta)] = Snapshot(theta=float(z["theta"]), q=z["q"], N=z["N"], T=z["T"], Psi=z["Psi"],
                                            slipped=z["slipped"], Psi_eq=z["Psi_eq"] if "Psi_eq" in z else z["Psi"])
     if Psi0 is None:
-
         Psi0 = initial_state(ops).Psi0
     onset_exact = summary["onset_theta_exact"] if summary["onset_theta_exact"] is not None else math.inf
     return Result(scene=scene, ops=ops, Psi0=Psi0, onset_theta=summary["onset_theta"], onset_theta_exact=onset_exact,

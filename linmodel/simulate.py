@@ -16,12 +16,12 @@ import numpy as np
 import pandas as pd
 
 from . import infra, paraview
-from .coulomb import onset_per_contact
+from .coulomb import first_slip_row, onset_per_contact
 from .equilibrium import initial_state, linear_response
 from .graded import check_grading, graded_grid
 from .infra import finite
 from .memory import check_memory
-from .operators import build_operators
+from .operators import build_operators, contact_angles
 from .outdir import OutputFolder
 from .progress import Progress
 from .provenance import environment
@@ -48,7 +48,7 @@ def _snapshot_list(snapshots):
 
 
 def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta_min=1e-4,
-              history_dtheta=RUN.history_dtheta, psi0_perturbation=0.0, seed=0):
+              history_dtheta=RUN.history_dtheta, psi0_perturbation=0.0, seed=0, direction_perturbation=0.0):
     """The run parameters as numbers ``(theta_end, dtheta, snapshots)``, or a SceneError naming
     the one out of its range. The CLI and ``simulate`` check the same way, before any work."""
     theta_end, dtheta = finite("theta_end", theta_end), finite("dtheta", dtheta)
@@ -77,6 +77,9 @@ def check_run(theta_end, dtheta, snapshots, method, solver, grading=0.05, dtheta
         raise SceneError(f"history_dtheta must be > 0, got {history_dtheta}")
     if finite("psi0_perturbation", psi0_perturbation) < 0:
         raise SceneError(f"psi0_perturbation must be >= 0, got {psi0_perturbation}")
+    if not 0 <= finite("direction_perturbation", direction_perturbation) <= 1e-3:
+        raise SceneError(f"direction_perturbation must be in [0, 1e-3] (radians: a turn of each contact's line), "
+                         f"got {direction_perturbation}")
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise SceneError(f"seed must be an integer >= 0, got {seed!r}")
     return theta_end, dtheta, snapshots
@@ -98,8 +101,8 @@ class _Setup:
     onset_contact: int
 
 
-def _setup(scene, method, solver, psi0_perturbation, seed) -> _Setup:
-    ops = build_operators(scene)
+def _setup(scene, method, solver, psi0_perturbation, seed, direction_perturbation=0.0) -> _Setup:
+    ops = build_operators(scene, contact_angles(scene.L * (scene.L - 1), direction_perturbation, seed))
     st = initial_state(ops)
     Psi0 = st.Psi0.copy()
     if psi0_perturbation:
@@ -215,7 +218,7 @@ def _run_graded(su, rec, ctx, theta_end, dtheta, snapshots, history_dtheta, grad
 def simulate(scene: Scene, theta_end: float = RUN.theta_end, dtheta: float = RUN.dtheta, snapshots=(),
              method: str = "fast", solver: str = "splu", out=None, progress: bool | None = False,
              history_dtheta: float = RUN.history_dtheta, skip_to_onset: bool = True, stress: bool = True,
-             psi0_perturbation: float = 0.0, seed: int = 0, grading: float = 0.05,
+             psi0_perturbation: float = 0.0, seed: int = 0, direction_perturbation: float = 0.0, grading: float = 0.05,
              dtheta_min: float = RUN.dtheta, overwrite: bool = False, force: bool = False,
              paraview: bool = True) -> Result:
     """Rotate the wall from 0 to ``theta_end`` in steps of ``dtheta`` (the paper's loop).
@@ -231,12 +234,14 @@ def simulate(scene: Scene, theta_end: float = RUN.theta_end, dtheta: float = RUN
                a folder with other files is refused unless ``overwrite``; a rerun replaces its files);
                with ``paraview``, each snapshot also as .vtu files and the series as run.pvd
     psi0_perturbation  relative random change of Psi^0 (round-off ensembles; 0 = exact)
+    direction_perturbation  random turn (radians) of each contact's line of centres, as disks placed
+               off their sites would have it: a physically equivalent variant of the lattice
     force      run even where the memory estimate exceeds what the machine has (linmodel.memory)
     """
     if not isinstance(scene, Scene):
         raise SceneError(f"scene must be a linmodel.Scene, got {type(scene).__name__}")
     theta_end, dtheta, snapshots = check_run(theta_end, dtheta, snapshots, method, solver, grading, dtheta_min,
-                                             history_dtheta, psi0_perturbation, seed)
+                                             history_dtheta, psi0_perturbation, seed, direction_perturbation)
     if method == "graded":
         grading, dtheta_min = finite("grading", grading), finite("dtheta_min", dtheta_min)
     history_dtheta = float(history_dtheta)
@@ -244,17 +249,20 @@ def simulate(scene: Scene, theta_end: float = RUN.theta_end, dtheta: float = RUN
     t_start = time.perf_counter()
     if out is None:
         return _simulate(scene, theta_end, dtheta, snapshots, method, solver, None, progress, history_dtheta,
-                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
+                         skip_to_onset, stress, (psi0_perturbation, seed, direction_perturbation), grading, dtheta_min,
+                         t_start, paraview)
     outputs = ["history.csv", "summary.json"] + (["run.pvd"] if paraview else []) + [
         snapshot_name(s) for s in snapshots]
     with OutputFolder(out, "linmodel run", overwrite=overwrite, outputs=outputs) as folder:
         return _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
-                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
+                         skip_to_onset, stress, (psi0_perturbation, seed, direction_perturbation), grading, dtheta_min,
+                         t_start, paraview)
 
 
 def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
-              skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, vtk):
-    su = _setup(scene, method, solver, psi0_perturbation, seed)
+              skip_to_onset, stress, perturbation, grading, dtheta_min, t_start, vtk):
+    psi0_perturbation, seed, direction_perturbation = perturbation
+    su = _setup(scene, method, solver, psi0_perturbation, seed, direction_perturbation)
     ops = su.ops
 
     written = []
@@ -267,7 +275,9 @@ def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progr
             infra.write_text(folder.record("run.pvd"), paraview.pvd_text(paraview.series_entries(written)))
 
     prog = Progress(theta_end, enabled=progress)
-    rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if folder is not None else None, progress=prog)
+    first_row = first_slip_row(ops.lat, su.onset_contact) if math.isfinite(su.onset_exact) else None
+    rec = Recorder(ops, su.Psi0, on_snapshot=write_snapshot if folder is not None else None, progress=prog,
+                   first_row=first_row)
     ctx = StepContext(ops, su.lin if method != "cg" else LinearSolver(ops.K, "cg"), dtheta)
     stepper = plan = None
     if method == "graded":
@@ -291,8 +301,8 @@ def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progr
                        fast_candidates_max=stepper.candidates_max)
     if method == "graded":
         summary.update(grading=grading, dtheta_min=dtheta_min)
-    if psi0_perturbation:
-        summary.update(psi0_perturbation=psi0_perturbation, seed=seed)
+    if psi0_perturbation or direction_perturbation:
+        summary.update(psi0_perturbation=psi0_perturbation, direction_perturbation=direction_perturbation, seed=seed)
     summary["warnings"] = validity_warnings(su, hist)
     res = Result(scene=scene, ops=ops, Psi0=su.Psi0, onset_theta=summary["onset_theta"],
                  onset_theta_exact=su.onset_exact, summary=summary, history=hist, snapshots=rec.snapshots)
@@ -310,6 +320,9 @@ def _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta, theta_end,
         scene=scene.to_dict(), method=method, stepper=stepper_kind if method != "graded" else "graded",
         solver=ctx.solver.method, dtheta=dtheta, theta_end=theta_end,
         onset_theta=None if rec.onset_theta is None else round(rec.onset_theta, 12),
+        onset_theta_robust=None if rec.robust_onset is None else round(rec.robust_onset, 12),
+        onset_robust_rule=(None if rec.first_row is None else
+                           f"{rec.robust_k} of the {int(rec.first_row.sum())} contacts of the first slip's row"),
         onset_theta_exact=su.onset_exact if math.isfinite(su.onset_exact) else None,
         onset_contact=dict(i=int(ci[c_on]), j=int(cj[c_on]), dir="eta" if lat.is_eta[c_on] else "xi",
                            depth=int(lat.L - 1 - ci[c_on] - cj[c_on])),

@@ -2,15 +2,13 @@
 never reused, and a build is put in place only when it is complete. Checked on the entries that
 need no engine: a sweep's model runs and the model's round-off ensemble (the DEM's entries go
 through the same functions; tests/test_dem_engines.py damages those with an engine)."""
-import json
 import shutil
+from pathlib import Path
 
-import numpy as np
 import pytest
 
-from comparisons.driver import model_run
-from comparisons.ensemble import SPREAD, ensemble_spread
 from comparisons.sweep import model_task
+from comparisons.variants import ModelRun, run_model
 from linmodel import Scene, load_run
 from linmodel import cache as C
 
@@ -56,28 +54,18 @@ def test_a_damaged_model_entry_is_rebuilt_with_one_line(tmp_path, capfd, kind):
     assert not list((tmp_path / "model").glob(C.BUILDING + "*"))
 
 
-@pytest.mark.parametrize("kind", ["edited", "truncated", "empty", "manifest emptied"])
-def test_a_damaged_ensemble_entry_is_rebuilt_not_reused(tmp_path, capfd, kind):
-    ref = model_run("model, rigid walls", Scene(L=8), 3.0, 1e-3, [1.0, 2.0, 3.0], False)
-    a = ensemble_spread(ref, 3.0, 1e-3, [1.0, 2.0, 3.0], 2, cache_dir=tmp_path)
-    (entry,) = [p for p in tmp_path.iterdir() if p.name.startswith("model-ensemble")]
-    spread = entry / SPREAD
-    if kind == "edited":
-        d = json.loads(spread.read_text())
-        d["zone_angle_mean"] = 99.0
-        spread.write_text(json.dumps(d))
-    elif kind == "truncated":
-        spread.write_text(spread.read_text()[:10])
-    elif kind == "empty":
-        spread.write_text("")
-    else:
-        (entry / C.MANIFEST).write_text("{}")
+@pytest.mark.parametrize("kind", ["edited", "truncated", "manifest emptied", "replaced by a file"])
+def test_a_damaged_variant_run_of_a_comparison_is_rebuilt_not_reused(tmp_path, capfd, kind):
+    """The comparison's model runs (its variants among them) are cache entries too."""
+    run = ModelRun("model, turned contacts", Scene(L=8), 2e-3, direction_perturbation=1e-6, seed=1)
+    path = Path(run_model(run, 3.0, [1.0, 2.0, 3.0], tmp_path))
+    want = load_run(path).history
+    DAMAGE[kind](path)
     capfd.readouterr()
-    b = ensemble_spread(ref, 3.0, 1e-3, [1.0, 2.0, 3.0], 2, cache_dir=tmp_path)
+    again = Path(run_model(run, 3.0, [1.0, 2.0, 3.0], tmp_path))
     err = [ln for ln in capfd.readouterr().err.splitlines() if "damaged" in ln]
-    assert len(err) == 1
-    assert b.zone_angle_mean == a.zone_angle_mean or (np.isnan(a.zone_angle_mean or np.nan))
-    assert b.torque[1].tolist() == a.torque[1].tolist() and C.damage(entry) is None
+    assert again == path and len(err) == 1 and C.damage(path) is None
+    assert load_run(path).history.equals(want)
 
 
 def test_a_failed_build_leaves_the_good_entry_in_place(tmp_path):

@@ -67,17 +67,20 @@ def _all_asserted_rows_pass(rows):
 @pytest.mark.dem
 @pytest.mark.skipif(not HAVE_YADE, reason="YADE is not installed (apt-get install -y yade)")
 def test_model_against_yade_small_scene(tmp_path):
-    """L = 10, theta 0..6, with the real engine: every asserted measure within its tolerance,
-    against the rigid-wall model and against the model with the DEM's wall stiffness."""
+    """L = 10, theta 0..6, with the real engine and every side's variants: every asserted measure
+    passes, against the rigid-wall model and against the model with the DEM's wall stiffness; the
+    uncertainties come from the variants (the model's six runs, YADE's three)."""
     from comparisons.driver import run_compare
 
     s = run_compare(Scene(L=10), engines=("yade",), theta_end=6.0, out=tmp_path / "cmp",
                     cache=tmp_path / "dem", progress=False)
     assert (tmp_path / "cmp" / "report.md").exists() and (tmp_path / "cmp" / "slip_maps.png").exists()
+    assert len(s["variants"]["YADE"]) == 2 and len(s["variants"]["model, rigid walls"]) == 5
     for comp in s["comparisons"]:
-        failed = [r for r in comp["rows"] if r["ok"] is False]
+        failed = [r for r in comp["rows"] if r["status"] != "pass" and r["status"] != "reported"]
         assert not failed, (comp["a"], comp["b"], failed)
-        assert comp["asserted"] >= 15
+        assert comp["asserted"] >= 15 and comp["passed"] == comp["asserted"]
+        assert any(r["u_b"] > 0 for r in comp["rows"] if r["status"] != "reported")
         onset = next(r for r in comp["rows"] if r["measure"] == "onset theta")
         assert abs(onset["diff"]) <= TOL["onset_rel"]
 
@@ -107,10 +110,10 @@ def test_three_way_small_scene(tmp_path):
     from comparisons.driver import run_compare
 
     s = run_compare(Scene(L=10), engines=("yade", "liggghts"), theta_end=6.0, out=tmp_path / "cmp",
-                    cache=tmp_path / "dem", progress=False)
+                    cache=tmp_path / "dem", progress=False, variants=False)
     assert len(s["comparisons"]) == 5 and s["engines_side_by_side"]
     md = (tmp_path / "cmp" / "report.md").read_text()
-    head = md.split("## Headline measures")[1].split("\n| measure | tolerance | ")[1].splitlines()[0]
+    head = md.split("## Headline measures")[1].split("\n| measure | target | ")[1].splitlines()[0]
     assert head.count(" vs ") == 5  # every pair side by side in the headline table
     assert "the engines ran side by side" in (tmp_path / "cmp" / "report.md").read_text()
     for comp in s["comparisons"]:
@@ -127,38 +130,15 @@ def test_model_against_yade_with_fixed_walls(tmp_path):
     from comparisons.driver import run_compare
 
     s = run_compare(Scene(L=10, walls="fixed"), engines=("yade",), theta_end=6.0, out=tmp_path / "cmp",
-                    cache=tmp_path / "dem", progress=False)
+                    cache=tmp_path / "dem", progress=False, variants=False)
     (comp,) = s["comparisons"]  # no elastic-wall variant: a fixed wall has no stiffness to match
     failed = [r for r in comp["rows"] if r["ok"] is False]
     assert not failed and comp["asserted"] >= 15, failed
     rows = {r["measure"]: r for r in comp["rows"]}
     assert abs(rows["onset theta"]["diff"]) <= TOL["onset_rel"]
-    assert rows["depth of first slip (L-1-i-j)"]["a"] <= 1
+    first = [c for c in s["claims"] if c["claim"].startswith("first slip at the free surface")]
+    assert len(first) == 2 and all(c["holds"] and c["value"] <= 1 for c in first), first
 
-
-def test_ensemble_spread_widens_only_chaotic_rows():
-    """A spread below the tolerance changes nothing; one above it makes the bound
-    2 ensemble std for that row only, and the row says so."""
-    from comparisons.compare import ENSEMBLE_SIGMAS, compare_sides
-    from comparisons.ensemble import Spread, run_members, spread_of
-    from comparisons.sides import model_side
-
-    sc = Scene(L=12)
-    snaps = [float(t) for t in range(1, 7)]
-    ref = model_side(simulate(sc, theta_end=6, dtheta=2e-3, snapshots=[0.0] + snaps), "ref")
-    members = run_members(sc, 6, 2e-3, snaps, 2)
-    sp = spread_of(ref, members)
-    assert sp.members == 3 and max(sp.total_slip.values()) < 1e-6  # deterministic this early
-    plain, _ = compare_sides(ref, members[0])
-    with_sp, _ = compare_sides(ref, members[0], spread=sp)
-    assert [r.ok for r in plain] == [r.ok for r in with_sp] and not any(r.widened for r in with_sp)
-    # a made-up spread of 10% at theta = 5: that row's bound becomes 20%, no other row moves
-    big = Spread(total_slip={**sp.total_slip, 5.0: 0.10}, torque=sp.torque, zone_angle_mean=None,
-                 members=3, perturbation=sp.perturbation)
-    rows, _ = compare_sides(ref, members[0], spread=big)
-    wide = [r for r in rows if r.widened]
-    assert [r.measure for r in wide] == ["total slip, theta=5"]
-    assert wide[0].width == pytest.approx(ENSEMBLE_SIGMAS * 0.10) and "ensemble std" in wide[0].tolerance
 
 
 @pytest.mark.dem
@@ -176,3 +156,55 @@ def test_engines_side_by_side_fail_together(tmp_path):
                     cache=tmp_path / "dem", progress=False, protocol=prot)
     assert not process._RUNNING
     assert not (tmp_path / "cmp" / "report.md").exists()
+
+
+def test_the_verdict_rule_of_vv20_on_hand_made_numbers():
+    """E against max(T, 2u), not determined where u > T (ASME V&V 20, with the targets as floors)."""
+    from comparisons.compare import FAIL, PASS, UNDETERMINED, decide
+
+    T = 0.01
+    assert decide(0.009, T, 0.0) == PASS and decide(-0.011, T, 0.0) == FAIL
+    assert decide(0.015, T, 0.008) == PASS  # 2u = 0.016 widens the bound
+    assert decide(0.017, T, 0.008) == FAIL
+    assert decide(0.0, T, 0.0101) == UNDETERMINED and decide(5.0, T, 0.02) == UNDETERMINED
+    assert decide(float("nan"), T, 0.0) == FAIL and decide(None, T, 0.0) == FAIL
+
+
+def test_each_sides_uncertainty_is_the_spread_of_its_variants():
+    """Variants widen the bound of the rows they move and no other; a side whose variants move a
+    measure beyond its target makes that row not determined, never passing."""
+    import dataclasses
+
+    from comparisons.compare import PASS, UNDETERMINED, compare_sides, verdict
+    from comparisons.sides import model_side
+
+    snaps = [0.0] + [float(t) for t in range(1, 7)]
+    run = lambda sc, **kw: model_side(simulate(sc, theta_end=6, dtheta=2e-3, snapshots=snaps, **kw), "x")  # noqa: E731
+    a, b = run(Scene(L=12)), run(Scene(L=12))
+    plain, _ = compare_sides(a, b)
+    assert all(r.status == PASS for r in plain if r.asserted) and all(r.u == 0 for r in plain)
+    # the same model with stiffer walls as a's variant: it moves the onset by a known amount
+    v = run(Scene(L=12, kw=10.0))
+    a.variants = [v]
+    rows, _ = compare_sides(a, b)
+    onset = next(r for r in rows if r.measure == "onset theta")
+    want = np.std([a.onset, v.onset], ddof=1) / a.onset  # the sample std of the two, relative
+    assert onset.u_a == pytest.approx(want, rel=1e-9) and onset.u_b == 0 and onset.u > 0
+    # a made-up variant whose onset is 5% off: the onset is not determined to 1%
+    a.variants = [dataclasses.replace(v, onset=1.07 * a.onset)]
+    rows, _ = compare_sides(a, b)
+    onset = next(r for r in rows if r.measure == "onset theta")
+    assert onset.status == UNDETERMINED and onset.ok is False
+    assert verdict(rows)["undetermined"] >= 1 and verdict(rows)["passed"] < verdict(rows)["asserted"]
+
+
+def test_the_zone_angle_leaves_the_surface_parallel_front_out():
+    """Two clusters in one window: a zone along eta and a front along the free surface; the
+    zones' angle is the zone's alone, the front's weight share is reported."""
+    from comparisons import measures as M
+
+    clusters = [dict(weight=1.0, angle=3.0, population="zone"), dict(weight=3.0, angle=60.0, population="front")]
+    mean, front = M.zone_population(clusters)
+    assert mean == pytest.approx(3.0) and front == pytest.approx(0.75)
+    assert M.surface_angle(np.radians(60.0)) == pytest.approx(60.0)
+    assert M.zone_population([dict(weight=1.0, angle=61.0, population="front")]) == (None, 1.0)

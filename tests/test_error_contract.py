@@ -38,7 +38,7 @@ COMPARE = [("--engine", v, "--engine") for v in ("nosuch", ",")] + \
           [("--theta-end", v, "theta_end") for v in ("0.5", "1e5", "nan")] + \
           [("--dtheta", v, "dtheta") for v in ("0", "-1")] + \
           [("--rate-factor", v, "rate_factor") for v in ("0", "101", "nan")] + \
-          [("--ensemble", v, "ensemble") for v in ("-1", "51", "abc")]
+          [("--ensemble", v, "perturbed") for v in ("-1", "51", "abc")]
 
 CASES = []
 for cmd, base, table in [

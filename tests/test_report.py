@@ -2,6 +2,7 @@
 what the code does (its thresholds come from the constants the measures use), and rows.csv
 holds every row of every pair."""
 import csv
+import dataclasses
 import io
 
 import pytest
@@ -10,7 +11,7 @@ from markdown_it import MarkdownIt
 import linmodel
 from comparisons import measures as M
 from comparisons import report as R
-from comparisons.compare import TOL, compare_sides
+from comparisons.compare import FAIL, TOL, compare_sides, verdict
 from comparisons.sides import model_side
 from dem_reference import Protocol
 
@@ -25,10 +26,17 @@ def pair():
     b.info.update(engine="standin", version="stand-in 1.0")
     rows, det = compare_sides(a, b)
     summary = dict(theta_end=6.0, comparisons=[dict(a=a.name, b=b.name, walls_a=a.walls, walls_b=b.walls,
-                                                    passed=sum(bool(r.ok) for r in rows if r.ok is not None),
-                                                    asserted=sum(r.ok is not None for r in rows))],
+                                                    **verdict(rows), rows=[r.as_dict() for r in rows])],
                    run_seconds={"a": 1.0}, engines={"standin": "stand-in 1.0"})
     return a, b, rows, det, summary
+
+
+def _with_status(rows, chosen, status):
+    return [dataclasses.replace(r, status=status) if r in chosen else r for r in rows]
+
+
+def _explain(monkeypatch, entries):
+    monkeypatch.setattr(R, "explanations", lambda: entries)
 
 
 def _text(pair, **kw):
@@ -66,9 +74,9 @@ def test_every_table_row_renders_with_all_its_cells(pair):
         width = len(t[0])
         assert all(len(r) == width for r in t), t
     headline = tables[0]
-    assert headline[0][:2] == ["measure", "tolerance"]
+    assert headline[0][:2] == ["measure", "target"]
     tols = {r[0]: r[1] for r in headline[1:]}
-    assert tols["onset theta"] == f"abs(rel) <= {TOL['onset_rel']:.0%}"  # the pipe-free form survives
+    assert float(tols["onset theta"]) == TOL["onset_rel"]
 
 
 def test_the_text_takes_its_thresholds_from_the_code(pair, monkeypatch):
@@ -77,6 +85,8 @@ def test_the_text_takes_its_thresholds_from_the_code(pair, monkeypatch):
     monkeypatch.setitem(TOL, "jaccard_early_until", 7.0)
     md = _text(pair)
     assert "7% of mu g_eta / k_t" in md and "to theta = 7 and" in md and "5% of mu g_eta" not in md
+    monkeypatch.setitem(TOL, "orient_max", 33.0)
+    assert "within 33 deg" in _text(pair)
 
 
 def test_rows_csv_holds_every_row(pair):
@@ -88,35 +98,47 @@ def test_rows_csv_holds_every_row(pair):
     assert len(asserted) == sum(r.ok is not None for r in rows)
 
 
-def test_failing_rows_are_listed_with_a_reason_when_one_is_known(pair, monkeypatch):
-    a, b, rows, det, summary = pair
-    bad = next(r for r in rows if r.ok is not None)
-    rows = [type(bad)(**{**bad.__dict__, "ok": False}) if r is bad else r for r in rows]
-    pair_name = f"{R.side_key(a)} vs {R.side_key(b)}"
-    monkeypatch.setattr(R, "KNOWN_REASONS", [(pair_name, 12, 0.5, "^onset theta$", "measured: a stand-in reason"),
-                                             (pair_name, 30, 0.5, ".", "measured at another size: not this one"),
-                                             (pair_name, 12, 0.1, ".", "measured at another mu: not this one"),
-                                             ("yade vs liggghts", 12, 0.5, ".", "another pair: not this one")])
-    md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
-                       summary)
-    fail = [t for t in _tables(md) if t[0][-1] == "reason"]
-    assert fail and fail[0][1][1] == bad.measure
-    if bad.measure == "onset theta":
-        assert fail[0][1][-1] == "[1]" and "\n1. measured: a stand-in reason" in md
-    else:
-        assert fail[0][1][-1] == "not established" and "Reasons:" not in md
+def _fail_table(md):
+    return next((t for t in _tables(md) if t[0][-1] == "note"), None)
 
 
-def test_a_reason_shared_by_failing_rows_is_written_once(pair, monkeypatch):
+def test_failing_rows_are_listed_with_the_tested_value_and_an_explanation_only_where_it_was_measured(pair, monkeypatch):
     a, b, rows, det, summary = pair
-    asserted = [r for r in rows if r.ok is not None][:3]
-    rows = [type(r)(**{**r.__dict__, "ok": False}) if r in asserted else r for r in rows]
+    bad = next(r for r in rows if r.measure == "onset theta")
+    rows = _with_status(rows, [bad], FAIL)
     pair_name = f"{R.side_key(a)} vs {R.side_key(b)}"
-    why = "measured: one reason for every row"
-    monkeypatch.setattr(R, "KNOWN_REASONS", [(pair_name, 12, 0.5, ".", why)])
+    E = bad.diff
+    _explain(monkeypatch, [
+        dict(pairs=[pair_name], L=12, mu=0.5, measure="^onset theta$", range=[E - 1e-3, E + 1e-3],
+             text="measured: a stand-in explanation"),
+        dict(pairs=[pair_name], L=30, mu=0.5, measure=".", text="measured at another size: not this one"),
+        dict(pairs=[pair_name], L=12, mu=0.1, measure=".", text="measured at another mu: not this one"),
+        dict(pairs=["yade vs liggghts"], L=12, mu=0.5, measure=".", text="another pair: not this one")])
     md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
                        summary)
-    fail = next(t for t in _tables(md) if t[0][-1] == "reason")
+    fail = _fail_table(md)
+    assert fail and fail[1][1] == "onset theta" and fail[1][9] == FAIL
+    assert float(fail[1][4]) == pytest.approx(E, rel=1e-3)  # the value tested against the bound
+    assert fail[1][-1] == "[1]" and "\n1. measured: a stand-in explanation" in md
+    # measured over another range of E: not shown
+    _explain(monkeypatch, [dict(pairs=[pair_name], L=12, mu=0.5, measure="^onset theta$", range=[E + 1, E + 2],
+                                text="measured elsewhere")])
+    md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
+                       summary)
+    assert _fail_table(md)[1][-1] == "" and "measured elsewhere" not in md
+
+
+def test_an_explanation_shared_by_failing_rows_is_written_once_and_changes_no_verdict(pair, monkeypatch):
+    a, b, rows, det, summary = pair
+    asserted = [r for r in rows if r.asserted][:3]
+    rows = _with_status(rows, asserted, FAIL)
+    pair_name = f"{R.side_key(a)} vs {R.side_key(b)}"
+    why = "measured: one explanation for every row"
+    _explain(monkeypatch, [dict(pairs=[pair_name], L=12, mu=0.5, measure=".", text=why)])
+    md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
+                       summary)
+    fail = _fail_table(md)
     assert [row[1] for row in fail[1:]] == [r.measure for r in asserted]
-    assert all(row[-1] == "[1]" for row in fail[1:])
+    assert all(row[-1] == "[1]" and row[9] == FAIL for row in fail[1:])
     assert md.count(why) == 1 and f"1. {why}" in md
+    assert verdict(rows)["failed"] == 3  # explained, still failed

@@ -45,6 +45,13 @@ class YadeEngine(Engine):
             return base.replace(rate_elastic=None)
         return base.replace(rate=rate_factor * base.rate, rate_elastic=base.rate)
 
+    def uncertainty_variants(self, protocol, options):
+        # and the other local damping of the elastic phase (docs/dem_protocol.md: the damping
+        # moves the pre-onset lag, so its effect belongs in YADE's uncertainty)
+        other = 0.3 if options.damping_elastic < 0.2 else 0.1
+        return super().uncertainty_variants(protocol, options) + [
+            (f"elastic-phase damping {other:g}", protocol, options.replace(damping_elastic=other))]
+
     def check(self, scene, protocol, options):
         check(scene, protocol)
 
