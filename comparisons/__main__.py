@@ -20,7 +20,7 @@ from linmodel.solver import SolverError
 from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
 from .figures import verdict_figure
 from .report import README_BEGIN, README_END, replace_readme_block, summary_label, verdict_markdown
-from .sweep import check_rows, read_table, sweep
+from .sweep import check_rows, local_client, read_table, sweep
 from .variants import DIRECTION_PERTURBATION
 
 PROG = "python -m comparisons"
@@ -35,6 +35,24 @@ def engines_from(name: str):
         raise SceneError(f"--engine must be 'all' or a comma-separated list of {sorted(dem_reference.ENGINES)}, "
                          f"got {name!r}")
     return names
+
+
+def model_client(workers: int, scheduler: str | None):
+    """A Dask client for the model runs of a comparison, or None to run them in this process."""
+    if scheduler:
+        from distributed import Client  # distributed (Dask) takes a second to import: only parallel runs need it
+
+        return Client(scheduler, timeout=10)
+    return local_client(workers) if workers > 1 else None
+
+
+def close_client(client):
+    if client is None:
+        return
+    cluster = client.cluster
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def run_sweep(a) -> int:
@@ -142,6 +160,11 @@ def main(argv=None) -> int:
     r.add_argument("--perturbed", "--ensemble", dest="perturbed", type=int, default=2,
                    help="model runs with every contact's line turned at random by "
                         f"{DIRECTION_PERTURBATION:g} rad, among the variants that measure the model's uncertainty")
+    r.add_argument("--model-workers", type=int, default=1,
+                   help="model runs at once (the compared sides and their variants), as tasks on a local Dask "
+                        "cluster of this many single-threaded workers; 1: one after another in this process. The "
+                        "engines keep one core each: on a machine with C cores and E engines, C - E is what is left")
+    r.add_argument("--scheduler", default=None, help="run the model tasks on this Dask scheduler instead")
     r.add_argument("--no-variants", action="store_true",
                    help="run no variants: every side's uncertainty is then not measured (u = 0), the targets alone "
                         "decide")
@@ -181,6 +204,16 @@ def main(argv=None) -> int:
             raise SceneError(f"rate_factor must be in (0, 100], got {a.rate_factor}")
         if not 0 <= a.perturbed <= 50:
             raise SceneError(f"perturbed must be in [0, 50] runs, got {a.perturbed}")
+        if not 1 <= a.model_workers <= 64:
+            raise SceneError(f"model_workers must be in [1, 64], got {a.model_workers}")
+        if a.scheduler is not None and not SCHEDULER_RE.match(a.scheduler):
+            raise SceneError(f"--scheduler must be a Dask scheduler address such as tcp://HOST:PORT, got "
+                             f"{a.scheduler!r}")
+        if not 1 <= a.model_workers <= 64:
+            raise SceneError(f"model_workers must be in [1, 64], got {a.model_workers}")
+        if a.scheduler is not None and not SCHEDULER_RE.match(a.scheduler):
+            raise SceneError(f"--scheduler must be a Dask scheduler address such as tcp://HOST:PORT, got "
+                             f"{a.scheduler!r}")
         options = options_from_args(a, dem_reference.ENGINES, engines)
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
@@ -196,11 +229,12 @@ def main(argv=None) -> int:
         print(json.dumps(dict(scene=scene.to_dict(), engines=engines, theta_end=a.theta_end, dtheta=a.dtheta,
                               options={n: o.to_dict() for n, o in options.items()}, out=a.out), indent=1))
         return 0
-
+    client = None
     try:
+        client = model_client(a.model_workers, a.scheduler)
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
-                        parallel=not a.serial, variants=not a.no_variants, perturbed=a.perturbed)
+                        parallel=not a.serial, variants=not a.no_variants, perturbed=a.perturbed, client=client)
     except SceneError as e:  # a protocol, an engine's option, the output folder (taken by another run)
         return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:
@@ -209,6 +243,11 @@ def main(argv=None) -> int:
     except SolverError as e:
         print(f"{PROG}: the model stopped: {e}", file=sys.stderr)
         return cliargs.EXIT_FAILED
+    except (OSError, TimeoutError) as e:  # a scheduler that does not answer
+        print(f"{PROG}: no Dask scheduler answers at {a.scheduler} ({type(e).__name__}: {e})", file=sys.stderr)
+        return cliargs.EXIT_FAILED
+    finally:
+        close_client(client)
     for c in s["comparisons"]:
         print(f"{c['a']} vs {c['b']}: {c['passed']}/{c['asserted']} pass")
     print(f"report: {a.out}/report.md")
