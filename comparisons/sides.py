@@ -57,4 +57,5 @@ def dem_side(run, ops, name: str, engine: str) -> Side:
     return Side(name=name, walls=walls, scene=run.scene, ops=ops,
                 thetas=[t for t in run.thetas], fields=lambda th: dem_fields(run, th, ops, bodies0=b0),
                 history=hist, onset=run.onset(), seconds=float(run.meta.get("wall_seconds") or np.nan),
+                robust_onset=run.robust_onset(),
                 info=dict(engine=engine, path=str(run.path), version=run.meta.get("engine_version", "")))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linmodel.coulomb import AT_LIMIT, coulomb_ratio
+from linmodel.coulomb import AT_LIMIT, coulomb_ratio, robust_count
 from linmodel.lattice import make_lattice
 from linmodel.operators import prescribed_contacts
 
@@ -96,6 +96,10 @@ class Frames:
         pres = prescribed_contacts(lat, self.scene)
         self.prescribed = np.zeros((2, L + 1, L + 1), bool)
         self.prescribed[lat.is_eta[pres].astype(int), ci[pres], cj[pres]] = True
+        # the contacts of the model's first slip's row, for the robust onset (a share of them at the limit)
+        row = geometry.first_slip_row
+        self.first_row = np.zeros((2, L + 1, L + 1), bool)
+        self.first_row[lat.is_eta[row].astype(int), ci[row], cj[row]] = True
         self.L = L
 
     # --- one frame ----------------------------------------------------------------------------
@@ -141,6 +145,11 @@ class Frames:
         ratio = coulomb_ratio(-Fn, Ft, self.scene.mu, 1.0)
         at_limit = ratio >= 1 - AT_LIMIT
         is_xi = kind[checked] == ff.KIND["xi"]
+        lat_checked = checked & lattice
+        in_row = np.zeros(len(c), bool)
+        in_row[lat_checked] = self.first_row[kind[lat_checked].astype(int), c[lat_checked, 3].astype(int),
+                                             c[lat_checked, 4].astype(int)]
+        n_row = int((at_limit & in_row[checked]).sum())
         t_w, n_w = g.wall_frame(fr.alpha)
         turning = c[:, 2] == ff.KIND[self.scene.rotating + "-wall"]
         f_on_disk = c[turning, 5:7] + c[turning, 7:9]
@@ -167,7 +176,8 @@ class Frames:
         unit_torque = u.m * u.g * u.diameter
         return dict(theta=fr.theta, max_ratio=float(ratio.max()) if ratio.size else 0.0,
                     n_sliding=int(at_limit.sum()), n_sliding_xi=int((at_limit & is_xi).sum()),
-                    n_near=int(((ratio >= 1 - NEAR_LIMIT) & ~at_limit).sum()), torque_row=torque_row / unit_torque,
+                    n_near=int(((ratio >= 1 - NEAR_LIMIT) & ~at_limit).sum()), n_row_at_limit=n_row,
+                    torque_row=torque_row / unit_torque,
                     torque_wall=torque_wall / unit_torque, unbalanced=unbalanced, kinetic=kinetic,
                     n_contacts=int(disk.sum()), iteration=int(fr.iteration), rate=float(fr.rate), held=int(fr.held))
 
@@ -231,4 +241,5 @@ class Frames:
     def finish(self) -> dict:
         """Write the history; the part of the meta that the frames determine."""
         ff.write_history(self.work / ff.HISTORY, self.history)
-        return dict(snapshots=self.snapshots, settled_max_shear=self.settled_max_shear, kinds=ff.KIND)
+        return dict(snapshots=self.snapshots, settled_max_shear=self.settled_max_shear, kinds=ff.KIND,
+                    first_row_size=int(self.first_row.sum()), robust_count=robust_count(self.first_row))

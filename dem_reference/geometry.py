@@ -10,11 +10,13 @@ import math
 
 import numpy as np
 
-from linmodel.equilibrium import initial_state, wall_reactions
+from linmodel.coulomb import first_slip_row, onset_per_contact
+from linmodel.equilibrium import initial_state, linear_response, wall_reactions
 from linmodel.lattice import cartesian_displacement
 from linmodel.memory import check_memory
 from linmodel.operators import build_operators
 from linmodel.scene import Scene
+from linmodel.solver import LinearSolver
 
 from .protocol import Protocol
 
@@ -120,6 +122,16 @@ class Geometry:
         ops = build_operators(model)
         st = initial_state(ops)
         return ops, st, wall_reactions(ops, st.N0, st.T0, st.q0, 0.0)
+
+    @functools.cached_property
+    def first_slip_row(self) -> np.ndarray:
+        """The lattice contacts of the model's first slip's row (``linmodel.coulomb.first_slip_row``:
+        the first contact's direction and depth), from the model with the DEM's walls: what the
+        robust onset counts on both sides."""
+        ops, st, _ = self._model_start
+        q1 = linear_response(ops, LinearSolver(ops.K).solve)
+        th = onset_per_contact(st.N0, ops.BN @ q1, ops.BT @ q1, self.scene.mu, self.scene.kt, loadable=ops.loadable)
+        return first_slip_row(ops.lat, int(np.argmin(th)))
 
     def start_displacements(self) -> np.ndarray:
         """Cartesian displacements (DEM lengths, shape (n, 2)) of the model's frictionless

@@ -168,6 +168,24 @@ class DemRun:
         h = self.history()
         return onset_from_ratio_history(h["theta"], h["max_ratio"])
 
+    def robust_onset(self) -> float | None:
+        """The theta at which ``robust_count`` contacts of the first slip's row are at their
+        Coulomb limit (``linmodel.coulomb.robust_count``), between the two history rows around it:
+        the k-th contact's arrival taken as evenly spread over that interval (None: never, or a
+        result without the count)."""
+        h = self.history()
+        k = self.meta.get("robust_count")
+        if k is None or "n_row_at_limit" not in h:
+            return None
+        n, th = h["n_row_at_limit"].to_numpy(float), h["theta"].to_numpy(float)
+        hit = np.flatnonzero(n >= k)
+        if not hit.size:
+            return None
+        i = int(hit[0])
+        if i == 0 or n[i] == n[i - 1]:
+            return float(th[i])
+        return float(th[i - 1] + (k - n[i - 1] - 0.5) / (n[i] - n[i - 1]) * (th[i] - th[i - 1]))
+
 
 def load(path) -> DemRun:
     """A finished result directory; ``fileformat.ResultError`` if it is incomplete or damaged."""
