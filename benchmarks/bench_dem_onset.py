@@ -11,7 +11,7 @@ linear state never falls back: this is the size of the packing's motion about th
 changes should move a quasi-static onset: the spread of an engine's rows is how well that
 engine determines the onset at this scene.
 
-    .venv/bin/python benchmarks/bench_dem_onset.py --L 100 --mu 0.1 --yade-damping-elastic 0.1,0.3 --out benchmarks/results/dem_onset_L100_mu0.1.csv
+    .venv/bin/python benchmarks/bench_dem_onset.py --L 100 --mu 0.1 --out benchmarks/results/dem_rate_ladder_L100_mu0.1.csv
 """
 from __future__ import annotations
 
@@ -24,11 +24,13 @@ from pathlib import Path
 import numpy as np
 
 import dem_reference
+from comparisons.mapping import dem_fields
 from linmodel import Scene, simulate
-from linmodel.coulomb import onset_from_ratio_history
+from linmodel.coulomb import first_slip_row, onset_from_ratio_history
 
 FIELDS = ["engine", "rate_factor", "rate", "yade_damping_elastic", "history_dtheta", "onset_fine", "onset_coarse",
-          "onset_model", "fine_rel", "coarse_rel", "largest_fallback", "wall_seconds"]
+          "onset_model", "fine_rel", "coarse_rel", "robust_onset", "robust_onset_model", "robust_rel",
+          "row_T_rel_l2", "row_T_max_rel", "largest_fallback", "wall_seconds"]
 
 
 def write_table(path: Path, script: str, argv, about: str, fields, rows):
@@ -58,26 +60,35 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--L", type=int, default=100)
     ap.add_argument("--mu", type=float, default=0.1)
-    ap.add_argument("--theta-end", type=float, default=0.6, help="a little past the onset (0.52 at L = 100, mu = 0.1)")
-    ap.add_argument("--spacings", default="0.02,0.002", help="history spacings of these runs")
+    ap.add_argument("--theta-end", type=float, default=0.7, help="a little past the onset (0.535 at L = 100, mu = 0.1)")
+    ap.add_argument("--spacings", default="0.002", help="history spacings of these runs")
     ap.add_argument("--coarse", type=float, default=None, help="the comparison's spacing (default: the protocol's)")
     ap.add_argument("--engines", default="yade,liggghts")
-    ap.add_argument("--factors", default="1,0.5", help="rate factors against the default rate")
+    ap.add_argument("--factors", default="1,0.5,0.25,0.125", help="rate factors against the default rate")
     ap.add_argument("--yade-damping-elastic", default="", help="comma-separated local dampings (default: YADE's own)")
+    ap.add_argument("--snapshot", type=float, default=0.4,
+                    help="a theta before the onset: T of the first slip's row against the model's there")
     ap.add_argument("--cache", type=Path, default=None, help="keep the DEM runs here (a rerun reuses them)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     sc = Scene(L=a.L, mu=a.mu)
     base = dem_reference.default_protocol(sc)
     coarse = a.coarse or base.history_dtheta
-    model = simulate(sc, theta_end=a.theta_end, dtheta=1e-4, snapshots=[0.0])
+    model = simulate(sc, theta_end=a.theta_end, dtheta=1e-4, snapshots=[0.0, a.snapshot])
     onset_model = float(model.onset_theta_exact)
+    robust_model = model.summary["onset_theta_robust"]
+    lat = model.ops.lat
+    c0 = lat.contact_id(model.summary["onset_contact"]["i"], model.summary["onset_contact"]["j"],
+                        model.summary["onset_contact"]["dir"])
+    row_mask = first_slip_row(lat, c0)
+    T_model = model.state(a.snapshot).T[row_mask]
+    big = np.abs(T_model) > 1e-3 * np.abs(T_model).max()  # contacts with a T to be off by (not the corner's)
     dampings = [float(x) for x in a.yade_damping_elastic.split(",") if x.strip()] or [None]
     rows = []
     plans = [(float(f), float(h)) for f in a.factors.split(",") for h in a.spacings.split(",")]
     for factor, spacing in plans:
-        prot = base.replace(theta_end=a.theta_end, snapshots=(), history_dtheta=spacing, rate=factor * base.rate,
-                            rate_elastic=None)
+        prot = base.replace(theta_end=a.theta_end, snapshots=(a.snapshot,), history_dtheta=spacing,
+                            rate=factor * base.rate, rate_elastic=None)
         for eng in a.engines.split(","):
             for damping in (dampings if eng == "yade" else [None]):
                 options = dem_reference.get_engine(eng).make_options(damping_elastic=damping) if damping is not None else None
@@ -87,10 +98,16 @@ def main(argv=None):
                 fine = onset_from_ratio_history(th, r)
                 coarse_onset = onset_from_ratio_history(*thinned(th, r, coarse))
                 hit = np.flatnonzero(th >= (fine if fine is not None else np.inf))
+                T_dem = dem_fields(run, a.snapshot, model.ops)["T"][row_mask]
+                robust = run.robust_onset()
                 row = dict(engine=eng, rate_factor=factor, rate=prot.rate, yade_damping_elastic="" if damping is None else damping,
                            history_dtheta=spacing, onset_fine=fine, onset_coarse=coarse_onset, onset_model=onset_model,
                            fine_rel=None if fine is None else fine / onset_model - 1,
                            coarse_rel=None if coarse_onset is None else coarse_onset / onset_model - 1,
+                           robust_onset=robust, robust_onset_model=robust_model,
+                           robust_rel=None if robust is None or robust_model is None else robust / robust_model - 1,
+                           row_T_rel_l2=float(np.linalg.norm(T_dem - T_model) / np.linalg.norm(T_model)),
+                           row_T_max_rel=float(np.max(np.abs(T_dem[big] / T_model[big] - 1))),
                            largest_fallback=largest_fallback(r, hit[0] if hit.size else len(r)),
                            wall_seconds=run.meta.get("wall_seconds"))
                 rows.append(row)
