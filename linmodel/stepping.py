@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .coulomb import broken_contacts, coulomb_limit, slip_update
+from .coulomb import coulomb_limit, slip_update
 from .memory import available_bytes
 from .solver import SolverError
+from .steploop import DONE, NEED_COLUMNS, CandidateBlock, SlipLog, choose_kernel, functions
 
 
 class StepContext:
@@ -138,20 +139,37 @@ class ResponseCache:
             out[:, sel] = blk[np.ix_(rows, l)]
         return out
 
+    def gather_t(self, rows: np.ndarray, p: np.ndarray, out: np.ndarray, copy=None):
+        """``out[k] = M[rows, p_k]``: the columns ``p`` on ``rows``, as the rows of a C-ordered
+        ``out`` (a block's columns are contiguous, so ``blk.T`` reads them as rows). ``copy``:
+        a compiled ``(blkT, l, rows, out, sel)`` doing the same (linmodel.kernel.gather_rows)."""
+        for blk, l, sel in self._by_block(p):
+            if copy is None:
+                out[sel] = blk.T[l][:, rows]
+            else:
+                copy(blk.T, l, rows, out, sel)
+
 
 class FastStepper:
-    """The paper loop with incremental contact forces and certified candidate sets."""
+    """The paper loop with incremental contact forces and certified candidate sets.
+
+    ``kernel``: which implementation of the per-step candidate loop runs (linmodel.steploop:
+    'numba' or 'numpy', same results; None: ``$LINMODEL_KERNEL``, else numba if importable)."""
 
     resolve_above = 48  # slips at a sync above which one solve beats reading their columns (L = 100)
 
-    def __init__(self, ctx: StepContext, F1: np.ndarray, sync_every: int = 200, safety: float = 3.0):
+    def __init__(self, ctx: StepContext, F1: np.ndarray, sync_every: int = 200, safety: float = 3.0,
+                 kernel: str | None = None):
         self.ctx = ctx
         self.F1 = F1  # d[N; T]/dtheta with slips fixed
         self.cache = ResponseCache(ctx)
         self.sync_every = max(1, int(sync_every))
         self.safety = safety
+        self.kernel = choose_kernel(kernel)
+        self._steps, self._copy = functions(self.kernel)
         self.use_prev = None  # slip part of the last certificate bound: predicts the next one
         self.nsteps_prev = 1
+        self.log_guess = 64  # entries of the last interval's slip log: the next one's first size
         self.n_rollbacks = 0
         self.n_syncs = 0
         self.max_drift = 0.0  # incremental against exact forces at syncs (relative)
@@ -165,8 +183,8 @@ class FastStepper:
         """Advance steps k0..k1 (inclusive), calling ``on_step(k, info)`` after each update.
 
         ``info``: at a sync step ``exact`` is True and ``q, N, T, Psi, Psi_eq`` are complete;
-        between syncs ``N, T`` hold the candidate contacts only. ``broken`` (global contact
-        indices) is always there. Steps in ``must_sync`` (snapshots) are always syncs.
+        between syncs ``exact`` is False and only ``broken`` is there. ``broken`` (global contact
+        indices, ascending) is always there. Steps in ``must_sync`` (snapshots) are always syncs.
         """
         ctx = self.ctx
         marks = sorted(int(m) for m in must_sync if k0 < m <= k1)
@@ -187,22 +205,23 @@ class FastStepper:
                     break
             extra = np.zeros(ctx.nc, bool)
             while True:
-                events = []
-                ok, Psi_new, pend = self._interval(k, kend, Psi, F, q, events, extra)
+                ok, Psi_new, pend, first, log = self._interval(k, kend, Psi, F, q, extra)
                 if ok:
                     break
                 self.n_rollbacks += 1
                 extra |= pend  # watch the contacts the certificate could not clear, and redo
-            for kk, info in events:
-                on_step(kk, info)
+            on_step(k, first)
+            for kk in range(k + 1, kend):
+                on_step(kk, dict(exact=False, broken=log.broken(kk)))
             Psi, pending = Psi_new, (kend, pend[0], pend[1]) if pend is not None else None
             k = kend
         return Psi
 
-    def _interval(self, k, kend, Psi, F, q, events, extra):
+    def _interval(self, k, kend, Psi, F, q, extra):
         """Steps k..kend-1 from the exact forces F at step k.
 
-        Returns ``(True, Psi, (rows, FC))`` when certified, else ``(False, None, bad)``."""
+        Returns ``(True, Psi, (rows, FC), sync step's info, SlipLog)`` when certified, else
+        ``(False, None, bad, None, None)``."""
         ctx, nc, cache = self.ctx, self.ctx.nc, self.cache
         mu, kt = ctx.mu, ctx.kt
         N, T = F[:nc], F[nc:]
@@ -217,9 +236,9 @@ class FastStepper:
         elif idx.size:
             p = cache.ensure(idx)
             F = F + cache.matvec(p, dPsi[idx])
-        events.append((k, dict(exact=True, q=q, N=N, T=T_new, broken=idx, Psi=Psi.copy(), Psi_eq=Psi_eq)))
+        first = dict(exact=True, q=q, N=N, T=T_new, broken=idx, Psi=Psi.copy(), Psi_eq=Psi_eq)
         if kend == k + 1:
-            return True, Psi, None
+            return True, Psi, None, first, None
         F = F + ctx.dtheta * self.F1  # forces at step k+1, before its update
         nsteps = kend - k - 1
         m_start = self._margin(F[:nc], F[nc:])
@@ -230,42 +249,7 @@ class FastStepper:
         C = np.nonzero(cand)[0]
         self.candidates_max = max(self.candidates_max, C.size)
         rows = np.r_[C, C + nc]
-        nC = C.size
-        FC = F[rows]
-        F1C = self.F1[rows] * ctx.dtheta
-        sgnC = ctx.ops.sgn[C]
-        # response columns of the cached candidates, restricted to candidate rows, contiguous:
-        # a dense product beats gathering columns once many of them slip in a step
-        posC = cache.pos[C]
-        H = np.nonzero(posC >= 0)[0]
-        MH = cache.gather(rows, posC[H])
-        locH = -np.ones(nC, dtype=np.int64)
-        locH[H] = np.arange(H.size)
-        absslip = np.zeros(nC)  # sum of |dPsi| per candidate over the interval, for the bound
-        for kk in range(k + 1, kend):
-            NC, TC = FC[:nC], FC[nC:]
-            loc, Tn, d = broken_contacts(NC, TC, sgnC, mu, kt)
-            if loc.size:
-                if (locH[loc] < 0).any():
-                    new = loc[locH[loc] < 0]
-                    p = cache.ensure(C[new])
-                    MH = np.asfortranarray(np.column_stack([MH, cache.gather(rows, p)]))
-                    locH[new] = np.arange(MH.shape[1] - new.size, MH.shape[1])
-                gidx = C[loc]
-                Psi[gidx] += d
-                absslip[loc] += np.abs(d)
-                if 4 * loc.size > MH.shape[1]:
-                    dv = np.zeros(MH.shape[1])
-                    dv[locH[loc]] = d
-                    FC += MH @ dv
-                else:
-                    FC += MH[:, locH[loc]] @ d
-                Tout = TC.copy()
-                Tout[loc] = Tn
-                events.append((kk, dict(exact=False, N=NC, T=Tout, broken=gidx)))
-            else:
-                events.append((kk, dict(exact=False, N=NC, T=TC, broken=C[:0])))
-            FC += F1C
+        FC, absslip, log, block = self._candidate_loop(k + 1, kend, C, rows, F[rows], Psi)
         # certificate: bound how far every non-candidate's margin can have moved. The tile maxima
         # give a bound per tile for the price of (slipped x tiles); only the contacts that bound
         # cannot clear by a wide margin get the exact bound |M[r, s]| |dPsi_s|, from their rows.
@@ -275,9 +259,51 @@ class FastStepper:
         # candidates too: their exact bound is the next interval's prediction (use_prev)
         R = np.flatnonzero(cand | (m_start - drift < self.safety * use_slip))
         if R.size and s.size:
-            use_slip[R] = mu * (np.abs(cache.gather(R, ps)) @ a) + kt * (np.abs(cache.gather(R + nc, ps)) @ a)
+            use_slip[R] = self._slip_bound(R, cand, block, s, ps, a)
         self.use_prev, self.nsteps_prev = use_slip, nsteps
         bad = ~cand & (m_start - drift - use_slip < 0)
         if bad.any():
-            return False, None, bad
-        return True, Psi, (rows, FC)
+            return False, None, bad, None, None
+        return True, Psi, (rows, FC), first, log
+
+    def _candidate_loop(self, k_first, kend, C, rows, FC, Psi):
+        """Steps k_first..kend-1 on the candidates ``C`` (linmodel.steploop), from their forces
+        ``FC`` at k_first; ``Psi`` is updated in place. Returns the forces after the last step,
+        the sum of |dPsi| per candidate and the log of the broken contacts."""
+        ctx = self.ctx
+        nC = C.size
+        block = CandidateBlock(self.cache, rows, C, self._copy)
+        log = SlipLog(k_first, kend - k_first, self.log_guess)
+        F1C = self.F1[rows] * ctx.dtheta
+        sgnC = ctx.ops.sgn[C]
+        absslip = np.zeros(nC)  # sum of |dPsi| per candidate over the interval, for the bound
+        loc, T_new, dPsi = np.empty(nC, np.int64), np.empty(nC), np.empty(nC)
+        kk = k_first
+        while True:
+            kk, status, n = self._steps(FC, F1C, sgnC, ctx.mu, ctx.kt, block.MHt, block.locH, C, Psi, absslip,
+                                        kk, kend, k_first, log.ptr, log.idx, loc, T_new, dPsi)
+            if status == DONE:
+                break
+            if status == NEED_COLUMNS:
+                new = loc[:n][block.locH[loc[:n]] < 0]
+                block.add(new)  # the cache solves for the columns it lacks; the kernel resumes at kk
+            else:
+                log.grow(n)
+        self.log_guess = log.used() + 64
+        return FC, absslip, log, block
+
+    def _slip_bound(self, R, cand, block, s, ps, a):
+        """``sum_s (mu |M_N[r, s]| + k_t |M_T[r, s]|) a_s`` for the contacts ``R`` (all candidates
+        and some others): the candidates' rows are in the block already, contiguous; the
+        others' come from the cache."""
+        mu, kt, nc = self.ctx.mu, self.ctx.kt, self.ctx.nc
+        out = np.empty(R.size)
+        inC = cand[R]  # R holds every candidate, in order: R[inC] is C
+        v = a @ np.abs(block.MHt[block.locH[s]])
+        nC = block.C.size
+        out[inC] = mu * v[:nC] + kt * v[nC:]
+        Ro = R[~inC]
+        if Ro.size:
+            cache = self.cache
+            out[~inC] = mu * (np.abs(cache.gather(Ro, ps)) @ a) + kt * (np.abs(cache.gather(Ro + nc, ps)) @ a)
+        return out
