@@ -13,6 +13,7 @@ from .cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, 
                       scene_from_args)
 from .scene import SceneError
 from .simulate import METHODS, SOLVERS
+from .steploop import KERNELS
 from .solver import SolverError
 
 
@@ -37,6 +38,11 @@ def main(argv=None) -> int:
                    help="write into a folder that holds other files (only the project's own files are replaced)")
     r.add_argument("--force", action="store_true", help="run even if the memory estimate exceeds what is available")
     r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--threads", type=int, default=1,
+                   help="BLAS threads (one per run keeps runs on a shared machine from fighting over cores)")
+    r.add_argument("--kernel", choices=KERNELS, default=None,
+                   help="fast stepper's candidate loop (same results): compiled or the NumPy reference; "
+                        "default: $LINMODEL_KERNEL, else numba where installed")
     f = sub.add_parser("figures", help="Figs. 3(a-c) and 4 of the paper as PNG")
     f.add_argument("--out", required=True, help="output folder for the PNG files")
     f.add_argument("--overwrite", action="store_true", help="write into a folder that holds other files")
@@ -60,7 +66,7 @@ def main(argv=None) -> int:
             res = simulate(scene, theta_end=a.theta_end, dtheta=a.dtheta, snapshots=snaps,
                            method=a.method, solver=a.solver, out=Path(a.out), progress=not a.quiet,
                            stress=not a.no_stress, grading=a.grading, dtheta_min=a.dtheta_min,
-                           overwrite=a.overwrite, force=a.force)
+                           overwrite=a.overwrite, force=a.force, kernel=a.kernel, threads=a.threads)
             s = res.summary
             for w in s["warnings"]:
                 print(f"python -m linmodel: warning: {w}", file=sys.stderr)

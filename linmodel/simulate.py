@@ -7,6 +7,7 @@ either). Snapshots and history are written to ``out`` as soon as they are known.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import numbers
 import time
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
 from . import io, paraview
 from .coulomb import onset_per_contact
@@ -29,6 +31,7 @@ from .provenance import environment
 from .record import Recorder, Snapshot
 from .scene import Scene, SceneError, _finite
 from .solver import LinearSolver, SolverError
+from .steploop import choose_kernel
 from .stepping import FastStepper, StepContext, step_at
 
 METHODS = ("fast", "direct", "cg", "graded")
@@ -198,14 +201,14 @@ def _uniform_plan(theta_end, dtheta, snapshots, history_dtheta, onset_exact, ski
     return _UniformPlan(dtheta, K, snap_k, hist_every, k_start)
 
 
-def _run_uniform(su, rec, ctx, plan: _UniformPlan, stepper_kind):
+def _run_uniform(su, rec, ctx, plan: _UniformPlan, stepper_kind, kernel=None):
     """The paper loop on the uniform grid from ``k_start``; the fast stepper if it was chosen."""
     _closed_form(su, rec, plan.closed_form_points())
     Psi, stepper = su.Psi0.copy(), None
     if plan.k_start > plan.K:
         return Psi, stepper
     if stepper_kind == "fast":
-        stepper = FastStepper(ctx, np.concatenate([su.N1, su.T1]), sync_every=plan.hist_every)
+        stepper = FastStepper(ctx, np.concatenate([su.N1, su.T1]), sync_every=plan.hist_every, kernel=kernel)
         Psi = stepper.run(plan.k_start, plan.K, Psi,
                           lambda k, info: rec.step(k * plan.dtheta, info, plan.is_hist(k), k in plan.snap_k),
                           must_sync=plan.snap_k.keys())
@@ -250,7 +253,7 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
              history_dtheta: float = 0.05, skip_to_onset: bool = True, stress: bool = True,
              psi0_perturbation: float = 0.0, seed: int = 0, grading: float = 0.05,
              dtheta_min: float = 1e-4, overwrite: bool = False, force: bool = False,
-             paraview: bool = True) -> Result:
+             paraview: bool = True, kernel: str | None = None, threads: int | None = 1) -> Result:
     """Rotate the wall from 0 to ``theta_end`` in steps of ``dtheta`` (the paper's loop).
 
     method     'fast' (incremental, certified; default), 'direct' (one factorized solve per
@@ -265,6 +268,10 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
                with ``paraview``, each snapshot also as .vtu files and the series as run.pvd
     psi0_perturbation  relative random change of Psi^0 (round-off ensembles; 0 = exact)
     force      run even where the memory estimate exceeds what the machine has (linmodel.memory)
+    kernel     the fast stepper's candidate loop: 'numba' (compiled) or 'numpy' (the reference),
+               same results; None: ``$LINMODEL_KERNEL``, else numba where it is installed
+    threads    BLAS threads of this run (threadpoolctl; default 1: on a shared machine threads of
+               one run fight each other and other runs for the cores); None: leave BLAS alone
     """
     if not isinstance(scene, Scene):
         raise SceneError(f"scene must be a linmodel.Scene, got {type(scene).__name__}")
@@ -273,18 +280,25 @@ def simulate(scene: Scene, theta_end: float = 20.0, dtheta: float = 1e-4, snapsh
     if method == "graded":
         grading, dtheta_min = _finite("grading", grading), _finite("dtheta_min", dtheta_min)
     history_dtheta = float(history_dtheta)
+    try:
+        kernel = choose_kernel(kernel)
+    except (ValueError, ImportError) as e:
+        raise SceneError(str(e)) from None
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1):
+        raise SceneError(f"threads must be an integer >= 1 or None, got {threads!r}")
     check_memory(scene, force=force)
     t_start = time.perf_counter()
-    if out is None:
-        return _simulate(scene, theta_end, dtheta, snapshots, method, solver, None, progress, history_dtheta,
-                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
-    with OutputFolder(out, "linmodel run", overwrite=overwrite) as folder:
-        return _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
-                         skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview)
+    limits = contextlib.nullcontext() if threads is None else threadpool_limits(limits=int(threads))
+    with limits, (contextlib.nullcontext() if out is None else
+                  OutputFolder(out, "linmodel run", overwrite=overwrite)) as folder:
+        res = _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
+                        skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, paraview,
+                        kernel, threads)
+    return res
 
 
 def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progress, history_dtheta,
-              skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, vtk):
+              skip_to_onset, stress, psi0_perturbation, seed, grading, dtheta_min, t_start, vtk, kernel, threads):
     su = _setup(scene, method, solver, psi0_perturbation, seed)
     ops = su.ops
 
@@ -309,13 +323,14 @@ def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progr
         plan = _uniform_plan(theta_end, dtheta, snapshots, history_dtheta, su.onset_exact, skip_to_onset)
         stepper_kind = "fast" if method == "fast" and plan.hist_every >= FAST_MIN_STEPS_PER_SYNC else (
             "direct" if method == "fast" else method)
-        _, stepper = _run_uniform(su, rec, ctx, plan, stepper_kind)
+        _, stepper = _run_uniform(su, rec, ctx, plan, stepper_kind, kernel)
     prog.close()
 
     hist = rec.history()
     summary = _summary(scene, su, rec, ctx, hist, method, stepper_kind, dtheta,
                        theta_end if plan is None else plan.K * dtheta,
                        n_grid if plan is None else plan.K + 1, time.perf_counter() - t_start)
+    summary.update(kernel=stepper.kernel if stepper is not None else None, threads=threads)
     if stepper is not None:
         summary.update(fast_syncs=stepper.n_syncs, fast_rollbacks=stepper.n_rollbacks,
                        fast_max_drift=stepper.max_drift, fast_response_columns=stepper.cache.n,

@@ -1,9 +1,17 @@
 """Linear solvers for the reduced equilibrium system ``K_r q_r = b`` (eqs. 11-13).
 
 The stiffness does not change while the contacts are kept, so a direct method factorizes it
-once and every step costs one pair of triangular solves. After each solve the relative
-residual is checked and, if it exceeds ``refine_tol``, improved by iterative refinement; a
+once and every step costs one pair of triangular solves. A checked solve has its relative
+residual computed and, if it exceeds ``refine_tol``, improved by iterative refinement; a
 residual that refinement cannot bring below ``fail_tol`` stops the run with a message.
+
+Which direct solves are checked: the first ``check_first``, then one in ``check_every``, and every
+one from the first that needed refinement on. The factorization is fixed, so how well it solves
+is a property of the factors (pivots, conditioning), seen on the first solves; the residual
+costs a product with K and two norms, which per-step solves need not pay on every step
+(benchmarks/results/bench_kernel.csv, part ``residual``). The periodic check still catches a factorization that degrades, and a factorization that
+needs refinement once is then checked (and refined) on every solve. ``max_residual`` is over the
+checked solves. Multi-column solves (response columns) and CG are always checked.
 ``'cg'`` is the paper's own method: conjugate gradients to a relative tolerance of 1e-6,
 warm-started from the previous solution.
 """
@@ -32,7 +40,7 @@ class LinearSolver:
     """Factorize once, solve many times, check every residual."""
 
     def __init__(self, K: sp.spmatrix, method: str = "splu", refine_tol: float = 1e-12,
-                 fail_tol: float = 1e-9, cg_rtol: float = 1e-6):
+                 fail_tol: float = 1e-9, cg_rtol: float = 1e-6, check_first: int = 8, check_every: int = 64):
         if method not in METHODS:
             raise ValueError(f"solver method must be one of {METHODS}, got {method!r}")
         if method == "cholmod" and not have_cholmod():
@@ -44,6 +52,9 @@ class LinearSolver:
         self.fail_tol = fail_tol
         self.cg_rtol = cg_rtol
         self.n_solves = 0
+        self.n_checked = 0
+        self.check_first, self.check_every = int(check_first), max(1, int(check_every))
+        self._check_all = False  # set once a solve needed refinement
         self.n_refinements = 0
         self.max_residual = 0.0
         self._x_prev = None
@@ -77,7 +88,12 @@ class LinearSolver:
             self.max_residual = max(self.max_residual, rel)
             return x
         x = self._direct(b)
+        if not (self._check_all or self.n_solves <= self.check_first or self.n_solves % self.check_every == 0):
+            return x
+        self.n_checked += 1
         r, rel = self._residual(x, b)
+        if rel > self.refine_tol:
+            self._check_all = True
         for _ in range(3):
             if rel <= self.refine_tol:
                 break

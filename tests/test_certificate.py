@@ -14,7 +14,8 @@ simmod = importlib.import_module("linmodel.simulate")
 
 
 def _run(monkeypatch, scene, method, safety=None, resolve_above=None, **kw):
-    """A run and its slip sequence: theta -> sorted contacts broken at that step."""
+    """A run and its slip sequence: theta -> sorted contacts broken at that step (``kw`` go to
+    simulate, ``kernel`` among them)."""
     log = {}
     step = Recorder.step
 
@@ -24,8 +25,8 @@ def _run(monkeypatch, scene, method, safety=None, resolve_above=None, **kw):
 
     made = []
 
-    def stepper(ctx, F1, sync_every):
-        st = FastStepper(ctx, F1, sync_every=sync_every, **({} if safety is None else dict(safety=safety)))
+    def stepper(ctx, F1, sync_every, **skw):
+        st = FastStepper(ctx, F1, sync_every=sync_every, **skw, **({} if safety is None else dict(safety=safety)))
         made.append(st)
         return st
 

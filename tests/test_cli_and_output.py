@@ -25,6 +25,8 @@ BAD = [
     (["--method", "magic"], "--method: invalid choice"),
     (["--method", "graded", "--grading", "0"], "grading must be > 0"),
     (["--method", "graded", "--dtheta", "1e-3", "--dtheta-min", "1e-2"], "dtheta_min must be in"),
+    (["--threads", "0"], "threads must be an integer >= 1"),
+    (["--kernel", "fortran"], "--kernel: invalid choice"),
     (["--frobnicate", "1"], "unrecognized arguments"),
 ]
 
