@@ -13,8 +13,8 @@ from .cliargs import (EXIT_FAILED, ArgumentParser, add_scene_args, add_version, 
                       scene_from_args)
 from .scene import SceneError
 from .simulate import METHODS, SOLVERS
-from .steploop import KERNELS
 from .solver import SolverError
+from .steploop import KERNELS
 
 
 def main(argv=None) -> int:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 # statuses of candidate_steps
@@ -78,8 +77,9 @@ def candidate_steps(FC, F1C, sgnC, mu, kt, MHt, locH, C, Psi, absslip, kk, kend,
             Psi[C[i]] += d
             absslip[i] += abs(d)
             idx[ptr[s] + a] = C[i]
+            loc[a] = locH[i]  # from here on: the broken contacts' rows of MHt
         ptr[s + 1] = ptr[s] + n
-        add_columns(FC, MHt, locH, loc, dPsi, n)
+        add_columns(FC, MHt, loc, dPsi, n)
         for r in range(n2):
             FC[r] += F1C[r]
         kk += 1
@@ -87,22 +87,28 @@ def candidate_steps(FC, F1C, sgnC, mu, kt, MHt, locH, C, Psi, absslip, kk, kend,
 
 
 @njit(cache=True)
-def add_columns(FC, MHt, locH, loc, dPsi, n):
-    """``FC += sum_a MHt[locH[loc[a]]] dPsi[a]``, the products added one after the other in the
-    order of ``a``; four columns per pass over ``FC`` (the same sums, a quarter of its traffic)."""
+def add_columns(FC, MHt, cols, d, n):
+    """``FC += sum_a MHt[cols[a]] d[a]`` over ``a < n``, the products added one after the other
+    in the order of ``a`` (linmodel.steploop.add_columns, the same sums); four columns per pass
+    over ``FC``, a quarter of its loads and stores."""
     n2 = FC.size
     a = 0
     while a + 4 <= n:
-        c0, c1, c2, c3 = MHt[locH[loc[a]]], MHt[locH[loc[a + 1]]], MHt[locH[loc[a + 2]]], MHt[locH[loc[a + 3]]]
-        d0, d1, d2, d3 = dPsi[a], dPsi[a + 1], dPsi[a + 2], dPsi[a + 3]
+        c0, c1, c2, c3 = MHt[cols[a]], MHt[cols[a + 1]], MHt[cols[a + 2]], MHt[cols[a + 3]]
+        d0, d1, d2, d3 = d[a], d[a + 1], d[a + 2], d[a + 3]
         for r in range(n2):
             FC[r] = (((FC[r] + c0[r] * d0) + c1[r] * d1) + c2[r] * d2) + c3[r] * d3
         a += 4
     while a < n:
-        c0, d0 = MHt[locH[loc[a]]], dPsi[a]
+        c0, d0 = MHt[cols[a]], d[a]
         for r in range(n2):
             FC[r] += c0[r] * d0
         a += 1
+
+
+def add_columns_to(FC, MHt, cols, d):
+    """``add_columns`` with the NumPy path's signature (``linmodel.steploop.add_columns``)."""
+    add_columns(FC, MHt, cols, d, cols.size)
 
 
 @njit(cache=True)

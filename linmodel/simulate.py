@@ -209,8 +209,9 @@ def _run_uniform(su, rec, ctx, plan: _UniformPlan, stepper_kind, kernel=None):
         return Psi, stepper
     if stepper_kind == "fast":
         stepper = FastStepper(ctx, np.concatenate([su.N1, su.T1]), sync_every=plan.hist_every, kernel=kernel)
+        every, K, snap_k, dtheta = plan.hist_every, plan.K, plan.snap_k, plan.dtheta  # once, not per step
         Psi = stepper.run(plan.k_start, plan.K, Psi,
-                          lambda k, info: rec.step(k * plan.dtheta, info, plan.is_hist(k), k in plan.snap_k),
+                          lambda k, info: rec.step(k * dtheta, info, k % every == 0 or k == K, k in snap_k),
                           must_sync=plan.snap_k.keys())
     else:
         Psi = _direct_loop(ctx, rec, ((ctx.theta(k), plan.is_hist(k), k in plan.snap_k)

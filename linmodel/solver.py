@@ -58,16 +58,19 @@ class LinearSolver:
         self.n_refinements = 0
         self.max_residual = 0.0
         self._x_prev = None
+        self.factor_nnz = None  # non-zeros a solve reads (None: no factorization)
         if method == "splu":
             self._lu = spla.splu(self.K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                  options=dict(SymmetricMode=True))
             self._direct = self._lu.solve
+            self.factor_nnz = self._lu.L.nnz + self._lu.U.nnz
         elif method == "cholmod":
             from sksparse.cholmod import cholesky
 
             # simplicial: no BLAS threads (they fight over 2 shared cores), and measured faster here
             self._chol = cholesky(self.K, mode="simplicial")
             self._direct = self._chol
+            self.factor_nnz = 2 * self._chol.L().nnz  # L and its transpose
         else:
             self._direct = None
 

@@ -51,16 +51,17 @@ def choose_kernel(kernel: str | None = None) -> str:
 
 
 def functions(name: str):
-    """``(steps, copy)``: ``numpy_steps`` or the compiled ``candidate_steps`` (same signature and
-    contract), and the compiled column gather (None: NumPy's indexing)."""
+    """``(steps, add, copy)``: ``numpy_steps`` or the compiled ``candidate_steps`` (same signature
+    and contract), ``add_columns`` or its compiled twin, and the compiled column gather (None:
+    NumPy's indexing)."""
     if name == "numpy":
-        return numpy_steps, None
+        return numpy_steps, add_columns, None
     from . import kernel  # numba: heavy to import and optional
 
-    return kernel.candidate_steps, kernel.gather_rows
+    return kernel.candidate_steps, kernel.add_columns_to, kernel.gather_rows
 
 
-def _add_columns(FC, MHt, cols, d):
+def add_columns(FC, MHt, cols, d):
     """``FC += sum_a MHt[cols[a]] d[a]`` in the shared order: a running sum down the broken
     contacts (``np.add.reduce`` along axis 0 adds row after row), carried from chunk to chunk."""
     for a in range(0, cols.size, CHUNK):
@@ -89,7 +90,7 @@ def numpy_steps(FC, F1C, sgnC, mu, kt, MHt, locH, C, Psi, absslip, kk, kend, k_f
         idx[ptr[s] : ptr[s] + n] = g
         ptr[s + 1] = ptr[s] + n
         if n:
-            _add_columns(FC, MHt, locH[lc], d)
+            add_columns(FC, MHt, locH[lc], d)
         FC += F1C
         kk += 1
     return kk, DONE, 0

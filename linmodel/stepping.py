@@ -22,7 +22,14 @@ import numpy as np
 from .coulomb import coulomb_limit, slip_update
 from .memory import available_bytes
 from .solver import SolverError
-from .steploop import DONE, NEED_COLUMNS, CandidateBlock, SlipLog, choose_kernel, functions
+from .steploop import (
+    DONE,
+    NEED_COLUMNS,
+    CandidateBlock,
+    SlipLog,
+    choose_kernel,
+    functions,
+)
 
 
 class StepContext:
@@ -125,16 +132,20 @@ class ResponseCache:
             sel = np.flatnonzero(b == bb)
             yield self.blocks[bb], l[sel], sel
 
-    def matvec(self, p: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``sum_k M[:, p_k] w_k`` over all 2 nc rows."""
+    def matvec(self, p: np.ndarray, w: np.ndarray, add) -> np.ndarray:
+        """``sum_k M[:, p_k] w_k`` over all 2 nc rows, block by block with ``add``
+        (linmodel.steploop.add_columns or its compiled twin: the same running sum)."""
         out = np.zeros(2 * self.ctx.nc)
         for blk, l, sel in self._by_block(p):
-            out += blk[:, l] @ w[sel]
+            add(out, blk.T, l, w[sel])
         return out
 
-    def gather(self, rows: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """The dense block ``M[rows][:, p]`` (Fortran order)."""
+    def gather(self, rows: np.ndarray, p: np.ndarray, copy=None) -> np.ndarray:
+        """The dense block ``M[rows][:, p]`` (Fortran order; ``copy`` as in ``gather_t``)."""
         out = np.empty((rows.size, p.size), order="F")
+        if copy is not None:
+            self.gather_t(rows, p, out.T, copy)
+            return out
         for blk, l, sel in self._by_block(p):
             out[:, sel] = blk[np.ix_(rows, l)]
         return out
@@ -156,7 +167,11 @@ class FastStepper:
     ``kernel``: which implementation of the per-step candidate loop runs (linmodel.steploop:
     'numba' or 'numpy', same results; None: ``$LINMODEL_KERNEL``, else numba if importable)."""
 
-    resolve_above = 48  # slips at a sync above which one solve beats reading their columns (L = 100)
+    # slips at a sync above which one solve beats adding their columns; None: from the costs,
+    # RESOLVE_COST (a solve's time per factor non-zero over a column add's time per entry)
+    # times the factor's non-zeros over the column length
+    resolve_above = None
+    RESOLVE_COST = 10.0  # benchmarks/results/bench_kernel.csv, part resolve
 
     def __init__(self, ctx: StepContext, F1: np.ndarray, sync_every: int = 200, safety: float = 3.0,
                  kernel: str | None = None):
@@ -166,7 +181,11 @@ class FastStepper:
         self.sync_every = max(1, int(sync_every))
         self.safety = safety
         self.kernel = choose_kernel(kernel)
-        self._steps, self._copy = functions(self.kernel)
+        self._steps, self._add, self._copy = functions(self.kernel)
+        self.resolve_at = self.resolve_above
+        if self.resolve_at is None:
+            nnz = getattr(ctx.solver, "factor_nnz", None)
+            self.resolve_at = np.inf if nnz is None else self.RESOLVE_COST * nnz / (2 * ctx.nc)
         self.use_prev = None  # slip part of the last certificate bound: predicts the next one
         self.nsteps_prev = 1
         self.log_guess = 64  # entries of the last interval's slip log: the next one's first size
@@ -211,8 +230,10 @@ class FastStepper:
                 self.n_rollbacks += 1
                 extra |= pend  # watch the contacts the certificate could not clear, and redo
             on_step(k, first)
-            for kk in range(k + 1, kend):
-                on_step(kk, dict(exact=False, broken=log.broken(kk)))
+            if log is not None:
+                ptr, idx = log.ptr.tolist(), log.idx
+                for s in range(kend - k - 1):
+                    on_step(k + 1 + s, dict(exact=False, broken=idx[ptr[s] : ptr[s + 1]]))
             Psi, pending = Psi_new, (kend, pend[0], pend[1]) if pend is not None else None
             k = kend
         return Psi
@@ -229,13 +250,13 @@ class FastStepper:
         broken, dPsi, T_new = slip_update(N, T, ctx.ops.sgn, mu, kt)
         idx = np.nonzero(broken)[0]
         Psi = Psi + dPsi
-        if idx.size > self.resolve_above:
+        if idx.size > self.resolve_at:
             # many slips at once: one solve is cheaper than reading that many 2 nc columns
             _, N2, T2 = ctx.solve_state(ctx.theta(k), Psi)
             F = np.concatenate([N2, T2])
         elif idx.size:
             p = cache.ensure(idx)
-            F = F + cache.matvec(p, dPsi[idx])
+            F = F + cache.matvec(p, dPsi[idx], self._add)
         first = dict(exact=True, q=q, N=N, T=T_new, broken=idx, Psi=Psi.copy(), Psi_eq=Psi_eq)
         if kend == k + 1:
             return True, Psi, None, first, None
@@ -305,5 +326,6 @@ class FastStepper:
         Ro = R[~inC]
         if Ro.size:
             cache = self.cache
-            out[~inC] = mu * (np.abs(cache.gather(Ro, ps)) @ a) + kt * (np.abs(cache.gather(Ro + nc, ps)) @ a)
+            G = np.abs(cache.gather(np.r_[Ro, Ro + nc], ps, self._copy)) @ a
+            out[~inC] = mu * G[: Ro.size] + kt * G[Ro.size :]
         return out

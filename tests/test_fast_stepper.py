@@ -6,6 +6,7 @@ import pytest
 from linmodel import Scene, simulate
 from linmodel.operators import build_operators
 from linmodel.solver import LinearSolver
+from linmodel.steploop import add_columns
 from linmodel.stepping import FastStepper, ResponseCache, StepContext
 
 
@@ -43,7 +44,7 @@ def test_response_columns_match_full_solves_across_block_boundaries():
         ref = _column(ctx, c)
         np.testing.assert_allclose(G[:, k], ref, atol=1e-10 * np.abs(ref).max())
     w = rng.standard_normal(pick.size)
-    np.testing.assert_allclose(cache.matvec(p, w), G @ w, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(cache.matvec(p, w, add_columns), G @ w, rtol=1e-12, atol=1e-14)
 
 
 def test_tile_maxima_bound_every_contact_of_their_tile_and_are_attained():

@@ -4,15 +4,15 @@ runs of both paths on the fast-stepper scenes, forced rollbacks included. The Nu
 arithmetic is held to an explicit running sum, so the shared contract does not rest on numba."""
 import numpy as np
 import pytest
+from test_certificate import ROLLBACK_SCENES, _run
 
-from linmodel import Scene, SceneError, simulate
-from linmodel import steploop
+from linmodel import Scene, SceneError, simulate, steploop
 from linmodel.coulomb import broken_contacts
 from linmodel.operators import build_operators
 from linmodel.solver import LinearSolver
-from linmodel.steploop import DONE, LOG_FULL, NEED_COLUMNS, CandidateBlock, choose_kernel, have_numba, numpy_steps
+from linmodel.steploop import (DONE, LOG_FULL, NEED_COLUMNS, CandidateBlock, choose_kernel, have_numba,
+                               numpy_steps)
 from linmodel.stepping import ResponseCache, StepContext
-from test_certificate import ROLLBACK_SCENES, _run
 
 needs_numba = pytest.mark.skipif(not have_numba(), reason="numba is not installed (pip install '.[kernel]'): "
                                                           "only the NumPy path runs, there is nothing to compare")
@@ -71,7 +71,7 @@ def test_numpy_path_adds_the_columns_as_a_running_sum_across_its_chunks():
     d = rng.standard_normal(cols.size)
     FC = rng.standard_normal(50)
     ref = _column_sum_by_hand(FC, MHt, cols, d)
-    steploop._add_columns(FC, MHt, cols, d)
+    steploop.add_columns(FC, MHt, cols, d)
     assert np.array_equal(FC, ref)
 
 
@@ -87,7 +87,7 @@ def test_compiled_column_update_is_the_same_running_sum():
         d = rng.standard_normal(140)
         FC = rng.standard_normal(37)
         ref = _column_sum_by_hand(FC, MHt, locH[loc], d[:n])
-        add_columns(FC, MHt, locH, loc, d, n)
+        add_columns(FC, MHt, locH[loc], d, n)
         assert np.array_equal(FC, ref)
 
 

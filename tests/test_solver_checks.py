@@ -44,7 +44,7 @@ def test_once_a_solve_needed_refinement_every_solve_is_checked_and_refined():
     lin.solve(b)
     exact = lin._direct
     lin._direct = lambda r: exact(r) * (1 + 1e-9)  # a little off: refinement repairs it
-    rel = lambda x: np.linalg.norm(K @ x - b) / np.linalg.norm(b)  # noqa: E731
+    rel = lambda x: np.linalg.norm(K @ x - b) / np.linalg.norm(b)
     assert rel(lin.solve(b)) > 1e-10  # solve 2: unchecked, so not refined
     assert rel(lin.solve(b)) < 1e-12  # solve 3: checked, refined
     assert lin.n_refinements >= 1 and lin.n_checked == 2

@@ -1,0 +1,280 @@
+"""The fast stepper's compiled kernel against its NumPy path, the direct loop and the code before
+the kernel (issue 24). Every run is its own process (peak memory is its own), one at a time;
+the variants of a scene are timed side by side, repeat after repeat.
+
+    OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_kernel.py --parts scenes,big,micro
+
+Parts:
+scenes  the paper scene (L = 100, mu = 0.5) and Fig. 4's (L = 100, mu = 0.1), theta 0-20,
+        dtheta 1e-4: kernel 'numba' and 'numpy' over the whole range (median of --repeats); the
+        direct loop over a window past the onset, its time per step extrapolated to the steps
+        the fast runs computed; the fast stepper before the kernel (git commit --base, taken
+        with git archive) once. Kernel against NumPy path at theta = 20: the largest difference
+        of Psi, N and T relative to their largest value, and whether the onset (angle and
+        contacts), the contacts broken in the last step and those ever slipped are identical.
+big     L = 300, mu = 0.5: the kernel's time and peak memory (median of --repeats), and one
+        NumPy-path run for the same comparison.
+micro   (bench_kernel_micro.csv) the kernel's column update on the block layouts it could use,
+        at the scenes' sizes; a solve against adding columns (FastStepper.RESOLVE_COST); the
+        residual check against a solve (linmodel.solver).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_model import PAPER, write_csv  # the scene and the CSV header every benchmark writes
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+def worker(cfg: dict) -> dict:
+    """One run: time, peak memory, summary and the state at theta_end (saved to cfg['save'])."""
+    import resource
+
+    from linmodel import Scene, simulate
+
+    kw = dict(theta_end=cfg["theta_end"], dtheta=1e-4, snapshots=[cfg["theta_end"]], method=cfg["method"],
+              stress=False)
+    if "kernel" in cfg:
+        kw["kernel"] = cfg["kernel"]
+    t = time.perf_counter()
+    r = simulate(Scene(**cfg["scene"]), **kw)
+    sec = time.perf_counter() - t
+    s = r.state(cfg["theta_end"])
+    np.savez(cfg["save"], Psi=s.Psi, N=s.N, T=s.T, slipped=s.slipped, ever=s.Psi != r.Psi0)
+    keep = ("stepper", "kernel", "solves", "steps_computed", "onset_theta", "onset_contact", "n_slipped_total",
+            "fast_rollbacks", "fast_syncs", "fast_response_columns", "fast_candidates_max")
+    return dict(seconds=sec, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                summary={k: r.summary.get(k) for k in keep})
+
+
+def run(cfg: dict, pythonpath: str) -> dict:
+    env = dict(os.environ, PYTHONPATH=pythonpath, OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    p = subprocess.run([sys.executable, __file__, "--worker", json.dumps(cfg)], capture_output=True, text=True,
+                       env=env, cwd=ROOT)
+    if p.returncode != 0:
+        raise RuntimeError(f"worker failed: {cfg}\n{p.stderr[-2000:]}")
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    print(f"  {cfg['label']}: {out['seconds']:.1f} s", flush=True)
+    return out
+
+
+def compare(a: str, b: str) -> dict:
+    """Kernel run ``a`` against NumPy-path run ``b`` at theta_end."""
+    x, y = np.load(a), np.load(b)
+    rel = {f"max_rel_diff_{f}": float(np.abs(x[f] - y[f]).max() / max(np.abs(y[f]).max(), 1e-300))
+           for f in ("Psi", "N", "T")}
+    return dict(**rel, slipped_last_step_identical=bool(np.array_equal(x["slipped"], y["slipped"])),
+                ever_slipped_identical=bool(np.array_equal(x["ever"], y["ever"])))
+
+
+def load_average() -> str:
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, big: bool):
+    rows = []
+    here = str(ROOT)
+    for name, scene in scenes:
+        full = dict(scene=scene, theta_end=20.0, method="fast")
+        variants = [("numba", dict(full, kernel="numba"), here), ("numpy", dict(full, kernel="numpy"), here)]
+        if not big:
+            variants.append(("direct", dict(scene=scene, theta_end=None, method="direct"), here))
+        results = {v[0]: [] for v in variants}
+        for rep in range(repeats):
+            for label, cfg, path in variants:
+                if big and label == "numpy" and rep > 0:
+                    continue  # one NumPy-path run gives the comparison at L = 300
+                cfg = dict(cfg, label=f"{name} {label} #{rep + 1}", save=str(tmp / f"{name}_{label}_{rep}.npz"))
+                if label == "direct":
+                    onset = results["numba"][0]["summary"]["onset_theta"]
+                    cfg["theta_end"] = round(onset + window, 4)
+                results[label].append(dict(run(cfg, path), theta_end=cfg["theta_end"]))
+        if base_path and not big:
+            cfg = dict(full, label=f"{name} before the kernel", save=str(tmp / f"{name}_base.npz"))
+            results["base"] = [run(cfg, base_path)]
+        fast_steps = results["numba"][0]["summary"]["steps_computed"]
+        med = {k: float(np.median([r["seconds"] for r in v])) for k, v in results.items()}
+        for label, rs in results.items():
+            s = rs[0]["summary"]
+            secs = [r["seconds"] for r in rs]
+            row = dict(scene=name, L=scene["L"], mu=scene["mu"], variant=label, kernel=s.get("kernel"),
+                       theta_range="0-20" if label != "direct" else f"{s['onset_theta']}..{rs[0]['theta_end']}",
+                       repeats=len(rs), seconds=";".join(f"{t:.2f}" for t in secs), seconds_median=med[label],
+                       steps_computed=s["steps_computed"], us_per_step=1e6 * med[label] / s["steps_computed"],
+                       peak_mb_max=max(r["peak_mb"] for r in rs), solves=s["solves"],
+                       n_slipped_total=s["n_slipped_total"], onset_theta=s["onset_theta"],
+                       fast_rollbacks=s.get("fast_rollbacks"), fast_response_columns=s.get("fast_response_columns"),
+                       fast_candidates_max=s.get("fast_candidates_max"))
+            if label == "direct":
+                row["seconds_extrapolated"] = med[label] / s["steps_computed"] * fast_steps
+            rows.append(row)
+        t_direct = next((r["seconds_extrapolated"] for r in rows if r["scene"] == name and r["variant"] == "direct"),
+                        None)
+        for row in rows:
+            if row["scene"] != name:
+                continue
+            t = row.get("seconds_extrapolated", row["seconds_median"])
+            row["speedup_of_numba"] = t / med["numba"]
+            if t_direct:
+                row["vs_direct"] = t_direct / t
+        a, b = results["numba"][0], results["numpy"][0]
+        same = compare(tmp / f"{name}_numba_0.npz", tmp / f"{name}_numpy_0.npz")
+        same.update(onset_identical=a["summary"]["onset_theta"] == b["summary"]["onset_theta"]
+                    and a["summary"]["onset_contact"] == b["summary"]["onset_contact"],
+                    n_slipped_identical=a["summary"]["n_slipped_total"] == b["summary"]["n_slipped_total"],
+                    rollbacks_identical=a["summary"]["fast_rollbacks"] == b["summary"]["fast_rollbacks"])
+        for rep in range(1, len(results["numba"])):  # the kernel's own repeats: the same bits
+            same[f"numba_repeat_{rep + 1}_identical"] = compare(tmp / f"{name}_numba_{rep}.npz",
+                                                                tmp / f"{name}_numba_0.npz")["max_rel_diff_Psi"] == 0
+        for row in rows:
+            if row["scene"] == name and row["variant"] == "numba":
+                row.update(same)
+        print(rows[-len(results):], flush=True)
+    return rows
+
+
+def timed(f, n=7):
+    ts = []
+    for _ in range(n):
+        t = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def part_micro():
+    """Layouts of the kernel's update, a solve against adding columns, the residual's cost."""
+    from numba import njit
+
+    from linmodel import Scene, kernel
+    from linmodel.operators import build_operators
+    from linmodel.solver import LinearSolver
+    from linmodel.steploop import add_columns
+    from linmodel.stepping import FastStepper, ResponseCache, StepContext
+
+    @njit
+    def one_column_per_pass(FC, MHt, cols, d, n):  # rows of a C-ordered block, one column at a time
+        for a in range(n):
+            c, da = MHt[cols[a]], d[a]
+            for r in range(FC.size):
+                FC[r] += c[r] * da
+
+    @njit
+    def fortran_block(FC, MH, cols, d, n):  # MH[r, j] of a Fortran-ordered block
+        for a in range(n):
+            j, da = cols[a], d[a]
+            for r in range(FC.size):
+                FC[r] += MH[r, j] * da
+
+    @njit
+    def c_block_rows(FC, MH, cols, d, n):  # MH[r, j] of a C-ordered block (rows contiguous)
+        for r in range(FC.size):
+            acc = FC[r]
+            for a in range(n):
+                acc += MH[r, cols[a]] * d[a]
+            FC[r] = acc
+
+    rows = []
+    rng = np.random.default_rng(0)
+    for nC, nS, what in ((300, 160, "paper scene late (L = 100, mu = 0.5)"), (2200, 1300, "Fig. 4 late (mu = 0.1)")):
+        MHt = rng.standard_normal((nS + 64, 2 * nC))
+        cols = np.sort(rng.choice(nS + 64, nS, replace=False))
+        d = rng.standard_normal(nS) * 1e-6
+        MH_F, MH_C = np.asfortranarray(MHt.T), np.ascontiguousarray(MHt.T)
+        for name, f, M in (("C rows, four columns per pass (kernel.add_columns)", kernel.add_columns, MHt),
+                           ("C rows, one column per pass", one_column_per_pass, MHt),
+                           ("Fortran block MH[r, j]", fortran_block, MH_F),
+                           ("C block MH[r, j], running sum per row", c_block_rows, MH_C)):
+            FC = rng.standard_normal(2 * nC)
+            f(FC, M, cols, d, nS)
+            t = timed(lambda: f(FC, M, cols, d, nS), n=max(5, int(3e7 / (nC * nS))))
+            rows.append(dict(part="layout", case=what, variant=name, candidates=nC, broken=nS, us_per_step=1e6 * t,
+                             gmac_per_s=2 * nC * nS / t / 1e9, gb_per_s=16 * nC * nS / t / 1e9))
+            print(rows[-1], flush=True)
+        FC = rng.standard_normal(2 * nC)
+        t = timed(lambda: add_columns(FC, MHt, cols, d), n=5)
+        rows.append(dict(part="layout", case=what, variant="NumPy path (steploop.add_columns)", candidates=nC,
+                         broken=nS, us_per_step=1e6 * t, gmac_per_s=2 * nC * nS / t / 1e9, gb_per_s=16 * nC * nS / t / 1e9))
+    for L in (30, 100, 300):
+        ops = build_operators(Scene(**dict(PAPER, L=L)))
+        lin = LinearSolver(ops.K)
+        ctx = StepContext(ops, lin, 1e-4)
+        cache = ResponseCache(ctx)
+        cs = rng.choice(ctx.nc, 128, replace=False)
+        cache.ensure(cs)
+        Psi = rng.standard_normal(ctx.nc)
+        t_state = timed(lambda: ctx.solve_state(1.0, Psi))
+        b = ops.rhs(1.0, Psi)
+        t_solve = timed(lambda: lin._direct(b))
+        t_res = timed(lambda: lin._residual(lin._direct(b), b)) - t_solve
+        p, w = cache.pos[cs], rng.standard_normal(cs.size)
+        t_add = timed(lambda: cache.matvec(p, w, kernel.add_columns_to))
+        per_nnz = t_state / lin.factor_nnz
+        per_entry = t_add / (cs.size * 2 * ctx.nc)
+        rows.append(dict(part="resolve", case=f"L = {L}", variant="solve_state vs cache.matvec (compiled add)",
+                         factor_nnz=lin.factor_nnz, column_length=2 * ctx.nc, solve_state_ms=1e3 * t_state,
+                         solve_ms=1e3 * t_solve, matvec_128_columns_ms=1e3 * t_add,
+                         cost_ratio_per_nnz_vs_entry=per_nnz / per_entry,
+                         resolve_above=FastStepper.RESOLVE_COST * lin.factor_nnz / (2 * ctx.nc)))
+        rows.append(dict(part="residual", case=f"L = {L}", variant="K @ x and two norms after a solve",
+                         solve_ms=1e3 * t_solve, residual_ms=1e3 * t_res, residual_over_solve=t_res / t_solve))
+        print(rows[-2:], flush=True)
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--worker")
+    ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--parts", default="scenes,big,micro")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--base", default="9b9b941", help="git commit of the fast stepper before the kernel ('' to skip)")
+    ap.add_argument("--direct-window", type=float, default=0.3, help="theta past the onset the direct loop runs")
+    ap.add_argument("--scenes", default="paper,fig4")
+    a = ap.parse_args()
+    if a.worker:
+        print(json.dumps(worker(json.loads(a.worker)), default=float))
+        return
+    cmd = "OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_kernel.py " + " ".join(sys.argv[1:])
+    out = Path(a.out)
+    parts = a.parts.split(",")
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        base = ""
+        if a.base:
+            (tmp / "base").mkdir()
+            arch = subprocess.run(["git", "-C", str(ROOT), "archive", a.base, "linmodel"], capture_output=True, check=True)
+            subprocess.run(["tar", "-x", "-C", str(tmp / "base")], input=arch.stdout, check=True)
+            base = str(tmp / "base")
+        run(dict(scene=dict(PAPER, L=10), theta_end=3.0, method="fast", kernel="numba", label="warm-up (numba's cache)",
+                 save=str(tmp / "warm.npz")), str(ROOT))
+        load0 = load_average()
+        rows = []
+        if "scenes" in parts:
+            names = a.scenes.split(",")
+            scenes = [(n, s) for n, s in (("paper", dict(PAPER)), ("fig4", dict(PAPER, mu=0.1))) if n in names]
+            rows += part_scenes(tmp, a.repeats, base, scenes, a.direct_window, big=False)
+        if "big" in parts:
+            rows += part_scenes(tmp, a.repeats, "", [("L300", dict(PAPER, L=300))], a.direct_window, big=True)
+        note = (f"   (load average at start {load0}, at end {load_average()}; direct loop over theta onset..onset+"
+                f"{a.direct_window}, seconds_extrapolated = its time per step x the fast runs' steps; 'base' is the "
+                f"fast stepper of commit {a.base} before the kernel, one run; speedup_of_numba = this variant's time "
+                "over the kernel's)")
+        if rows:
+            write_csv(out / "bench_kernel.csv", rows, cmd + note)
+        if "micro" in parts:
+            write_csv(out / "bench_kernel_micro.csv", part_micro(), cmd + f"   (load average {load_average()})")
+
+
+if __name__ == "__main__":
+    main()
