@@ -241,6 +241,8 @@ def main():
     ap.add_argument("--base", default="9b9b941", help="git commit of the fast stepper before the kernel ('' to skip)")
     ap.add_argument("--direct-window", type=float, default=0.3, help="theta past the onset the direct loop runs")
     ap.add_argument("--scenes", default="paper,fig4")
+    ap.add_argument("--L", type=int, default=100, help="L of the two paper scenes")
+    ap.add_argument("--big-L", type=int, default=300)
     a = ap.parse_args()
     if a.worker:
         print(json.dumps(worker(json.loads(a.worker)), default=float))
@@ -262,10 +264,11 @@ def main():
         rows = []
         if "scenes" in parts:
             names = a.scenes.split(",")
-            scenes = [(n, s) for n, s in (("paper", dict(PAPER)), ("fig4", dict(PAPER, mu=0.1))) if n in names]
+            scenes = [(n, s) for n, s in (("paper", dict(PAPER, L=a.L)), ("fig4", dict(PAPER, L=a.L, mu=0.1)))
+                      if n in names]
             rows += part_scenes(tmp, a.repeats, base, scenes, a.direct_window, big=False)
         if "big" in parts:
-            rows += part_scenes(tmp, a.repeats, "", [("L300", dict(PAPER, L=300))], a.direct_window, big=True)
+            rows += part_scenes(tmp, a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))], a.direct_window, big=True)
         note = (f"   (load average at start {load0}, at end {load_average()}; direct loop over theta onset..onset+"
                 f"{a.direct_window}, seconds_extrapolated = its time per step x the fast runs' steps; 'base' is the "
                 f"fast stepper of commit {a.base} before the kernel, one run; speedup_of_numba = this variant's time "

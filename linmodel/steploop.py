@@ -75,22 +75,25 @@ def numpy_steps(FC, F1C, sgnC, mu, kt, MHt, locH, C, Psi, absslip, kk, kend, k_f
     """The NumPy reference of ``linmodel.kernel.candidate_steps``: same arguments, same
     contract, same result bit for bit."""
     nC = sgnC.size
+    N, T = FC[:nC], FC[nC:]
+    at = int(ptr[kk - k_first])
     while kk < kend:
-        lc, tn, d = broken_contacts(FC[:nC], FC[nC:], sgnC, mu, kt)
+        lc, tn, d = broken_contacts(N, T, sgnC, mu, kt)
         n = lc.size
-        loc[:n], T_new[:n], dPsi[:n] = lc, tn, d
-        if (locH[lc] < 0).any():
-            return kk, NEED_COLUMNS, n
-        s = kk - k_first
-        if ptr[s] + n > idx.size:
-            return kk, LOG_FULL, n
-        g = C[lc]
-        Psi[g] += d
-        absslip[lc] += np.abs(d)
-        idx[ptr[s] : ptr[s] + n] = g
-        ptr[s + 1] = ptr[s] + n
         if n:
-            add_columns(FC, MHt, locH[lc], d)
+            cols = locH[lc]
+            if (cols < 0).any():
+                loc[:n], T_new[:n], dPsi[:n] = lc, tn, d
+                return kk, NEED_COLUMNS, n
+            if at + n > idx.size:
+                return kk, LOG_FULL, n
+            g = C[lc]
+            Psi[g] += d
+            absslip[lc] += np.abs(d)
+            idx[at : at + n] = g
+            at += n
+            add_columns(FC, MHt, cols, d)
+        ptr[kk + 1 - k_first] = at
         FC += F1C
         kk += 1
     return kk, DONE, 0
