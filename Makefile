@@ -20,7 +20,7 @@ export DEM_CACHE ?= $(CACHE)
 # OVERWRITE=1 lets compare write into a folder that already holds a report (docs/results/...)
 OVERWRITE ?=
 
-.PHONY: setup setup-cholmod test test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-dem-cost engines engines-all clean
+.PHONY: setup setup-cholmod test test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-kernel bench-dem-cost engines engines-all clean
 
 # Every install takes the exact versions of the lock (pip's constraints, build backend included);
 # only `make upgrade` moves them.
@@ -86,6 +86,11 @@ bench: $(STAMP) engines-all
 	$(VPY) benchmarks/bench_dem_rate.py --engine yade --L 30
 	$(VPY) benchmarks/bench_dem_rate.py --engine liggghts --L 30
 	$(VPY) benchmarks/bench_liggghts_noise.py --L 10
+
+# the fast stepper's compiled kernel against its NumPy path, the direct loop and the code before it
+# (paper scenes at L = 100, L = 300): bench_kernel.csv and bench_kernel_micro.csv, over an hour on 2 cores
+bench-kernel: $(STAMP)
+	OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 $(VPY) benchmarks/bench_kernel.py --parts scenes,big,micro --repeats 3
 
 # the engines' cost per unit theta against L (10, 30, 100), one at a time: CSV in benchmarks/results
 bench-dem-cost: $(STAMP) engines-all

@@ -6,7 +6,8 @@ the variants of a scene are timed side by side, repeat after repeat.
 
 Parts:
 scenes  the paper scene (L = 100, mu = 0.5) and Fig. 4's (L = 100, mu = 0.1), theta 0-20,
-        dtheta 1e-4: kernel 'numba' and 'numpy' over the whole range (median of --repeats); the
+        dtheta 1e-4: kernel 'numba' and 'numpy' over the whole range (median of --repeats; the
+        NumPy path once on the scenes of --numpy-once, where one run takes most of an hour); the
         direct loop over a window past the onset, its time per step extrapolated to the steps
         the fast runs computed; the fast stepper before the kernel (git commit --base, taken
         with git archive) once. Kernel against NumPy path at theta = 20: the largest difference
@@ -81,7 +82,7 @@ def load_average() -> str:
     return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, big: bool):
+def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, big: bool, numpy_once=()):
     rows = []
     here = str(ROOT)
     for name, scene in scenes:
@@ -92,8 +93,8 @@ def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, 
         results = {v[0]: [] for v in variants}
         for rep in range(repeats):
             for label, cfg, path in variants:
-                if big and label == "numpy" and rep > 0:
-                    continue  # one NumPy-path run gives the comparison at L = 300
+                if label == "numpy" and rep > 0 and name in numpy_once:
+                    continue  # one NumPy-path run (it takes most of an hour here) gives the comparison
                 cfg = dict(cfg, label=f"{name} {label} #{rep + 1}", save=str(tmp / f"{name}_{label}_{rep}.npz"))
                 if label == "direct":
                     onset = results["numba"][0]["summary"]["onset_theta"]
@@ -243,6 +244,8 @@ def main():
     ap.add_argument("--scenes", default="paper,fig4")
     ap.add_argument("--L", type=int, default=100, help="L of the two paper scenes")
     ap.add_argument("--big-L", type=int, default=300)
+    ap.add_argument("--numpy-once", default="fig4", help="scenes whose NumPy path runs once, not --repeats times "
+                                                         "(the L = 300 scene's always does)")
     a = ap.parse_args()
     if a.worker:
         print(json.dumps(worker(json.loads(a.worker)), default=float))
@@ -266,9 +269,11 @@ def main():
             names = a.scenes.split(",")
             scenes = [(n, s) for n, s in (("paper", dict(PAPER, L=a.L)), ("fig4", dict(PAPER, L=a.L, mu=0.1)))
                       if n in names]
-            rows += part_scenes(tmp, a.repeats, base, scenes, a.direct_window, big=False)
+            rows += part_scenes(tmp, a.repeats, base, scenes, a.direct_window, big=False,
+                                numpy_once=a.numpy_once.split(","))
         if "big" in parts:
-            rows += part_scenes(tmp, a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))], a.direct_window, big=True)
+            rows += part_scenes(tmp, a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))], a.direct_window, big=True,
+                                numpy_once=[f"L{a.big_L}"])
         note = (f"   (load average at start {load0}, at end {load_average()}; direct loop over theta onset..onset+"
                 f"{a.direct_window}, seconds_extrapolated = its time per step x the fast runs' steps; 'base' is the "
                 f"fast stepper of commit {a.base} before the kernel, one run; speedup_of_numba = this variant's time "

@@ -5,13 +5,15 @@ once and every step costs one pair of triangular solves. A checked solve has its
 residual computed and, if it exceeds ``refine_tol``, improved by iterative refinement; a
 residual that refinement cannot bring below ``fail_tol`` stops the run with a message.
 
-Which direct solves are checked: the first ``check_first``, then one in ``check_every``, and every
-one from the first that needed refinement on. The factorization is fixed, so how well it solves
-is a property of the factors (pivots, conditioning), seen on the first solves; the residual
-costs a product with K and two norms, which per-step solves need not pay on every step
-(benchmarks/results/bench_kernel.csv, part ``residual``). The periodic check still catches a factorization that degrades, and a factorization that
-needs refinement once is then checked (and refined) on every solve. ``max_residual`` is over the
-checked solves. Multi-column solves (response columns) and CG are always checked.
+Which direct solves are checked: the first ``check_first``, then one in ``check_every``, and
+every one from the first that needed refinement on. The factorization is fixed, so how well it
+solves is a property of the factors (pivots, conditioning), seen on the first solves; the
+residual costs a product with K and two norms, which per-step solves need not pay on every step
+(benchmarks/results/bench_kernel_micro.csv, part ``residual``). The periodic check still
+catches a factorization that degrades, and one that needed refinement once is then checked (and
+refined) on every solve. ``max_residual`` is over the checked solves. Multi-column solves
+(response columns) and CG are always checked.
+
 ``'cg'`` is the paper's own method: conjugate gradients to a relative tolerance of 1e-6,
 warm-started from the previous solution.
 """

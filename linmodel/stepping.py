@@ -13,7 +13,9 @@ Two implementations of the *same* loop:
                   Coulomb limit, are updated and checked; at each sync a bound on how far any
                   other contact could have moved certifies that none of them could have broken
                   (else the interval is redone with them as candidates). So the slip sequence is
-                  the paper loop's, up to round-off.
+                  the paper loop's, up to round-off. The steps between syncs run in
+                  linmodel.steploop: compiled (linmodel.kernel) or in NumPy, with the same bits;
+                  this module drives them (syncs, response columns, certificate, rollbacks).
 """
 from __future__ import annotations
 
@@ -171,7 +173,7 @@ class FastStepper:
     # RESOLVE_COST (a solve's time per factor non-zero over a column add's time per entry)
     # times the factor's non-zeros over the column length
     resolve_above = None
-    RESOLVE_COST = 10.0  # benchmarks/results/bench_kernel.csv, part resolve
+    RESOLVE_COST = 10.0  # benchmarks/results/bench_kernel_micro.csv, part resolve
 
     def __init__(self, ctx: StepContext, F1: np.ndarray, sync_every: int = 200, safety: float = 3.0,
                  kernel: str | None = None):
