@@ -41,6 +41,7 @@ def worker(cfg: dict) -> dict:
     """One run: time, peak memory, summary and the state at theta_end (saved to cfg['save'])."""
     import resource
 
+    # here, not at the top: the worker's PYTHONPATH picks the linmodel (this checkout or --base)
     from linmodel import Scene, simulate
 
     kw = dict(theta_end=cfg["theta_end"], dtheta=1e-4, snapshots=[cfg["theta_end"]], method=cfg["method"],
@@ -155,6 +156,7 @@ def timed(f, n=7):
 
 def part_micro():
     """Layouts of the kernel's update, a solve against adding columns, the residual's cost."""
+    # in the micro worker: numba (heavy, optional) and this checkout's linmodel (its PYTHONPATH)
     from numba import njit
 
     from linmodel import Scene, kernel
@@ -236,6 +238,7 @@ def part_micro():
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worker")
+    ap.add_argument("--micro-worker", action="store_true")
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--parts", default="scenes,big,micro")
     ap.add_argument("--repeats", type=int, default=3)
@@ -249,6 +252,9 @@ def main():
     a = ap.parse_args()
     if a.worker:
         print(json.dumps(worker(json.loads(a.worker)), default=float))
+        return
+    if a.micro_worker:
+        print(json.dumps(part_micro(), default=float))
         return
     cmd = "OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_kernel.py " + " ".join(sys.argv[1:])
     out = Path(a.out)
@@ -280,8 +286,12 @@ def main():
                 "over the kernel's)")
         if rows:
             write_csv(out / "bench_kernel.csv", rows, cmd + note)
-        if "micro" in parts:
-            write_csv(out / "bench_kernel_micro.csv", part_micro(), cmd + f"   (load average {load_average()})")
+        if "micro" in parts:  # in a process of its own too: this checkout's linmodel, not an installed one
+            env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+            p = subprocess.run([sys.executable, __file__, "--micro-worker"], capture_output=True, text=True, env=env,
+                               cwd=ROOT, check=True)
+            write_csv(out / "bench_kernel_micro.csv", json.loads(p.stdout.strip().splitlines()[-1]),
+                      cmd + f"   (load average {load_average()})")
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ def _eq14_inputs(rng, n, mu, kt):
 @needs_numba
 @pytest.mark.parametrize("mu,kt", [(0.5, 0.1), (0.1, 1.0), (0.0, 0.3)])
 def test_compiled_eq14_twin_gives_the_numpy_rule_bit_for_bit_with_ties_zeros_and_tension(mu, kt):
-    from linmodel.kernel import broken_contacts_nb
+    from linmodel.kernel import broken_contacts_nb  # numba: optional, imported where it is there
 
     rng = np.random.default_rng(14)
     ties = 0
@@ -77,7 +77,7 @@ def test_numpy_path_adds_the_columns_as_a_running_sum_across_its_chunks():
 
 @needs_numba
 def test_compiled_column_update_is_the_same_running_sum():
-    from linmodel.kernel import add_columns
+    from linmodel.kernel import add_columns  # numba: optional
 
     rng = np.random.default_rng(4)
     for n in (0, 1, 3, 4, 5, 131):  # four columns per pass and the rest
@@ -153,7 +153,7 @@ def test_numpy_path_resumes_where_columns_or_log_space_ran_out_with_the_same_sta
 @needs_numba
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_kernel_steps_equal_numpy_steps_bit_for_bit_and_resume_the_same_way(seed):
-    from linmodel.kernel import candidate_steps
+    from linmodel.kernel import candidate_steps  # numba: optional
 
     case = _loop_case(seed)
     nC = case["sgnC"].size
