@@ -56,6 +56,9 @@ DECK = "in.deck"
 DATA = "lattice.data"
 MESH = {"xi": "xi_wall.stl", "eta": "eta_wall.stl"}
 DUMP_DIR = "dump"
+CHECKPOINT_DIR = "checkpoint"
+# included after every chunk of the turning loop: a no-op until dem_reference writes a request
+REQUEST = f"{CHECKPOINT_DIR}/request.in"
 
 
 def check(scene: Scene, protocol: Protocol, options: LiggghtsOptions):
@@ -102,18 +105,21 @@ def deck_variables(dg: DeckGeometry) -> dict:
     )
 
 
-# dither: the seeds of LIGGGHTS' normal() must be primes above 10000 (others abort without a word)
-DITHER_SEEDS = (15485863, 32452843)
-
-
 def _dither_text(options: LiggghtsOptions) -> str:
     if not options.dither:
         return ""
-    return f"""# dither: a zero-mean random force per disk and step (sigma dither_sigma: {options.dither:g} ulp of the
-# largest coordinate times m / dt^2), so that v dt varies by a fraction of an ulp from step to step
-# and the rounding of x += v dt averages out instead of drifting: YADE's disks vibrate that much
-variable        ditx atom normal(0.0,${{dither_sigma}},{DITHER_SEEDS[0]})
-variable        dity atom normal(0.0,${{dither_sigma}},{DITHER_SEEDS[1]})
+    # A hash of (atom, step), not normal(): LIGGGHTS keeps one random stream for every atom-style
+    # variable, seeded once per process, which no restart file holds, so a resumed run would draw
+    # other numbers. The hash needs no state, and no MPI rank sees another stream.
+    return f"""# dither: a zero-mean random force per disk and step (standard deviation dither_sigma: {options.dither:g} ulp
+# of the largest coordinate times m / dt^2), so that v dt varies by a fraction of an ulp from step to
+# step and the rounding of x += v dt averages out instead of drifting: YADE's disks vibrate that much.
+# Uniform in [-sqrt(3), sqrt(3)) sigma, from a hash of the atom id and the step (no random state)
+variable        dither_amp equal 2*sqrt(3)*${{dither_sigma}}
+variable        hashx atom 43758.5453*sin(12.9898*id+78.233*step+0.5)
+variable        hashy atom 43758.5453*sin(39.3468*id+11.135*step+1.7)
+variable        ditx atom v_dither_amp*(v_hashx-floor(v_hashx)-0.5)
+variable        dity atom v_dither_amp*(v_hashy-floor(v_hashy)-0.5)
 fix             dither all addforce v_ditx v_dity 0.0
 """
 
@@ -205,6 +211,11 @@ def _deck_header(c: DeckContext) -> str:
 
 # --- parameters: liggghts -var NAME VALUE overrides any of them --------------------------
 {c.variables}
+# resuming (set by dem_reference from checkpoint/position.txt): the step of the restart file, the
+# chunks of the turning loop done, the step at which settling ended; -1: a fresh run
+variable        resume_step index -1
+variable        resume_k index 0
+variable        settle_step index -1
 
 """
 
@@ -212,16 +223,26 @@ def _deck_header(c: DeckContext) -> str:
 def _deck_setup(c: DeckContext) -> str:
     """Atoms, neighbour lists, the contact law, the walls, gravity, the integrator, the measures."""
     return f"""echo            none
+processors      * 1 1
+if "${{resume_step}} < 0" then "jump SELF fresh_start"
+# resumed: the restart file holds the atoms, their store/state values and contact histories,
+# the moved meshes and the wall's elapsed time; everything else is set again below
+log             {DUMP_DIR}/log.lammps append
+atom_modify     map array
+read_restart    {CHECKPOINT_DIR}/restart.${{resume_step}}
+newton          off
+jump            SELF box_ready
+label           fresh_start
 log             {DUMP_DIR}/log.lammps
 atom_style      granular
 atom_modify     map array
 dimension       2
 boundary        f f p
 newton          off
-communicate     single vel yes
 units           si
-processors      * 1 1
 read_data       {DATA}
+label           box_ready
+communicate     single vel yes
 
 neighbor        {c.options.skin * c.u.diameter:g} bin
 # only the model's lattice contacts: same-parity pairs (the diagonals) never interact
@@ -242,6 +263,12 @@ timestep        ${{dt}}
 # --- walls: planar meshes, the {c.scene.rotating}-wall turns about the origin (the pivot) --------------
 fix             xiw all mesh/surface/planar file {MESH['xi']} type 3
 fix             etaw all mesh/surface/planar file {MESH['eta']} type 3
+# the turning wall's motion, at rest until it turns. Defined before the wall contacts: every
+# setup (each run command) then zeroes the mesh velocity before the wall forces are computed.
+# A restart file does not hold the mesh velocity, so a resumed run's first setup sees zero: with
+# this order so does every setup of an uninterrupted run
+variable        w equal 0
+fix             turn all move/mesh mesh {c.scene.rotating}w rotate/variable origin 0 0 0 axis {c.axis} omega v_w
 fix             walls all wall/gran model hooke/stiffness tangential no_history mesh n_meshes 2 meshes xiw etaw
 
 fix             grav all gravity ${{grav}} vector {_fmt(c.grav[0])} {_fmt(c.grav[1])} 0
@@ -262,8 +289,10 @@ variable        keatom equal c_ke/{c.n}
 thermo_style    custom step c_ke v_unbal
 thermo          {c.options.settle_chunk}
 thermo_modify   lost error norm no
-run             0
 print           "DEM_SCENE L={c.scene.L} n={c.n} dt=${{dt}} kw={c.g.kw:g} kn"
+# a resumed run neither settles nor switches friction on again: its restart file is past both
+if "${{resume_step}} >= 0" then "print 'DEM_SETTLED step=${{settle_step}} resumed_at=${{resume_step}}'" "jump SELF friction_on"
+run             0
 
 """
 
@@ -283,6 +312,8 @@ print           "DEM_ERROR settling did not reach unbalanced < ${{settle_tol}} i
 quit
 label           settled
 print           "DEM_SETTLED step=$(step) unbalanced=${{unbal}}"
+variable        settle_step delete
+variable        settle_step index $(step)
 
 """
 
@@ -291,27 +322,45 @@ def _deck_friction_switch(c: DeckContext) -> str:
     """Friction on with every shear history zero; the rotation and displacement accumulators."""
     return f"""# --- 2. friction on, every shear force zero ------------------------------------------------
 # with mu = 0 a contact's shear history is rescaled to zero every step, so none is carried over
+label           friction_on
 fix             m_mu all property/global coefficientFriction peratomtypepair 3 {_pairs("${mu}", "0")}
 unfix           drag
 fix             drag all viscous ${{drag_turn}}
 {_dither_text(c.options)}unfix           twod
 fix             twod all enforce2d
-reset_timestep  0
 
 # disk rotation angle (rad, counter-clockwise), accumulated from here (frictionless: none before),
 # and each disk's displacement, accumulated from the half-step velocity that nve/sphere adds to
 # x, times dt: the shear springs integrate the same velocities, and the sum is never rounded to
-# the ulp of a coordinate (x += v dt is, and its rounding is systematic at slow rates)
+# the ulp of a coordinate (x += v dt is, and its rounding is systematic at slow rates).
+# store/state adds one increment when it is set up: a resumed run's fixes, restored from the
+# restart file, must not add it again (step > resume_step)
+if "${{resume_step}} >= 0" then "jump SELF resume_accumulators"
 variable        rotnew atom f_rot+omegaz*${{dt}}
+variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}
+variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}
+reset_timestep  0
 fix             rot all store/state 0 omegaz
 variable        zero atom 0.0
 fix             acc all store/state 0 v_zero v_zero
 run             0
 unfix           rot
 unfix           acc
+jump            SELF accumulators
+# Resumed: the restart file holds these fixes' values, but LIGGGHTS 3.8 drops restart data at the
+# first run and crashes creating store/state before one. So they start again from the values of
+# the atom dump at resume_step (17 digits: exact), written as atomfiles by dem_reference; at that
+# step (its setup) they take those values, after it the same increments as above.
+label           resume_accumulators
+variable        rot0 atomfile {CHECKPOINT_DIR}/rot.txt
+variable        accx0 atomfile {CHECKPOINT_DIR}/accx.txt
+variable        accy0 atomfile {CHECKPOINT_DIR}/accy.txt
+variable        rotnew atom f_rot+omegaz*${{dt}}*(step>${{resume_step}})+(step==${{resume_step}})*v_rot0
+variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}*(step>${{resume_step}})+(step==${{resume_step}})*v_accx0
+variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}*(step>${{resume_step}})+(step==${{resume_step}})*v_accy0
+run             0
+label           accumulators
 fix             rot all store/state 1 v_rotnew
-variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}
-variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}
 fix             acc all store/state 1 v_dxa v_dya
 
 """
@@ -322,9 +371,6 @@ def _deck_turning(c: DeckContext) -> str:
     return f"""# --- 3. turn the wall: n_h steps per {c.protocol.history_dtheta:g} theta, {c.n_int} intervals -----------------
 variable        theta equal step*${{dt}}*${{omega}}/{_fmt(c.g.rad_per_theta)}
 variable        w equal ${{omega}}
-fix             turn all move/mesh mesh {c.scene.rotating}w rotate/variable origin 0 0 0 axis {c.axis} omega v_w
-unfix           twod
-fix             twod all enforce2d
 
 # one frame per history interval (files named by the step since the friction switch)
 dump            d_atoms all custom ${{n_h}} {DUMP_DIR}/atoms.*.txt id type x y vx vy omegaz fx fy f_rot f_acc[1] f_acc[2]
@@ -336,6 +382,9 @@ dump_modify     d_walls format "%.0f %.0f %.17g %.17g %.17g"
 {_native_vtk(c.options)}thermo_style    custom step v_theta c_ke v_unbal
 variable        n_check equal {c.chunk}*${{n_h}}
 thermo          ${{n_check}}
+# checkpoint requests (dem_reference.liggghts.checkpoint): this file is included after every chunk
+shell           mkdir {CHECKPOINT_DIR}
+print           "# no checkpoint requested" file {REQUEST} screen no
 """
 
 
@@ -344,13 +393,17 @@ def deck_script(dg: DeckGeometry) -> str:
     c = deck_context(dg)
     L = [_deck_header(c), _deck_setup(c), _deck_settle(c), _deck_friction_switch(c), _deck_turning(c)]
     if c.n_chunks:
-        L.append(f"""variable        k loop {c.n_chunks}
+        L.append(f"""variable        k_first equal ${{resume_k}}+1
+if "${{k_first}} > {c.n_chunks}" then "jump SELF turned"
+variable        k loop ${{k_first}} {c.n_chunks}
 label           turning
 run             ${{n_check}}
 if "${{keatom}} > {c.ke_bound:.6g}" then "print 'DEM_ERROR unstable (rotation): kinetic energy per particle ${{keatom}} > bound {c.ke_bound:.6g} m g 2a at theta ${{theta}}'" "quit"
 print           "DEM_PROGRESS theta=${{theta}} step=$(step) unbalanced=${{unbal}}"
+include         {REQUEST}
 next            k
 jump            SELF turning
+label           turned
 """)
     if c.rest:
         L.append(f"variable        n_rest equal {c.rest}*${{n_h}}\nrun             ${{n_rest}}\n")

@@ -1,8 +1,11 @@
 # -*- coding: utf-8 -*-
 __HEADER__
+import hashlib
 import json
 import math
 import os
+import re
+import signal
 import sys
 import time
 import uuid
@@ -28,11 +31,15 @@ START = __START__
 
 # Script arguments as key=value (the stock launcher eats --options): out=DIR, and any key of P
 # (numbers); yade-batch tables are read through readParamsFromTable when present.
+# resume=1 continues from the last checkpoint in DIR/checkpoint (see "Checkpoints" below).
 OUT = "dem_out"
+RESUME = False
 for _arg in sys.argv[1:]:
     _k, _, _v = _arg.partition("=")
     if _k == "out":
         OUT = _v
+    elif _k == "resume":
+        RESUME = _v not in ("", "0", "false", "no")
     elif _k in P:
         try:
             P[_k] = json.loads(_v)   # numbers, true/false, null, [lists]
@@ -258,60 +265,168 @@ def check_bounds(where, theta=float("nan")):
     return ub
 
 
-# --- 1. settle frictionless ---------------------------------------------------------------
-t_start = time.time()
-RUN_ID = uuid.uuid4().hex
-log("SCENE L=%d n=%d dt=%.4g / %.4g (settle / turn, %.4g / %.4g sqrt(m/kn)) kw=%g kn"
-    % (L, N_DISKS, P["dt_settle"], P["dt_turn"], P["dt_settle"] / T0, P["dt_turn"] / T0, kw))
-max_settle = int(P["settle_max_t0"] * T0 / P["dt_settle"])
-CHUNK = 200
-last_print = time.time()
-while True:
-    for _ in range(CHUNK):
-        O.step()
-    ub = check_bounds("settling")
-    if time.time() - last_print > 5.0:
-        log("PROGRESS settling it=%d unbalanced=%.3g it/s=%.0f" % (O.iter, ub, O.iter / (time.time() - t_start)))
-        last_print = time.time()
-    if ub < P["settle_tol"]:
-        break
-    if O.iter > max_settle:
-        raise RuntimeError("settling did not reach unbalancedForce < %g in %d iterations (now %.3g): "
-                           "time step too large or damping too small?" % (P["settle_tol"], O.iter, ub))
-settle_iter, settle_seconds = O.iter, time.time() - t_start
-log("SETTLED it=%d unbalanced=%.3g seconds=%.1f" % (settle_iter, ub, settle_seconds))
+# --- checkpoints ----------------------------------------------------------------------------
+# A checkpoint is O.save of the whole simulation (binary: every double exactly) and the
+# turning loop's own state, written between two frames, in DIR/checkpoint: sim-NNNNNN.yade,
+# then state-NNNNNN.json (written last: it commits the checkpoint and holds the size and hash
+# of its sim file). One is written when DIR/checkpoint/request appears (its text "stop": then
+# stop) or after SIGTERM (then stop); the frames written so far stay in DIR/frames. Stopped
+# runs exit with STOPPED_EXIT. resume=1 loads the last committed one and goes on as if the
+# run had never stopped.
+CKPT = os.path.join(OUT, "checkpoint")
+REQUEST = os.path.join(CKPT, "request")
+CHECKPOINT_FORMAT = 1
+STOPPED_EXIT = 75
+STOP = []
+signal.signal(signal.SIGTERM, lambda signum, frame: STOP.append(signum))
 
-# fail fast if the masks let the wrong contacts through (dem_reference checks which ones)
-n_real = sum(1 for I in O.interactions if I.isReal)
-if n_real != L * (L - 1) + 2 * L and not P["include_diagonal"] and P["walls"] == "sliding":
-    raise RuntimeError("settled state has %d interactions, expected L(L-1) + 2L = %d" % (n_real, L * (L - 1) + 2 * L))
+
+def committed_checkpoints():
+    """[(number, state file)] of the committed checkpoints, oldest first."""
+    if not os.path.isdir(CKPT):
+        return []
+    return sorted((int(f[6:12]), os.path.join(CKPT, f)) for f in os.listdir(CKPT)
+                  if re.match(r"state-\d{6}\.json$", f))
+
+
+def file_sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_checkpoint(state):
+    os.makedirs(CKPT, exist_ok=True)
+    have = committed_checkpoints()
+    seq = have[-1][0] + 1 if have else 1
+    sim = os.path.join(CKPT, "sim-%06d.yade" % seq)
+    O.save(sim)
+    with open(sim, "rb+") as fh:
+        os.fsync(fh.fileno())
+    state = dict(state, format=CHECKPOINT_FORMAT, seq=seq, sim=os.path.basename(sim),
+                 size=os.path.getsize(sim), sha256=file_sha256(sim))
+    path = os.path.join(CKPT, "state-%06d.json" % seq)
+    with open(path + ".part", "w") as fh:
+        json.dump(state, fh, indent=1, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(path + ".part", path)
+    for _, old in have:  # superseded
+        with open(old) as fh:
+            old_sim = json.load(fh).get("sim")
+        os.unlink(old)
+        if old_sim and os.path.exists(os.path.join(CKPT, old_sim)):
+            os.unlink(os.path.join(CKPT, old_sim))
+    log("CHECKPOINT theta=%.6f seq=%d frames=%d" % (state["theta"], seq, state["n_frames"]))
+
+
+def checkpoint_requested():
+    """(asked, stop): a request file (taken away) or SIGTERM."""
+    asked, stop = bool(STOP), bool(STOP)
+    if os.path.exists(REQUEST):
+        try:
+            with open(REQUEST) as fh:
+                stop = stop or fh.read().strip() == "stop"
+            os.unlink(REQUEST)
+        except OSError:
+            pass
+        asked = True
+    return asked, stop
+
+
+def load_checkpoint():
+    have = committed_checkpoints()
+    if not have:
+        raise RuntimeError("resume=1 but no committed checkpoint in %s" % CKPT)
+    with open(have[-1][1]) as fh:
+        state = json.load(fh)
+    sim = os.path.join(CKPT, state["sim"])
+    if state.get("format") != CHECKPOINT_FORMAT or file_sha256(sim) != state["sha256"]:
+        raise RuntimeError("checkpoint %s is damaged or of another format" % have[-1][1])
+    O.load(sim)
+    return state
+
+
+# --- 1. settle frictionless ---------------------------------------------------------------
+def settle():
+    """Frictionless until the unbalanced force is below settle_tol; (iterations, seconds, ub)."""
+    max_settle = int(P["settle_max_t0"] * T0 / P["dt_settle"])
+    last_print = time.time()
+    while True:
+        for _ in range(200):
+            O.step()
+        ub = check_bounds("settling")
+        if STOP:
+            log("STOPPED while settling (no checkpoint before the wall turns)")
+            sys.exit(STOPPED_EXIT)
+        if time.time() - last_print > 5.0:
+            log("PROGRESS settling it=%d unbalanced=%.3g it/s=%.0f" % (O.iter, ub, O.iter / (time.time() - t_start)))
+            last_print = time.time()
+        if ub < P["settle_tol"]:
+            break
+        if O.iter > max_settle:
+            raise RuntimeError("settling did not reach unbalancedForce < %g in %d iterations (now %.3g): "
+                               "time step too large or damping too small?" % (P["settle_tol"], O.iter, ub))
+    log("SETTLED it=%d unbalanced=%.3g seconds=%.1f" % (O.iter, ub, time.time() - t_start))
+    # fail fast if the masks let the wrong contacts through (dem_reference checks which ones)
+    n_real = sum(1 for I in O.interactions if I.isReal)
+    if n_real != L * (L - 1) + 2 * L and not P["include_diagonal"] and P["walls"] == "sliding":
+        raise RuntimeError("settled state has %d interactions, expected L(L-1) + 2L = %d" % (n_real, L * (L - 1) + 2 * L))
+    return O.iter, time.time() - t_start, ub
+
 
 # --- 2. friction on, every shear force zero (the model's T = 0 at theta = 0) ---------------
-for I in O.interactions:
-    if I.isReal and I.id1 not in WALLS and I.id2 not in WALLS:
-        I.phys.tangensOfFrictionAngle = mu
-        I.phys.shearForce = Vector3(0, 0, 0)
-O.materials[disk_mat].frictionAngle = math.atan(mu)   # contacts made later (walls stay at 0)
-O.engines[-1].damping = P["damping_elastic"]
-O.dt = P["dt_turn"]
+def friction_on():
+    for I in O.interactions:
+        if I.isReal and I.id1 not in WALLS and I.id2 not in WALLS:
+            I.phys.tangensOfFrictionAngle = mu
+            I.phys.shearForce = Vector3(0, 0, 0)
+    O.materials[disk_mat].frictionAngle = math.atan(mu)   # contacts made later (walls stay at 0)
+    O.engines[-1].damping = P["damping_elastic"]
+    O.dt = P["dt_turn"]
 
-n_frames = 0
-raw_frame(0.0, 0.0, 0.0, n_frames)
-n_frames += 1
-if P["vtk_every"]:
-    native_vtk(0)
 
-# --- 3. turn the wall, one frame at every history angle --------------------------------------
 theta_end = P["theta_end"]
 dh = P["history_dtheta"]
 events = sorted(set([round(k * dh, 12) for k in range(1, int(math.floor(theta_end / dh + 1e-9)) + 1)]
                     + [t for t in P["snapshots"] if t > 0] + [theta_end]))
 events = [t for t in events if 0 < t <= theta_end + 1e-12]
+# the rate control reads the unbalanced force only when a rate depends on it
+NEED_UB = P["event_unbalanced"] is not None
+t_start = time.time()
+log("SCENE L=%d n=%d dt=%.4g / %.4g (settle / turn, %.4g / %.4g sqrt(m/kn)) kw=%g kn"
+    % (L, N_DISKS, P["dt_settle"], P["dt_turn"], P["dt_settle"] / T0, P["dt_turn"] / T0, kw))
+if RESUME:
+    ST = load_checkpoint()
+    t_start = time.time() - ST["elapsed"]
+    t_rot = time.time() - ST["rotation_elapsed"]
+    RUN_ID, settle_iter, settle_seconds = ST["run_id"], ST["settle_iterations"], ST["settle_seconds"]
+    event0, n_frames, it_rot0, alpha = ST["event"], ST["n_frames"], ST["it_rot0"], ST["alpha"]
+    ratio, near, w, ub_rate = ST["ratio"], ST["near"], ST["w"], ST["ub_rate"]
+    iterations, theta_sliding_damping = ST["iterations"], ST["theta_sliding_damping"]
+    resumed = ST["resumed"] + [ST["theta"]]
+    log("RESUMED theta=%.6f it=%d frames=%d" % (ST["theta"], O.iter, n_frames))
+else:
+    RUN_ID = uuid.uuid4().hex
+    settle_iter, settle_seconds, _ = settle()
+    friction_on()
+    n_frames = 0
+    raw_frame(0.0, 0.0, 0.0, n_frames)
+    n_frames += 1
+    if P["vtk_every"]:
+        native_vtk(0)
+    event0, it_rot0, alpha, t_rot = 0, O.iter, 0.0, time.time()
+    ratio, near, ub_rate = 0.0, 0, (unbalanced() if NEED_UB else 0.0)
+    w = None
+    iterations = {"elastic": 0, "slow": 0, "fast": 0}   # at each kind of rate (the rest: held)
+    theta_sliding_damping = None
+    resumed = []
+
+# --- 3. turn the wall, one frame at every history angle --------------------------------------
 turn = O.engines[3]
 turn.dead = False
-alpha = 0.0
-t_rot = time.time()
-it_rot0 = O.iter
 last_print = time.time()
 
 
@@ -357,9 +472,6 @@ def relax(limit, max_iterations, theta):
     return held
 
 
-theta_sliding_damping = None
-
-
 def sliding_damping(ratio):
     """From the first contact at elastic_ratio of its limit on, the sliding phase's damping
     (once switched, it stays)."""
@@ -371,19 +483,28 @@ def sliding_damping(ratio):
         log("DAMPING theta=%.4f max_ratio=%.3f damping=%g" % (alpha / RAD_PER_THETA, ratio, P["damping"]))
 
 
+def loop_state(next_event):
+    """Everything the turning loop carries from one frame to the next (with O.save: a checkpoint)."""
+    return dict(theta=alpha / RAD_PER_THETA, event=next_event, alpha=alpha, ratio=ratio, near=near, w=w,
+                ub_rate=ub_rate, iterations=iterations, theta_sliding_damping=theta_sliding_damping,
+                n_frames=n_frames, it_rot0=it_rot0, run_id=RUN_ID, settle_iterations=settle_iter,
+                settle_seconds=settle_seconds, elapsed=time.time() - t_start,
+                rotation_elapsed=time.time() - t_rot, iteration=O.iter, resumed=resumed)
+
+
 EVERY = P["control_every"]
 # the state costs a pass over every interaction in Python: read it every chunk only when a rate
 # depends on it, else once per frame
 WATCH = P["rate_fast"] is not None or (P["rate_elastic"] is not None and P["rate_elastic"] != P["rate"])
 snap_set = set(round(t, 9) for t in P["snapshots"])
-ratio, near = 0.0, 0
 held_since_frame = 0
-w = rate_now(ratio, near, 0.0)
-iterations = {"elastic": 0, "slow": 0, "fast": 0}   # at each kind of rate (the rest: held)
-for theta_t in events:
+if w is None:
+    w = rate_now(ratio, near, ub_rate)
+for k_event in range(event0, len(events)):
+    theta_t = events[k_event]
     alpha_t = theta_t * RAD_PER_THETA
     while alpha < alpha_t * (1 - 1e-13):
-        w = rate_now(ratio, near, unbalanced())
+        w = rate_now(ratio, near, ub_rate)
         n = int((alpha_t - alpha) / (w * O.dt))
         if n >= 1:
             n = min(n, EVERY)
@@ -400,16 +521,20 @@ for theta_t in events:
             move_wall_particles(SPIN * (alpha_t - alpha) / O.dt)
             O.step()
             alpha = alpha_t
+        if NEED_UB:
+            ub_rate = unbalanced()
         if WATCH:
             ratio, near = coulomb_state()
             sliding_damping(ratio)
         if time.time() - last_print > 5.0:
-            ips = (O.iter - it_rot0) / (time.time() - t_rot)
+            ips = (O.iter - it_rot0) / max(time.time() - t_rot, 1e-9)
             log("PROGRESS theta=%.3f it=%d it/s=%.0f unbalanced=%.3g max_ratio=%.3f near=%d rate=%.3g"
                 % (alpha / RAD_PER_THETA, O.iter, ips, unbalanced(), ratio, near, w))
             last_print = time.time()
     if P["relax_unbalanced"] is not None and round(theta_t, 9) in snap_set:
         held_since_frame += relax(P["relax_unbalanced"], P["relax_max_iterations"], theta_t)
+        if NEED_UB:
+            ub_rate = unbalanced()
     check_bounds("rotation", theta_t)
     if not WATCH:
         ratio, near = coulomb_state()   # once per frame: for the progress line and the phase count
@@ -419,6 +544,12 @@ for theta_t in events:
     n_frames += 1
     if P["vtk_every"] and (n_frames - 1) % P["vtk_every"] == 0:
         native_vtk(n_frames - 1)
+    asked, stop = checkpoint_requested()
+    if asked and k_event + 1 < len(events):
+        write_checkpoint(loop_state(k_event + 1))
+        if stop:
+            log("STOPPED theta=%.6f (resume=1 goes on from here)" % (alpha / RAD_PER_THETA))
+            sys.exit(STOPPED_EXIT)
 turn.dead = True
 move_wall_particles(0.0)
 O.bodies[TURNING].state.vel = Vector3(0, 0, 0)
@@ -433,7 +564,7 @@ meta = dict(
     iterations_fast_rate=iterations["fast"], iterations_held=O.iter - it_rot0 - sum(iterations.values()),
     total_seconds=time.time() - t_start, frames=n_frames, theta_sliding_damping=theta_sliding_damping, theta_tracked=alpha / RAD_PER_THETA,
     theta_from_wall_orientation=SPIN * (O.bodies[TURNING].state.rot()[2] - WALL_ORI0) / RAD_PER_THETA,
-    yade_version=yade.config.version,
+    yade_version=yade.config.version, resumed_from_theta=resumed,
 )
 with open(os.path.join(OUT, "engine.json.part"), "w") as fh:
     json.dump(meta, fh, indent=1, sort_keys=True)
