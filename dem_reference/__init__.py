@@ -17,7 +17,7 @@ import importlib
 from .engine import DEFAULT_CACHE, Engine, cached_result, finish, result_dir
 from .engine import run as _run
 from .options import RequestError
-from .process import DEMError
+from .process import DEMError, RunLimits, RunStopped
 from .protocol import Protocol, ProtocolError, default_protocol
 from .reader import DemRun, load
 from .units import DEFAULT_UNITS, Units
@@ -41,11 +41,14 @@ def get_engine(name) -> Engine:
 
 
 def run(engine, scene, protocol: Protocol | None = None, options=None, cache_dir=None, *, progress: bool = True,
-        force: bool = False):
-    """Run (or reuse from the cache) ``engine`` (a name in ``ENGINES``) on ``scene``; the result directory."""
-    return _run(get_engine(engine), scene, protocol, options, cache_dir, progress=progress, force=force)
+        force: bool = False, limits: RunLimits | None = None):
+    """Run (or reuse from the cache, or resume from a checkpoint) ``engine`` (a name in ``ENGINES``)
+    on ``scene``; the result directory. ``limits``: the stall and time limits and the checkpoint
+    interval (never part of the cache key)."""
+    return _run(get_engine(engine), scene, protocol, options, cache_dir, progress=progress, force=force,
+                limits=limits)
 
 
 __all__ = ["ENGINES", "DEFAULT_ENGINE", "get_engine", "run", "load", "DemRun", "Protocol", "ProtocolError", "default_protocol",
-           "DEMError", "RequestError", "Engine", "Units", "DEFAULT_UNITS", "DEFAULT_CACHE", "cached_result",
+           "DEMError", "RunStopped", "RunLimits", "RequestError", "Engine", "Units", "DEFAULT_UNITS", "DEFAULT_CACHE", "cached_result",
            "result_dir", "finish"]

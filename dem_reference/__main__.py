@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from linmodel import infra
 from linmodel.cliargs import (
     EXIT_FAILED,
     ArgumentParser,
@@ -39,7 +40,9 @@ from . import (
     load,
     run,
 )
+from .engine import check_request
 from .fileformat import ResultError
+from .limits import add_limit_args, limits_from_args
 from .options import add_option_args, options_from_args
 from .paraview import write_series
 
@@ -58,7 +61,6 @@ def _protocol_args(p):
                         "state-driven wall)")
     p.add_argument("--history-dtheta", type=float, default=d.history_dtheta, help="theta between history rows")
     p.add_argument("--include-diagonal", action="store_true", help="keep the (i+1,j)-(i,j+1) contacts")
-    p.add_argument("--wall-time-limit", type=float, default=d.wall_time_limit, help="seconds before the engine is killed")
 
 
 def _parser():
@@ -72,7 +74,8 @@ def _parser():
     r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
     add_option_args(r, ENGINES)
     r.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache of DEM results (env DEM_CACHE)")
-    r.add_argument("--force", action="store_true", help="rerun even if cached")
+    add_limit_args(r)
+    r.add_argument("--force", action="store_true", help="rerun even if cached, and start afresh instead of resuming")
     r.add_argument("--out", type=Path, default=None, help="also copy the result here (a new or empty folder)")
     r.add_argument("--overwrite", action="store_true", help="copy into a folder that holds other files")
     for eng in ENGINES.values():
@@ -113,10 +116,28 @@ def install(names) -> int:
     return 0
 
 
+def copy_result(path: Path, folder: OutputFolder):
+    """Every file of the result ``path`` into ``folder``, each written whole under a temporary name
+    and renamed; after a failure (a full disk) none of them stays."""
+    tops = []
+    try:
+        for p in sorted(path.rglob("*")):
+            if p.is_file():
+                rel = p.relative_to(path)
+                if rel.parts[0] not in tops:
+                    tops.append(rel.parts[0])
+                with open(p, "rb") as src:
+                    infra.atomic_write(folder.record(str(rel)), lambda fh: shutil.copyfileobj(src, fh))
+    except OSError:
+        for top in tops:
+            dest = folder.path / top
+            shutil.rmtree(dest, ignore_errors=True) if dest.is_dir() else dest.unlink(missing_ok=True)
+        raise
+
+
 def _request(a):
     scene = scene_from_args(a)
-    kw = dict(theta_end=a.theta_end, include_diagonal=a.include_diagonal, history_dtheta=a.history_dtheta,
-              wall_time_limit=a.wall_time_limit)
+    kw = dict(theta_end=a.theta_end, include_diagonal=a.include_diagonal, history_dtheta=a.history_dtheta)
     kw["snapshots"] = (tuple(a.snapshots) if a.snapshots is not None
                        else tuple(t for t in Protocol().snapshots if t <= a.theta_end))
     for name in ("rate", "rate_elastic"):
@@ -125,7 +146,7 @@ def _request(a):
     engine = get_engine(a.engine)
     options = options_from_args(a, ENGINES, [engine.name])[engine.name]
     protocol = default_protocol(scene, **kw)
-    engine.check(scene, protocol, options)
+    check_request(engine, scene, protocol, options)
     return engine, scene, protocol, options
 
 
@@ -150,6 +171,7 @@ def main(argv=None) -> int:
         return 0
     try:
         engine, scene, protocol, options = _request(a)
+        limits = limits_from_args(a) if a.cmd == "run" else None
         folder = None
         if a.out is not None:
             folder = OutputFolder(a.out, f"dem_reference {a.cmd}", overwrite=a.overwrite)
@@ -173,16 +195,21 @@ def main(argv=None) -> int:
     except (SceneError, ProtocolError) as e:
         return bad_input(PROG, e)
     try:
-        path = run(engine, scene, protocol, options, a.cache, force=a.force)
+        path = run(engine, scene, protocol, options, a.cache, force=a.force, limits=limits)
+    except (DEMError, ResultError, OSError) as e:
+        print(f"{PROG}: {engine.name} failed: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    try:
         if folder is not None:
             with folder:
-                for p in path.iterdir():
-                    dest = folder.record(p.name)
-                    shutil.copytree(p, dest) if p.is_dir() else shutil.copy2(p, dest)
+                copy_result(path, folder)
             path = folder.path
         r = load(path)
-    except (DEMError, ResultError) as e:
+    except ResultError as e:
         print(f"{PROG}: {engine.name} failed: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as e:
+        print(f"{PROG}: could not copy the result to {a.out}: {e.strerror or e} (it stays in {path})", file=sys.stderr)
         return EXIT_FAILED
     print(json.dumps({"engine": engine.name, "path": str(path), "onset_theta": r.onset(),
                       "wall_seconds": r.meta.get("wall_seconds"), "settle_seconds": r.meta.get("settle_seconds"),

@@ -2,9 +2,11 @@
 
 An engine (``dem_reference.yade``, ``dem_reference.liggghts``) declares its name, whether it is
 installed, its own options, how a scene and a protocol become input files, the command that
-runs them, and how its raw output becomes the shared result (``fileformat``, via ``frames``).
-``run`` does the rest once for all: the cache, the work directory, the wall-time limit, the
-failure checks, progress, and publishing only complete results.
+runs them, how its raw output becomes the shared result (``fileformat``, via ``frames``), and
+how it checkpoints and resumes. ``run`` does the rest once for all: the cache, the work
+directory (taken over from a dead run that left a checkpoint), the limits (``RunLimits``: a
+stall, a total time, the checkpoint interval), the failure checks, progress, and publishing
+only complete results.
 """
 from __future__ import annotations
 
@@ -22,14 +24,17 @@ from linmodel import infra
 from linmodel.provenance import environment
 from linmodel.scene import Scene
 
-from . import fileformat, frames
+from . import fileformat, frames, geometry, workdir
 from . import fileformat as ff
 from .frames import FrameError
-from .options import EngineOptions, make_options
-from .process import DEMError, execute
+from .options import EngineOptions, RequestError, make_options
+from .process import DEMError, Interrupted, RunLimits, RunStopped, execute
 from .protocol import Protocol
 
 DEFAULT_CACHE = Path(os.environ.get("DEM_CACHE", Path.home() / ".cache" / "kitsunezaki-dem"))
+# A request whose estimated time steps exceed this is refused before any engine starts: the
+# paper's scenes take a few hundred thousand to a few million (docs/dem_protocol.md)
+MAX_TIME_STEPS = 1e9
 
 
 class Engine:
@@ -62,8 +67,33 @@ class Engine:
         """File name -> text of every input file; the first is the one ``command`` runs."""
         raise NotImplementedError
 
-    def command(self, work: Path, options) -> list:
+    def command(self, work: Path, options, resume: dict | None = None) -> list:
+        """The command that runs the inputs in ``work``; ``resume``: from this checkpoint on."""
         raise NotImplementedError
+
+    def post_processing(self) -> tuple:
+        """The modules (besides ``frames``, ``fileformat`` and ``geometry``) whose code turns this
+        engine's raw output into the result: their text is part of the cache key."""
+        return (inspect.getmodule(type(self)),)
+
+    def time_steps(self, scene: Scene, protocol: Protocol, options) -> float | None:
+        """About how many time steps the run takes (None: no estimate)."""
+        return None
+
+    def checkpoint(self, work: Path) -> dict | None:
+        """The last complete checkpoint in ``work`` (a dict with at least ``theta``), else None."""
+        return None
+
+    def request_checkpoint(self, work: Path, stop: bool = False) -> None:
+        """Ask the engine running in ``work`` for a checkpoint at its next safe point (then to stop)."""
+
+    def prepare_resume(self, work: Path, checkpoint: dict) -> None:
+        """Make ``work`` what it was when ``checkpoint`` was written (later output goes)."""
+
+    def discard_raw(self, work: Path) -> None:
+        """Remove the raw output and the checkpoints from a run's folder once its result is
+        written and checked (until then a failure can still resume)."""
+        shutil.rmtree(Path(work) / "checkpoint", ignore_errors=True)
 
     def env(self, options) -> dict:
         return {}
@@ -109,14 +139,19 @@ class Engine:
         return d / next(iter(files))
 
 
+def post_processing_files(engine: Engine) -> list:
+    """The source files whose code turns the engine's raw output into the result."""
+    mods = (frames, fileformat, geometry, *engine.post_processing())
+    return sorted({Path(inspect.getfile(m)).resolve() for m in mods})
+
+
 def code_digest(engine: Engine) -> str:
-    """Hash of the code that turns the engine's raw output into the result (the engine's module,
-    frames, fileformat): a change there must not reuse results made by the old code."""
-
-
+    """Hash of the post-processing code (``post_processing_files``): a change there must not reuse
+    results made by the old code; a change elsewhere (the CLI, comments of the engine's driver)
+    does not touch results."""
     h = hashlib.sha256()
-    for mod in (inspect.getmodule(type(engine)), frames, fileformat):
-        h.update(Path(inspect.getfile(mod)).read_bytes())
+    for path in post_processing_files(engine):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -154,6 +189,17 @@ def cached_result(engine: Engine, scene: Scene, protocol: Protocol, options=None
     return path
 
 
+def check_request(engine: Engine, scene: Scene, protocol: Protocol, options) -> None:
+    """RequestError for what the engine cannot run, or a run too long to be meant (before anything
+    is written)."""
+    engine.check(scene, protocol, options)
+    n = engine.time_steps(scene, protocol, options)
+    if n is not None and not n <= MAX_TIME_STEPS:
+        raise RequestError(f"theta_end = {protocol.theta_end:g} (--theta-end) would take about {n:.2g} time steps of "
+                           f"{engine.title} at the rate {protocol.rate:.3g} rad per time unit (--rate), more than "
+                           f"{MAX_TIME_STEPS:.0e}: lower --theta-end or raise --rate")
+
+
 def finish(engine: Engine, work: Path, scene: Scene, protocol: Protocol, options, info: dict) -> dict:
     """Turn an engine's raw output in ``work`` into the shared result, checked and with its
     manifest (also for output of a run made by hand, e.g. with the stock YADE launcher)."""
@@ -161,12 +207,14 @@ def finish(engine: Engine, work: Path, scene: Scene, protocol: Protocol, options
         meta = engine.collect(Path(work), scene, protocol, options, info)
         meta.setdefault("run_id", uuid.uuid4().hex)
         meta.update(status="done", engine=engine.name, wall_seconds=info.get("seconds"),
-                    options=options.to_dict(), engine_version=engine.version(), environment=environment())
+                    options=options.to_dict(), engine_version=engine.version(), environment=environment(),
+                    resumed_from_theta=workdir.resumed_from(work))
         ff.write_json(Path(work) / ff.META, meta)
         ff.check_result(work, protocol.snapshot_thetas(), protocol.theta_end)
+        engine.discard_raw(Path(work))
+        ff.write_manifest(work)
     except (FrameError, ff.ResultError, OSError, KeyError, ValueError) as e:
         raise DEMError(f"{engine.title} output in {work} is not a complete run: {e}") from None
-    ff.write_manifest(work)
     return meta
 
 
@@ -175,14 +223,25 @@ def _say(progress, engine, msg):
         print(f"[{engine.name}] {msg}", file=sys.stderr, flush=True)
 
 
+def _kept(engine: Engine, reason: str, work: Path, checkpoint: dict | None, limits: RunLimits) -> str:
+    if checkpoint is None:
+        return (f"{engine.title} run stopped: {reason}. It wrote no checkpoint yet (the first comes "
+                f"{limits.checkpoint_minutes:g} min (--checkpoint-minutes) into the turning wall), so a rerun "
+                f"starts afresh ({work})")
+    return (f"{engine.title} run stopped: {reason}. Its work is kept in {work}, checkpointed at theta = "
+            f"{checkpoint['theta']:.6g}: rerun the same command to resume from there (--force starts afresh)")
+
+
 def run(engine: Engine, scene: Scene, protocol: Protocol | None = None, options=None, cache_dir=None, *,
-        progress: bool = True, force: bool = False) -> Path:
-    """Run (or reuse) ``engine`` on ``scene`` under ``protocol``; the result directory."""
+        progress: bool = True, force: bool = False, limits: RunLimits | None = None) -> Path:
+    """Run (or reuse) ``engine`` on ``scene`` under ``protocol``; the result directory. A dead
+    run of the same request that left a checkpoint is resumed (``force``: start afresh)."""
     protocol = protocol or Protocol()
     options = options if options is not None else engine.Options()
+    limits = limits or RunLimits()
     if not engine.available():
         raise DEMError(engine.missing())
-    engine.check(scene, protocol, options)
+    check_request(engine, scene, protocol, options)
     files = engine.inputs(scene, protocol, options)
     final = result_dir(engine, scene, protocol, options, cache_dir, files)
     if final.exists() and not force:
@@ -192,23 +251,28 @@ def run(engine: Engine, scene: Scene, protocol: Protocol | None = None, options=
             return final
         except ff.ResultError as e:
             _say(True, engine, f"cached result damaged, rebuilding: {e}")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    for stale in final.parent.glob(final.name + ".running-*"):
-        pid = stale.name.rsplit("-", 1)[-1]
-        if not (pid.isdigit() and Path(f"/proc/{pid}").exists()):
-            shutil.rmtree(stale, ignore_errors=True)  # left by a killed run
-    work = final.with_name(final.name + f".running-{os.getpid()}")
-    if work.exists():
-        shutil.rmtree(work)
-    engine.write_inputs(scene, protocol, options, work)
-    (work / "request.json").write_text(json.dumps(
-        {"engine": engine.name, "scene": scene.to_dict(), "protocol": protocol.to_dict(),
-         "options": options.to_dict(), "key": final.name.rsplit("-", 1)[-1]}, indent=1, sort_keys=True))
-    info = execute(engine.command(work, options), work, label=engine.name, wall_time_limit=protocol.wall_time_limit,
-                   env=engine.env(options), progress=progress, progress_prefixes=engine.progress_prefixes,
-                   error_prefixes=engine.error_prefixes, markers=engine.markers)
-    finish(engine, work, scene, protocol, options, info)
-    if final.exists():
-        shutil.rmtree(final)
-    work.rename(final)  # publish only complete results
+    with workdir.claim(engine, final, fresh=force) as (work, checkpoint):
+        if checkpoint is None:
+            engine.write_inputs(scene, protocol, options, work)
+            infra.write_text(work / "request.json", json.dumps(
+                {"engine": engine.name, "scene": scene.to_dict(), "protocol": protocol.to_dict(),
+                 "options": options.to_dict(), "key": final.name.rsplit("-", 1)[-1]}, indent=1, sort_keys=True))
+        else:
+            engine.prepare_resume(work, checkpoint)
+            _say(progress, engine, f"resuming {work.name} from its checkpoint at theta = {checkpoint['theta']:.6g}")
+        workdir.add_segment(work, checkpoint)
+        try:
+            info = execute(engine.command(work, options, checkpoint), work, label=engine.name, limits=limits,
+                           env=engine.env(options), progress=progress, progress_prefixes=engine.progress_prefixes,
+                           error_prefixes=engine.error_prefixes, markers=engine.markers,
+                           request_checkpoint=lambda stop: engine.request_checkpoint(work, stop))
+        except Interrupted as e:
+            ck = engine.checkpoint(work)
+            raise RunStopped(_kept(engine, e.reason, work, ck, limits) + ".\n--- last output ---\n" + e.tail,
+                             work=work, theta=None if ck is None else ck["theta"], reason=e.reason) from None
+        (work / workdir.OWNER).unlink(missing_ok=True)
+        finish(engine, work, scene, protocol, options, info)
+        if final.exists():
+            shutil.rmtree(final)
+        work.rename(final)  # publish only complete results
     return final

@@ -54,7 +54,6 @@ class Protocol:
     snapshots       theta values with a full snapshot (theta = 0, the settled state, is always written)
     history_dtheta  theta spacing of the history
     dt_safety       time step as a fraction of a Gershgorin bound of the critical step
-    wall_time_limit seconds before the runner kills the engine
     max_unbalanced  fail if ``unbalancedForce()`` exceeds this while the wall turns (stable
                     runs at L = 30 and 100 stay below 3.3e-3, median 3e-4 to 8e-4)
     max_kinetic     fail if the kinetic energy per particle exceeds this (in m g 2a), anywhere
@@ -81,7 +80,6 @@ class Protocol:
     snapshots: tuple = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0)
     history_dtheta: float = 0.02
     dt_safety: float = 0.8
-    wall_time_limit: float = 1800.0
     max_unbalanced: float = 0.05
     max_kinetic: float = 1e-3
     settle_max_t0: float = 30000.0
@@ -103,7 +101,7 @@ class Protocol:
                 raise ProtocolError(f"{name} must be a finite number > 0, got {v!r}")
 
         for name in ("settle_tol", "rate", "kw_rigid", "history_dtheta", "dt_safety",
-                     "wall_time_limit", "max_unbalanced", "max_kinetic", "settle_max_t0", "control_t0",
+                     "max_unbalanced", "max_kinetic", "settle_max_t0", "control_t0",
                      "relax_max_t0"):
             positive(name)
         for name in ("rate_elastic", "rate_fast", "event_unbalanced", "relax_unbalanced"):

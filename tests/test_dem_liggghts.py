@@ -10,6 +10,7 @@ from dem_reference import DEMError, Protocol, load
 from dem_reference.liggghts import ENGINE as LIGGGHTS
 from dem_reference.liggghts import mpirun_available
 from dem_reference.liggghts.options import DeckError, LiggghtsOptions
+from dem_reference.limits import RunLimits
 from dem_reference.process import execute
 from linmodel import Scene
 
@@ -54,7 +55,7 @@ def test_broken_deck_fails_with_engine_message(tmp_path):
     deck = LIGGGHTS.write_inputs(Scene(L=6), Protocol(**SETTLE_ONLY), opts, tmp_path)
     deck.write_text(deck.read_text().replace("pair_style      gran", "pair_style      nonsense_style", 1))
     with pytest.raises(DEMError) as e:
-        execute(LIGGGHTS.command(tmp_path, opts), tmp_path, label="liggghts", wall_time_limit=120, progress=False,
+        execute(LIGGGHTS.command(tmp_path, opts), tmp_path, label="liggghts", limits=RunLimits(time_limit=120), progress=False,
                 env=LIGGGHTS.env(opts), error_prefixes=LIGGGHTS.error_prefixes)
     msg = str(e.value)
     assert "exit code 1" in msg and "ERROR" in msg and "pair style" in msg.lower(), msg

@@ -9,6 +9,7 @@ from netwatch import watch_listeners
 import dem_reference
 from dem_reference import DEMError, Protocol, load
 from dem_reference import engine as E
+from dem_reference.limits import RunLimits
 from dem_reference.process import execute
 from dem_reference.yade import ENGINE as YADE
 from linmodel import Scene, simulate
@@ -66,7 +67,7 @@ def test_stock_yade_runs_generated_script(tmp_path, cache):
     assert "UNITS" in text and f"kn = {prot.units.kn:g}" in text and "m g / kn" in text
     # positive control of the port watcher: the stock launcher does listen (see yade.md)
     with watch_listeners(str(tmp_path)) as (seen, listeners):
-        run_stock_yade(script, tmp_path / "out", wall_time_limit=300)
+        run_stock_yade(script, tmp_path / "out", time_limit=300)
     assert seen, "stock yade was never observed: the port watcher saw no process"
     assert listeners, "stock yade was not seen listening: the no-port check would be blind"
     E.finish(YADE, tmp_path / "out", scene, prot, YADE.Options(), {})
@@ -78,7 +79,8 @@ def test_stock_yade_runs_generated_script(tmp_path, cache):
 def test_broken_script_fails_loudly(tmp_path):
     (tmp_path / "scene.py").write_text("from yade import O\nprint('about to fail')\nO.bodies[12345].state.pos\n")
     with pytest.raises(DEMError) as e:
-        execute(YADE.command(tmp_path, YADE.Options()), tmp_path, label="yade", wall_time_limit=120, progress=False)
+        execute(YADE.command(tmp_path, YADE.Options()), tmp_path, label="yade", limits=RunLimits(time_limit=120),
+                progress=False)
     msg = str(e.value)
     assert "exit code 1" in msg and "about to fail" in msg and "IndexError" in msg
 

@@ -2,24 +2,39 @@
 with a launcher of our own that opens no network port, its raw frames read back."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
-import numpy as np
+from linmodel import infra
 
 from ..engine import Engine
-from ..frames import FrameError, Frames, RawFrame
 from ..geometry import Geometry
 from ..protocol import RATE_FULL_UP_TO_L
-from .script import SCRIPT, YadeOptions, check, script_text
+from . import collect as collect_module
+from .script import CHECKPOINT_FORMAT, SCRIPT, YadeOptions, check, script_text, time_steps
 
 LAUNCHER = Path(__file__).with_name("launcher.py")
 SMALL_SCENE_SLIDING_FACTOR = 0.25  # of the default rate where contacts slide, up to RATE_FULL_UP_TO_L
 DEBIAN_PYTHON = os.environ.get("DEM_YADE_PYTHON", "/usr/bin/python3")
 STOCK_YADE = os.environ.get("DEM_YADE", "/usr/bin/yade")
-FRAME_KEYS = ("pos", "vel", "omega", "rot", "pairs", "f_pair", "wall", "wall_disk", "f_wall", "wall_overlap")
+CHECKPOINT_DIR = "checkpoint"  # the script's: sim-NNNNNN.yade, state-NNNNNN.json, request
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _last_number(name: str) -> int | None:
+    m = re.search(r"(\d+)\.\w+$", name)
+    return int(m.group(1)) if m else None
 
 
 class YadeEngine(Engine):
@@ -28,8 +43,8 @@ class YadeEngine(Engine):
     packages = ("yade",)
     write_command = "write-script"
     Options = YadeOptions
-    progress_prefixes = ("PROGRESS", "SETTLED", "RELAX", "DAMPING", "DONE")
-    markers = {"settled": "SETTLED"}
+    progress_prefixes = ("PROGRESS", "SETTLED", "RELAX", "DAMPING", "CHECKPOINT", "RESUMED", "STOPPED", "DONE")
+    markers = {"settled": "SETTLED", "stopped": "STOPPED"}
 
     def available(self) -> bool:
         return Path(STOCK_YADE).exists() and Path(DEBIAN_PYTHON).exists()
@@ -51,27 +66,60 @@ class YadeEngine(Engine):
     def inputs(self, scene, protocol, options):
         return {SCRIPT: script_text(scene, protocol, options)}
 
-    def command(self, work, options):
-        return [DEBIAN_PYTHON, str(LAUNCHER), str(work / SCRIPT), f"out={work}"]
+    def command(self, work, options, resume=None):
+        return [DEBIAN_PYTHON, str(LAUNCHER), str(work / SCRIPT), f"out={work}"] + (["resume=1"] if resume else [])
+
+    def post_processing(self):
+        return (collect_module,)
+
+    def time_steps(self, scene, protocol, options):
+        g = Geometry(scene, protocol)
+        rate = min(r for r in (protocol.rate, protocol.rate_elastic, protocol.rate_fast) if r is not None)
+        return protocol.theta_end * g.rad_per_theta / (rate * time_steps(g, options)[1])
 
     def collect(self, work, scene, protocol, options, info):
-        engine_meta = json.loads((work / "engine.json").read_text())
-        frames = Frames(Geometry(scene, protocol), work)
-        files = sorted((work / "frames").glob("frame_*.npz"))
-        if len(files) != engine_meta["frames"]:
-            raise FrameError(f"{len(files)} frames in {work / 'frames'}, the script wrote {engine_meta['frames']}")
-        for f in files:
-            d = np.load(f)
-            frames.add(RawFrame(theta=float(d["theta"]), alpha=float(d["alpha"]), iteration=int(d["iteration"]),
-                                time=float(d["time"]), rate=float(d["rate"]),
-                                held=int(d["held"]) if "held" in d.files else 0, **{k: d[k] for k in FRAME_KEYS}))
-        meta = dict(engine_meta, **frames.finish())
-        shutil.rmtree(work / "frames")
-        (work / "engine.json").unlink()
-        return meta
+        return collect_module.collect(work, scene, protocol)
+
+    def discard_raw(self, work):
+        shutil.rmtree(work / collect_module.FRAMES_DIR, ignore_errors=True)
+        (work / collect_module.ENGINE_META).unlink(missing_ok=True)
+        shutil.rmtree(work / CHECKPOINT_DIR, ignore_errors=True)
+
+    # --- checkpoints (written by the script itself: scene_template.py, "checkpoints") --------
+    def checkpoint(self, work):
+        states = sorted((Path(work) / CHECKPOINT_DIR).glob("state-[0-9]*.json"))
+        if not states:
+            return None
+        try:
+            s = json.loads(states[-1].read_text())  # the script loads the last committed one
+            sim = states[-1].parent / s["sim"]
+            if (s.get("format") != CHECKPOINT_FORMAT or not sim.is_file() or sim.stat().st_size != s["size"]
+                    or _sha256(sim) != s["sha256"]):
+                return None
+            return dict(theta=float(s["theta"]), state=states[-1].name, sim=s["sim"], n_frames=int(s["n_frames"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
+    def request_checkpoint(self, work, stop=False):
+        infra.write_text(Path(work) / CHECKPOINT_DIR / "request", "stop" if stop else "checkpoint")
+
+    def prepare_resume(self, work, checkpoint):
+        work = Path(work)
+        for f in (work / collect_module.FRAMES_DIR).iterdir():
+            n = _last_number(f.name)
+            if f.name.endswith(".part") or n is None or n >= checkpoint["n_frames"]:
+                f.unlink()
+        for f in (work / "vtk").glob("*.vtk") if (work / "vtk").is_dir() else ():
+            n = _last_number(f.name)
+            if n is not None and n >= checkpoint["n_frames"]:
+                f.unlink()
+        (work / collect_module.ENGINE_META).unlink(missing_ok=True)
+        for f in (work / CHECKPOINT_DIR).iterdir():
+            if f.name not in (checkpoint["state"], checkpoint["sim"]):
+                f.unlink()
 
 
 ENGINE = YadeEngine()
 
 
-__all__ = ["ENGINE", "YadeEngine", "YadeOptions", "script_text", "STOCK_YADE"]
+__all__ = ["ENGINE", "YadeEngine", "YadeOptions", "script_text", "STOCK_YADE", "CHECKPOINT_DIR"]

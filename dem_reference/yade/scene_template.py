@@ -275,7 +275,7 @@ def check_bounds(where, theta=float("nan")):
 # run had never stopped.
 CKPT = os.path.join(OUT, "checkpoint")
 REQUEST = os.path.join(CKPT, "request")
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = __CHECKPOINT_FORMAT__
 STOPPED_EXIT = 75
 STOP = []
 signal.signal(signal.SIGTERM, lambda signum, frame: STOP.append(signum))

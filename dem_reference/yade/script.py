@@ -21,6 +21,8 @@ from ..protocol import Protocol
 
 TEMPLATE = Path(__file__).with_name("scene_template.py")
 SCRIPT = "scene.py"
+# the layout of the script's checkpoint files: a resume refuses any other
+CHECKPOINT_FORMAT = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,6 +104,7 @@ def _header(scene: Scene, protocol: Protocol, p: dict) -> str:
         "Bodies: id 0 xi-wall (tangent to row j = 0), id 1 eta-wall (tangent to column i = 0),",
         "then disks in linmodel.lattice order (j outer, i inner) at 2a (i xi + j eta).",
         "Output: DIR/frames/frame_NNNNN.npz (one per history angle) and DIR/engine.json.",
+        "Checkpoints: DIR/checkpoint (on a request file or SIGTERM); resume=1 goes on from the last one.",
         "Run:  yade -n -x THIS_FILE out=DIR [key=value ...]   (stock launcher; opens a TCP prompt and XMLRPC)",
         "  or  yade-batch table.txt THIS_FILE                 (columns named as the keys of P)",
         "  or  python -m dem_reference run --engine yade ...  (no network port)",
@@ -123,4 +126,5 @@ def script_text(scene: Scene, protocol: Protocol | None = None, options: YadeOpt
     text = text.replace("__HEADER__", _header(scene, protocol, p), 1)
     text = text.replace("__PARAMS__", pprint.pformat(p, sort_dicts=True, width=96), 1)
     text = text.replace("__START__", _start_text(Geometry(scene, protocol)), 1)
+    text = text.replace("__CHECKPOINT_FORMAT__", str(CHECKPOINT_FORMAT), 1)
     return text
