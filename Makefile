@@ -16,6 +16,9 @@ THETA_END ?=
 RATE_FACTOR ?=
 OUT     ?=
 ENSEMBLE ?=
+# seconds each engine may run in all (empty: no limit; the default limit is on a stall, and a
+# stopped run keeps its checkpoint: the same make compare resumes it)
+TIME_LIMIT ?=
 # DEM results are cached (by scene, protocol, inputs and code) here; make clean removes them
 CACHE   ?= $(CURDIR)/.cache/dem
 export DEM_CACHE ?= $(CACHE)
@@ -63,7 +66,8 @@ compare: $(STAMP) engines
 	$(VPY) -m comparisons run $(call opt,--engine,$(ENGINE)) $(call opt,--L,$(L)) $(call opt,--mu,$(MU)) \
 	  $(call opt,--kt,$(KT)) $(call opt,--alpha0,$(ALPHA0)) $(call opt,--phig,$(PHIG)) \
 	  $(call opt,--theta-end,$(THETA_END)) $(call opt,--rate-factor,$(RATE_FACTOR)) \
-	  $(call opt,--ensemble,$(ENSEMBLE)) $(call opt,--out,$(OUT)) --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
+	  $(call opt,--ensemble,$(ENSEMBLE)) $(call opt,--time-limit,$(TIME_LIMIT)) $(call opt,--out,$(OUT)) \
+	  --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
 
 # The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, into
 # docs/results/ (Fig. 4's scene with the model's round-off ensemble for its chaotic late measures)

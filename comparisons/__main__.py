@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import dem_reference
+from dem_reference.limits import add_limit_args, limits_from_args
 from dem_reference.options import add_option_args, options_from_args
 from linmodel import cliargs, infra
 from linmodel.outdir import OutputFolder
@@ -96,6 +97,7 @@ def main(argv=None) -> int:
                    help="run the engines one after another (default: side by side, one process each)")
     r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
     add_option_args(r, dem_reference.ENGINES)
+    add_limit_args(r)
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
                         "(default: each engine's own choice; engines that need their own rate keep it)")
@@ -103,7 +105,8 @@ def main(argv=None) -> int:
     names = sorted(dem_reference.ENGINES)
     w.add_argument("table", help="one row per scene; columns named as the options: L, mu, kt, alpha0, phig, walls, "
                                  "rotating, kw, theta_end, dtheta, method, engines (none, "
-                                 f"{', '.join(names)}, or names joined by +)")
+                                 f"{', '.join(names)}, or names joined by +), time_limit (seconds each DEM run "
+                                 "may take; none)")
     w.add_argument("--out", required=True, help="folder for results.csv, summary.md, the figures and scenes/")
     w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
     w.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
@@ -128,6 +131,7 @@ def main(argv=None) -> int:
         if not 0 <= a.ensemble <= 50:
             raise SceneError(f"ensemble must be in [0, 50] members, got {a.ensemble}")
         options = options_from_args(a, dem_reference.ENGINES, engines)
+        limits = limits_from_args(a)
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))
@@ -145,7 +149,7 @@ def main(argv=None) -> int:
     try:
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
-                        parallel=not a.serial, ensemble=a.ensemble)
+                        parallel=not a.serial, ensemble=a.ensemble, limits=limits)
     except dem_reference.ProtocolError as e:
         return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import itertools
 import platform
 import time
@@ -17,7 +18,8 @@ import numpy as np
 
 import dem_reference
 import linmodel
-from dem_reference.process import kill_running
+from dem_reference.engine import check_request
+from dem_reference.process import RunStopped, kill_running, stop_running
 from linmodel import infra
 from linmodel.outdir import OutputFolder
 from linmodel.provenance import environment
@@ -66,54 +68,101 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
     return {e.name: e.comparison_protocol(base, rate_factor, scene) for e in engines}
 
 
-def start_engines(scene, engines, protocols, options, cache, progress, parallel=True):
-    """Start every engine's run (or find it cached); a dict name -> future of its result path.
+def start_engines(scene, engines, protocols, options, cache, progress, parallel=True, limits=None):
+    """Start every engine's run (or find it cached, or resume it); a dict name -> future of its
+    result path.
 
     Side by side, one thread per engine around ``dem_reference.run`` (each engine is its own
     subprocess on one core), so ``ENGINE=all`` costs the slowest engine, not the sum; the
-    model runs meanwhile in the calling thread. ``parallel=False`` runs them one after another
-    (for timing an engine alone on a shared machine)."""
+    model runs meanwhile in the calling thread. When one fails, the others are asked to
+    checkpoint and stop at once (their work is kept for a rerun). ``parallel=False`` runs them
+    one after another (for timing an engine alone on a shared machine), none after a failure."""
     def one(eng):
         prot = protocols[eng.name]
         if progress:
             print(f"[compare] {eng.name}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
         t0 = time.perf_counter()
-        path = dem_reference.run(eng, scene, prot, options.get(eng.name), cache, progress=progress)
+        path = dem_reference.run(eng, scene, prot, options.get(eng.name), cache, progress=progress, limits=limits)
         return path, time.perf_counter() - t0
 
     if not parallel:
-        out = {}
+        out, failed = {}, False
         for eng in engines:
             f = concurrent.futures.Future()
-            f.set_result(one(eng))
+            if failed:
+                f.set_exception(RunStopped(f"{eng.title} run not started: an engine before it failed"))
+            else:
+                try:
+                    f.set_result(one(eng))
+                except Exception as e:
+                    f.set_exception(e)
+                    failed = True
             out[eng.name] = f
         return out
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
     futures = {eng.name: pool.submit(one, eng) for eng in engines}
+    for eng in engines:
+        futures[eng.name].add_done_callback(functools.partial(_stop_the_others, eng))
     pool.shutdown(wait=False)
     return futures
 
 
+def _stop_the_others(eng, future):
+    e = future.exception()
+    if e is not None and not isinstance(e, RunStopped):
+        stop_running(f"{eng.title} failed beside it")
+
+
+def _first_line(e) -> str:
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def failure_report(engines, futures) -> str:
+    """What failed, and what of the others is kept: finished runs (in the cache) and runs stopped
+    with a checkpoint (a rerun of the same command resumes them)."""
+    outcomes = {eng.name: futures[eng.name].exception() for eng in engines}
+    failed = [eng for eng in engines if outcomes[eng.name] is not None and not isinstance(outcomes[eng.name], RunStopped)]
+    stopped = [eng for eng in engines if isinstance(outcomes[eng.name], RunStopped)]
+    first = failed[0] if failed else stopped[0]
+    kept = []
+    for eng in engines:
+        e = outcomes[eng.name]
+        if e is None:
+            kept.append(f"{eng.title} finished ({futures[eng.name].result()[0]})")
+        elif isinstance(e, RunStopped) and e.theta is not None:
+            kept.append(f"{eng.title} checkpointed at theta = {e.theta:.6g} ({e.work})")
+        elif isinstance(e, RunStopped) and eng is not first:
+            kept.append(f"{eng.title} stopped before its first checkpoint")
+    lines = [_first_line(outcomes[first.name])]
+    if kept:
+        lines.append("Kept: " + "; ".join(kept) + ". Rerunning the same command reuses the finished runs and "
+                     "resumes the checkpointed ones.")
+    rest = str(outcomes[first.name]).split("\n", 1)
+    return "\n".join(lines + rest[1:])
+
+
 def dem_sides(engines, protocols, futures, ops):
-    """The DEM sides, once every engine has finished; the first engine failure is raised after
-    the others have been stopped (a half-run comparison is no comparison)."""
-    sides = []
+    """The DEM sides, once every engine has finished; if one failed, DEMError (``failure_report``)
+    once the others have stopped (a half-run comparison is no comparison)."""
     try:
-        for eng in engines:
-            path, waited = futures[eng.name].result()
-            prot = protocols[eng.name]
-            side = dem_side(dem_reference.load(path), ops, eng.title, eng.name)
-            side.info.update(version=eng.version(), rate=prot.rate, rate_elastic=prot.rate_elastic,
-                             waited_seconds=waited)
-            sides.append(side)
-    except BaseException:
-        kill_running()
-        for f in futures.values():
-            try:
-                f.result()
-            except BaseException:
-                pass
+        concurrent.futures.wait(list(futures.values()))
+    except BaseException:  # interrupted: stop them (each checkpoints), a second interrupt kills them
+        stop_running("interrupted")
+        try:
+            concurrent.futures.wait(list(futures.values()))
+        finally:
+            kill_running()
         raise
+    if any(f.exception() is not None for f in futures.values()):
+        raise dem_reference.DEMError(failure_report(engines, futures))
+    sides = []
+    for eng in engines:
+        path, waited = futures[eng.name].result()
+        prot = protocols[eng.name]
+        side = dem_side(dem_reference.load(path), ops, eng.title, eng.name)
+        side.info.update(version=eng.version(), rate=prot.rate, rate_elastic=prot.rate_elastic,
+                         waited_seconds=waited)
+        sides.append(side)
     return sides
 
 
@@ -128,7 +177,7 @@ def plan(scene, engines, theta_end, rate_factor=SLIDING_RATE_FACTOR, protocol=No
     snaps = snapshot_thetas(theta_end)
     protocols = engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol)
     for e in engines:
-        e.check(scene, protocols[e.name], options[e.name])
+        check_request(e, scene, protocols[e.name], options[e.name])
     kws = {p.kw_for(scene) for p in protocols.values()} or {dem_reference.Protocol().kw_rigid}
     if len(kws) != 1:
         raise dem_reference.RequestError(f"every engine must use the same wall stiffness, got {sorted(kws)}")
@@ -156,22 +205,27 @@ def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, mode
 def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.theta_end, dtheta=RUN.dtheta,
                 out="reports/compare",
                 cache=None, progress=True, protocol=None, options=None, rate_factor=SLIDING_RATE_FACTOR,
-                overwrite=False, parallel=True, ensemble=0):
+                overwrite=False, parallel=True, ensemble=0, limits=None):
     """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv`` and the
     figures. ``engines``: names in ``dem_reference.ENGINES``; ``options``: engine name -> its options;
     ``ensemble``: that many round-off perturbed runs of the rigid-wall model, whose spread widens
-    the tolerance of the late, chaotic measures to ``max(tolerance, 2 std)`` (``ensemble.py``)."""
+    the tolerance of the late, chaotic measures to ``max(tolerance, 2 std)`` (``ensemble.py``);
+    ``limits``: each engine's ``dem_reference.RunLimits`` (stall, time limit, checkpoints)."""
     t0 = time.perf_counter()
     cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
     engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)
     with OutputFolder(out, "comparisons run", overwrite=overwrite) as folder:  # checked and locked before any run
-        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel)
+        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel, limits)
         try:
             models = model_sides(scene, kw, theta_end, dtheta, snaps, progress)
             spread = (ensemble_spread(models[0], theta_end, dtheta, snaps, ensemble, cache, progress=progress)
                       if ensemble else None)
-        except BaseException:
-            kill_running()
+        except BaseException:  # the engines checkpoint and stop; a second interrupt kills them
+            stop_running("the model side failed")
+            try:
+                concurrent.futures.wait(list(futures.values()))
+            finally:
+                kill_running()
             raise
         dem = dem_sides(engines, protocols, futures, models[0].ops)
         summary, _ = compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0,

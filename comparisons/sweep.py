@@ -3,8 +3,9 @@ tasks, one tidy results table and the trends as figures.
 
 A table is a CSV (or a yade-batch style whitespace table) with one row per scene and columns
 named as the CLI options (``L, mu, kt, alpha0, phig, walls, rotating, kw, theta_end, dtheta,
-method, engines``; ``engines`` is ``none``, ``yade``, ``liggghts`` or ``yade+liggghts``); missing
-columns take the defaults. Every task is cached on disk (model runs by scene and run parameters,
+method, engines, time_limit``; ``engines`` is ``none``, ``yade``, ``liggghts`` or ``yade+liggghts``;
+``time_limit`` the seconds each DEM run may take, none by default); missing columns take the
+defaults. Every task is cached on disk (model runs by scene and run parameters,
 DEM runs in dem_reference's cache), so a rerun recomputes only what is missing; a row that fails
 is recorded with its error and the others go on; Dask retries the tasks of a worker that died.
 
@@ -42,8 +43,10 @@ from . import measures as M
 from .sides import dem_side, model_side
 
 SCENE_COLUMNS = ("L", "mu", "kt", "alpha0", "phig", "walls", "rotating", "kw")
-RUN_DEFAULTS = dict(theta_end=RUN.theta_end, dtheta=RUN.dtheta, method="fast", engines="none")
+RUN_DEFAULTS = dict(theta_end=RUN.theta_end, dtheta=RUN.dtheta, method="fast", engines="none", time_limit=None)
 COLUMNS = SCENE_COLUMNS + tuple(RUN_DEFAULTS)
+# how a row runs, not what it computes: kept out of the results and the trends
+OPERATIONAL = ("time_limit",)
 
 
 # --- the table ----------------------------------------------------------------------------------
@@ -53,6 +56,8 @@ def _value(name, text):
         return text
     if name == "kw":
         return None if text.lower() in ("", "none", "rigid") else float(text)
+    if name == "time_limit":
+        return None if text.lower() in ("", "none") else float(text)
     if name == "L":
         return int(float(text))
     return float(text)
@@ -127,15 +132,17 @@ def model_task(scene_dict: dict, theta_end, dtheta, method, cache_dir: str) -> d
     return dict(path=str(path), cached=False)
 
 
-def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str) -> dict:
-    """One DEM run (dem_reference's cache); its result folder."""
+def dem_task(engine: str, scene_dict: dict, protocol_dict: dict, cache_dir: str, time_limit=None) -> dict:
+    """One DEM run (dem_reference's cache; a stopped one is resumed by the next sweep); its result
+    folder."""
     scene = Scene(**scene_dict)
     d = dict(protocol_dict)
     d["units"] = dem_reference.Units(**d["units"])
     prot = dem_reference.Protocol(**d)
     eng = dem_reference.get_engine(engine)
     cached = dem_reference.cached_result(eng, scene, prot, None, cache_dir) is not None
-    path = dem_reference.run(eng, scene, prot, cache_dir=cache_dir, progress=False)
+    path = dem_reference.run(eng, scene, prot, cache_dir=cache_dir, progress=False,
+                             limits=dem_reference.RunLimits(time_limit=time_limit))
     return dict(path=str(path), cached=cached)
 
 
@@ -220,7 +227,8 @@ def submit_row(client, row, cache: Path, out: Path):
                             str(cache / "model"), key=f"model-{label}-{k}", pure=False)
               for k, (_, sc) in enumerate(variants)]
     dems = [client.submit(guarded, dem_task, e.name, scene.to_dict(), protocols[e.name].to_dict(),
-                          str(cache / "dem"), key=f"dem-{label}-{e.name}", pure=False) for e in engines]
+                          str(cache / "dem"), row["time_limit"], key=f"dem-{label}-{e.name}", pure=False)
+            for e in engines]
     cmp = client.submit(compare_task, row, models, dems, str(out / "scenes" / label), key=f"compare-{label}",
                         pure=False)
     return models + dems, cmp
@@ -246,6 +254,7 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
                         raise SceneError(row["error"])
                     row_scene(row), row_engines(row)
                     check_run(row["theta_end"], row["dtheta"], [], row["method"], "splu")
+                    dem_reference.RunLimits(time_limit=row["time_limit"])
                     deps, cmp = submit_row(client, row, cache, folder.path)
                     futures[cmp] = row
                 except Exception as e:
@@ -288,7 +297,7 @@ def results_frame(done) -> pd.DataFrame:
     scene has one line with its error."""
     lines = []
     for d in done:
-        params = {k: d["row"][k] for k in COLUMNS}
+        params = {k: d["row"][k] for k in COLUMNS if k not in OPERATIONAL}
         params.update(row=d["row"]["index"], cached=d.get("cached"))
         if d["error"]:
             lines.append(dict(params, error=d["error"]))
@@ -299,7 +308,7 @@ def results_frame(done) -> pd.DataFrame:
 
 def varying(rows) -> list:
     """The columns that change between rows (the axes of the trend figures)."""
-    return [c for c in COLUMNS if len({str(r[c]) for r in rows}) > 1 and c not in ("engines", "method")]
+    return [c for c in COLUMNS if len({str(r[c]) for r in rows}) > 1 and c not in ("engines", "method", *OPERATIONAL)]
 
 
 def trend_figures(folder, df, rows) -> dict:
