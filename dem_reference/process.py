@@ -223,7 +223,7 @@ def execute(cmd, cwd: Path, *, label: str, limits: RunLimits | None = None, env:
         raise Interrupted(run.stop_reason or "it stopped after a checkpoint (SIGTERM or a stop request)",
                           run.tail_text(), True)
     if code != 0 or info["errors"]:
-        first = info["errors"][0] if info["errors"] else f"exit code {code}"
-        raise DEMError(f"{label} run failed ({first}; exit code {code}; {cwd}).\n--- last output ---\n"
+        first = f"{info['errors'][0]}; " if info["errors"] else ""
+        raise DEMError(f"{label} run failed ({first}exit code {code}; {cwd}).\n--- last output ---\n"
                        + run.tail_text())
     return info

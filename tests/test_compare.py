@@ -1,13 +1,17 @@
 """The comparison: measures on synthetic fields with known answers (more in test_measures.py; the
 mapping in test_mapping.py), and the model against real YADE (small scene here, the default
 scene in ``make validate``)."""
+import re
 import shutil
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from comparisons import measures as M
 from comparisons.compare import TOL
+from dem_reference.engine import Engine
 from linmodel import Scene, simulate
 from linmodel.coulomb import onset_from_ratio_history
 from linmodel.lattice import make_lattice
@@ -161,18 +165,52 @@ def test_ensemble_spread_widens_only_chaotic_rows():
     assert wide[0].width == pytest.approx(ENSEMBLE_SIGMAS * 0.10) and "ensemble std" in wide[0].tolerance
 
 
+# A stand-in engine that fails as soon as the YADE run beside it has written a checkpoint
+WAIT_THEN_FAIL = """import glob, sys, time
+while not glob.glob(sys.argv[1] + "/yade-*.running-*/checkpoint/state-*.json"):
+    time.sleep(0.05)
+print("stand-in engine: failing on purpose")
+sys.exit(1)
+"""
+
+
+class FailingEngine(Engine):
+    name, title, packages = "failing", "FAILING", ("none",)
+
+    def available(self):
+        return True
+
+    def version(self):
+        return "stand-in"
+
+    def inputs(self, scene, protocol, options):
+        return {"fail.py": WAIT_THEN_FAIL}
+
+    def command(self, work, options, resume=None):
+        return [sys.executable, str(work / "fail.py"), str(work.parent)]
+
+
 @pytest.mark.dem
-@pytest.mark.skipif(not (HAVE_YADE and shutil.which("liggghts")), reason="needs YADE and LIGGGHTS (apt-get install -y yade liggghts)")
-def test_engines_side_by_side_fail_together(tmp_path):
-    """With two engines the driver runs them at once, each its own process; when one fails the
-    comparison fails with its reason and no engine process is left running."""
+@pytest.mark.skipif(not HAVE_YADE, reason="needs YADE (apt-get install -y yade)")
+def test_a_failing_engine_beside_a_running_one_leaves_it_resumable(tmp_path):
+    """Engines side by side: when one fails, the other is asked to checkpoint and stop (not
+    killed), the error says what failed and that YADE's run is kept, checkpointed at a theta, and
+    the same request then resumes it from there; no engine process is left running."""
     import dem_reference
     from comparisons.driver import run_compare
     from dem_reference import process
 
-    prot = dem_reference.Protocol(theta_end=20.0, snapshots=(), wall_time_limit=3.0)
-    with pytest.raises(dem_reference.DEMError, match="wall-time limit"):
-        run_compare(Scene(L=12), engines=("yade", "liggghts"), theta_end=20.0, out=tmp_path / "cmp",
-                    cache=tmp_path / "dem", progress=False, protocol=prot)
+    prot = dem_reference.Protocol(theta_end=3.0, snapshots=(1.0, 2.0, 3.0))
+    limits = dem_reference.RunLimits(checkpoint_minutes=0.005)
+    with pytest.raises(dem_reference.DEMError) as e:
+        run_compare(Scene(L=10), engines=(FailingEngine(), "yade"), theta_end=3.0, out=tmp_path / "cmp",
+                    cache=tmp_path / "dem", progress=False, protocol=prot, limits=limits)
+    msg = str(e.value)
+    assert msg.startswith("failing run failed") and "failing on purpose" in msg, msg
+    kept = re.search(r"Kept: YADE checkpointed at theta = ([0-9.e+-]+) \((\S+)\)", msg)
+    assert kept and "resumes the checkpointed ones" in msg, msg
     assert not process._RUNNING
     assert not (tmp_path / "cmp" / "report.md").exists()
+    assert Path(kept.group(2)).is_dir()
+    path = dem_reference.run("yade", Scene(L=10), prot, cache_dir=tmp_path / "dem", progress=False, limits=limits)
+    assert dem_reference.load(path).meta["resumed_from_theta"][0] == pytest.approx(float(kept.group(1)), rel=1e-5)

@@ -8,9 +8,10 @@ import json
 import numpy as np
 import pytest
 from netwatch import watch_listeners
+from resume_helpers import kill_and_resume
 
 import dem_reference
-from dem_reference import DEMError, Protocol, RequestError, load
+from dem_reference import DEMError, Protocol, RequestError, RunLimits, RunStopped, load
 from dem_reference import engine as E
 from dem_reference.fileformat import ResultError
 from dem_reference.reader import BODY_COLUMNS, CONTACT_COLUMNS, WALL_COLUMNS
@@ -175,11 +176,32 @@ def test_unstable_time_step_fails_with_the_reason(engine, tmp_path):
     assert "time step" in str(e.value) or "Lost atoms" in str(e.value)
 
 
-def test_wall_time_limit_kills_the_engine(engine, tmp_path):
-    with pytest.raises(DEMError, match="wall-time limit"):
-        run(engine, Scene(L=12), Protocol(theta_end=20.0, snapshots=(), wall_time_limit=2.0), tmp_path)
-    assert not any(p.name.startswith(("yade", "liggghts")) and not p.name.count(".running-")
-                   for p in tmp_path.iterdir()), "nothing was published"
+def test_a_time_limit_stops_the_engine_and_keeps_its_work_folder(engine, tmp_path):
+    """--time-limit stops the engine (asked to checkpoint first); nothing is published, the work
+    folder stays, and the message says where and how to resume, with the engine's last output."""
+    with pytest.raises(RunStopped, match="time limit of 2 s") as e:
+        run(engine, Scene(L=12), Protocol(theta_end=20.0, snapshots=()), tmp_path, limits=RunLimits(time_limit=2.0))
+    assert e.value.work.is_dir() and ".running-" in e.value.work.name
+    assert not [p for p in tmp_path.iterdir() if ".running-" not in p.name], "nothing was published"
+    first, _, tail = str(e.value).partition("\n--- last output ---\n")
+    assert str(e.value.work) in first and ("rerun the same command" in first or "starts afresh" in first)
+    assert tail.strip(), "the engine's last output belongs in the message"
+
+
+def test_a_killed_run_resumes_to_the_uninterrupted_result(engine, run10, tmp_path):
+    """The run10 request from the command line, killed (command and engine) at a random moment
+    after its first checkpoint; the same command resumes it, and the result equals run10 bit for
+    bit (resume_helpers.py)."""
+    assert [str(t) for t in Protocol(**TURN).snapshots] == ["1.0", "3.0"] and TURN["theta_end"] == 3.0
+    kill_and_resume(engine, tmp_path / "resumed", run10)
+
+
+def test_a_changed_time_limit_reuses_the_cached_result(engine, cache, run10):
+    """Limits and the checkpoint interval are not part of the cache key: the same request with
+    other limits is the cached result, not a rerun."""
+    limits = RunLimits(time_limit=12345.0, stall_minutes=1.5, checkpoint_minutes=0.25)
+    again = run(engine, Scene(L=10), Protocol(**TURN), cache, limits=limits)
+    assert again == run10 and load(again).meta["run_id"] == load(run10).meta["run_id"]
 
 
 def test_fixed_walls_run_or_are_refused_before_any_work(engine, tmp_path):

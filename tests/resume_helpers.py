@@ -1,0 +1,116 @@
+"""Killing a real engine run at a random moment after its first checkpoint (the command and the
+engine, SIGKILL: nothing gets to clean up), rerunning the same command, and comparing the resumed
+result with an uninterrupted one bit for bit: every array of every snapshot, the history, and so
+the per-contact N and T, the slip and every history column the comparison reads
+(test_dem_engines.py runs it for every registered engine)."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dem_reference import load
+from dem_reference.mapping import dem_fields
+from linmodel.operators import build_operators
+
+# L = 10 to theta = 3 (as test_dem_engines' run10, the uninterrupted reference): the wall turns
+# for a few seconds, long enough to be killed in
+REQUEST = ["--L", "10", "--theta-end", "3", "--snapshots", "1,3"]
+CHECKPOINT_MINUTES = "0.005"  # 0.3 s: many checkpoints in a short run
+
+
+def cli(engine, cache: Path):
+    return [sys.executable, "-m", "dem_reference", "run", "--engine", engine.name, *REQUEST, "--cache", str(cache),
+            "--checkpoint-minutes", CHECKPOINT_MINUTES]
+
+
+def children(pid: int) -> list:
+    """The processes whose parent is ``pid`` (the engine runs in a session of its own)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def wait_for_checkpoint(engine, cache: Path, proc, timeout=240.0):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        for work in cache.glob("*.running-*"):
+            ck = engine.checkpoint(work)
+            if ck is not None:
+                return work, ck
+        if proc.poll() is not None:
+            pytest.fail(f"{engine.title} ended before its first checkpoint: {proc.communicate()[1][-2000:]}")
+        time.sleep(0.05)
+    pytest.fail(f"no checkpoint from {engine.title} within {timeout} s")
+
+
+def assert_same_result(a: Path, b: Path):
+    ra, rb = load(a), load(b)
+    assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes(), "history columns differ"
+    assert [s["theta"] for s in ra.meta["snapshots"]] == [s["theta"] for s in rb.meta["snapshots"]]
+    for s in ra.meta["snapshots"]:
+        za, zb = np.load(a / s["file"]), np.load(b / s["file"])
+        assert sorted(za.files) == sorted(zb.files)
+        for k in za.files:
+            assert np.array_equal(za[k], zb[k], equal_nan=True), f"{s['file']}: {k} differs"
+    ops = build_operators(ra.scene)
+    for theta in ra.thetas:
+        ca, cb = ra.contacts(theta), rb.contacts(theta)
+        for col in ("Fn", "Ft", "sliding"):
+            assert ca[col].equals(cb[col]), (theta, col)
+        fa, fb = dem_fields(ra, theta, ops), dem_fields(rb, theta, ops)
+        for k in fa:
+            assert np.array_equal(np.asarray(fa[k]), np.asarray(fb[k]), equal_nan=True), (theta, k)
+
+
+def kill_and_resume(engine, cache: Path, reference: Path):
+    """Start the request, kill it (the command and the engine) at a random moment after its first
+    checkpoint, rerun it; assert it resumed and equals ``reference`` bit for bit."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen(cli(engine, cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    work, first = wait_for_checkpoint(engine, cache, proc)
+    delay = random.uniform(0.0, 1.0)
+    time.sleep(delay)
+    assert proc.poll() is None, f"{engine.title} finished before the kill ({delay:.2f} s after theta {first['theta']})"
+    victims = [proc.pid, *children(proc.pid)]
+    for pid in victims:  # the command and its engine, as a crash would
+        os.kill(pid, signal.SIGKILL)
+    proc.communicate()
+    for pid in victims[1:]:
+        while not gone(pid):
+            time.sleep(0.05)
+    assert len(victims) > 1, "the engine process was not found: the kill would not be a crash"
+    kept = engine.checkpoint(work)
+    assert kept is not None and kept["theta"] < 3.0, kept
+
+    again = subprocess.run(cli(engine, cache), capture_output=True, text=True, timeout=900, env=env)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "resuming" in again.stderr, again.stderr[-2000:]
+    resumed = Path(json.loads(again.stdout)["path"])
+    assert resumed.name == reference.name  # the same request: the same cache key
+    meta = load(resumed).meta
+    assert meta["resumed_from_theta"] and meta["resumed_from_theta"][0] >= first["theta"], meta["resumed_from_theta"]
+    assert not list(cache.glob("*.running-*")), "the taken-over work folder was published, none is left"
+    assert not list(resumed.rglob("checkpoint")), "checkpoints are no part of the result"
+    assert_same_result(reference, resumed)
