@@ -8,6 +8,7 @@ Bad input gets one line naming the parameter, exit status 2, before any engine s
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -187,8 +188,8 @@ def main(argv=None) -> int:
             return 0
         if a.dry_run:
             print(json.dumps(dict(engine=engine.name, scene=scene.to_dict(), protocol=protocol.to_dict(),
-                                  options=options.to_dict(), inputs=list(engine.inputs(scene, protocol, options))),
-                             indent=1))
+                                  options=options.to_dict(), inputs=list(engine.inputs(scene, protocol, options)),
+                                  limits=dataclasses.asdict(limits)), indent=1))
             return 0
         if not engine.available():
             raise ProtocolError(engine.missing())

@@ -16,6 +16,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from . import infra
 from .scene import SceneError
 
 MARKER = ".kitsunezaki-output.json"
@@ -120,10 +121,7 @@ class OutputFolder:
 
     def _save_marker(self):
         data = json.dumps({"tool": self.tool, "files": sorted(set(self.files))}, indent=1).encode()
-        fd, tmp = tempfile.mkstemp(dir=self.path, prefix=MARKER, suffix=".part")
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, self.path / MARKER)
+        infra.write_bytes(self.path / MARKER, data)  # whole or not at all, even on a full disk
 
     def record(self, name: str) -> Path:
         """Note that the project writes ``name`` (relative to the folder) before writing it."""
