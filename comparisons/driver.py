@@ -131,7 +131,7 @@ def failure_report(engines, futures) -> str:
             kept.append(f"{eng.title} finished ({futures[eng.name].result()[0]})")
         elif isinstance(e, RunStopped) and e.theta is not None:
             kept.append(f"{eng.title} checkpointed at theta = {e.theta:.6g} ({e.work})")
-        elif isinstance(e, RunStopped) and eng is not first:
+        elif isinstance(e, RunStopped) and e.work is not None and eng is not first:
             kept.append(f"{eng.title} stopped before its first checkpoint")
     lines = [_first_line(outcomes[first.name])]
     if kept:

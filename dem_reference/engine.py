@@ -270,6 +270,13 @@ def run(engine: Engine, scene: Scene, protocol: Protocol | None = None, options=
             ck = engine.checkpoint(work)
             raise RunStopped(_kept(engine, e.reason, work, ck, limits) + ".\n--- last output ---\n" + e.tail,
                              work=work, theta=None if ck is None else ck["theta"], reason=e.reason) from None
+        except DEMError as e:  # a crash: what it checkpointed is not lost either
+            ck = engine.checkpoint(work)
+            if ck is None:
+                raise
+            first, _, rest = str(e).partition("\n")
+            raise DEMError(f"{first} Its work is kept, checkpointed at theta = {ck['theta']:.6g}: the same command "
+                           f"resumes from there (--force starts afresh).\n{rest}") from None
         (work / workdir.OWNER).unlink(missing_ok=True)
         finish(engine, work, scene, protocol, options, info)
         if final.exists():

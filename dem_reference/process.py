@@ -77,11 +77,6 @@ def stop_running(reason: str = "asked to stop") -> list:
     return [r.label for r in runs]
 
 
-def running_labels() -> list:
-    with _RUNNING_LOCK:
-        return [r.label for r in _RUNNING.values()]
-
-
 class _Run:
     """One engine process, its output reader and what its limits watch."""
 

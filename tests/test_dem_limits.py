@@ -192,3 +192,19 @@ def test_a_full_disk_during_run_out_is_one_line_and_leaves_no_truncated_file(tmp
     assert "could not copy the result" in lines[0] and "No space left on device" in lines[0], lines[0]
     assert "it stays in" in lines[0] and str(tmp_path / "cache") in lines[0]
     assert p.stdout.strip() == "", p.stdout  # no file of the result in --out
+
+
+def test_a_dump_cut_short_is_an_error_not_fewer_contacts(tmp_path):
+    """LIGGGHTS does not check its writes: a dump cut short by a full disk must not read as a
+    frame with fewer contacts."""
+    from dem_reference.frames import FrameError
+    from dem_reference.liggghts.collect import read_dump
+
+    head = "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n3\nITEM: BOX BOUNDS ff ff pp\n0 1\n0 1\n0 1\nITEM: ENTRIES a b\n"
+    whole = tmp_path / "whole.txt"
+    whole.write_text(head + "1 2\n3 4\n5 6\n")
+    assert read_dump(whole, 2).shape == (3, 2)
+    for cut in (head + "1 2\n3 4\n", head + "1 2\n3 4\n5", head[:40]):
+        (tmp_path / "cut.txt").write_text(cut)
+        with pytest.raises(FrameError, match="cut short|no header"):
+            read_dump(tmp_path / "cut.txt", 2)

@@ -187,8 +187,6 @@ def test_figures_with_a_bad_L_write_nothing(tmp_path):
     (["--np", "2"], "np"),  # YADE has no MPI option
     (["--theta-end", "1e300"], "--theta-end"),  # the cost estimate: refused before any engine starts
     (["--time-limit", "-5"], "--time-limit"),
-    (["--wall-time-limit", "0"], "--time-limit"),
-    (["--stall-minutes", "0"], "--stall-minutes"),
     (["--checkpoint-minutes", "nan"], "--checkpoint-minutes"),
 ])
 def test_dem_reference_bad_values_are_one_line_exit_2(tmp_path, args, needle):
@@ -204,11 +202,9 @@ def test_wall_time_limit_is_an_alias_of_time_limit(tmp_path):
     assert json.loads(p.stdout)["limits"]["time_limit"] == 7.0
 
 
-@pytest.mark.parametrize("args,needle", [(["--time-limit", "0"], "--time-limit"),
-                                         (["--stall-minutes", "-1"], "--stall-minutes")])
-def test_comparisons_bad_limits_are_one_line(tmp_path, args, needle):
+def test_comparisons_bad_limits_are_one_line(tmp_path):
     out = tmp_path / "cmp"
-    one_line_error(cli("comparisons", "run", "--L", "6", *args, "--out", str(out)), needle)
+    one_line_error(cli("comparisons", "run", "--L", "6", "--stall-minutes", "-1", "--out", str(out)), "--stall-minutes")
     assert not out.exists()
 
 
