@@ -32,8 +32,8 @@ from .process import DEMError, Interrupted, RunLimits, RunStopped, execute
 from .protocol import Protocol
 
 DEFAULT_CACHE = Path(os.environ.get("DEM_CACHE", Path.home() / ".cache" / "kitsunezaki-dem"))
-# A request whose estimated time steps exceed this is refused before any engine starts: the
-# paper's scenes take a few hundred thousand to a few million (docs/dem_protocol.md)
+# A request whose estimated time steps exceed this is refused before any engine starts: far above
+# what the paper's scenes take (docs/dem_protocol.md, "The cost bound"), far below a mistyped theta_end
 MAX_TIME_STEPS = 1e9
 
 
