@@ -9,6 +9,7 @@ from pathlib import Path
 import dem_reference
 from dem_reference.limits import add_limit_args, limits_from_args
 from dem_reference.options import add_option_args, options_from_args
+from dem_reference.process import interrupt_on_sigterm
 from linmodel import cliargs, infra
 from linmodel.outdir import OutputFolder
 from linmodel.scene import SceneError
@@ -76,6 +77,7 @@ def verdicts(folders, out, readme=None) -> int:
 
 
 def main(argv=None) -> int:
+    interrupt_on_sigterm()
     p = cliargs.ArgumentParser(prog=PROG, description=__doc__)
     cliargs.add_version(p)
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=cliargs.ArgumentParser)

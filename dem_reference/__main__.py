@@ -46,6 +46,7 @@ from .fileformat import ResultError
 from .limits import add_limit_args, limits_from_args
 from .options import add_option_args, options_from_args
 from .paraview import write_series
+from .process import interrupt_on_sigterm
 
 PROG = "python -m dem_reference"
 
@@ -152,6 +153,7 @@ def _request(a):
 
 
 def main(argv=None) -> int:
+    interrupt_on_sigterm()
     a = _parser().parse_args(argv)
     if a.cmd == "install":
         names = list(ENGINES) if a.engine == "all" else [n.strip() for n in a.engine.split(",") if n.strip()]

@@ -56,6 +56,15 @@ def _signal_group(proc, sig) -> None:
         pass
 
 
+def interrupt_on_sigterm():
+    """Make SIGTERM to this process what ^C is (the engines checkpoint and stop), so that killing
+    a command does not leave its engines running on their own."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, handler)
+
+
 def kill_running() -> int:
     """Kill every engine ``execute`` started that is still running (their own process groups,
     by id); how many."""
@@ -192,14 +201,15 @@ def execute(cmd, cwd: Path, *, label: str, limits: RunLimits | None = None, env:
                     request_checkpoint(False)
                 except OSError:
                     pass
-    except KeyboardInterrupt:  # interrupted: the engine must not outlive us; a second ^C kills it
+    except KeyboardInterrupt:  # interrupted: the engine checkpoints and stops; a second ^C kills it
         try:
-            _stop(run, request_checkpoint, limits.stop_seconds)
-        finally:
-            if proc.poll() is None:
-                _signal_group(proc, signal.SIGKILL)
-                proc.wait()
-        raise
+            clean = _stop(run, request_checkpoint, limits.stop_seconds)
+        except BaseException:
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+            raise
+        reader.join(5)
+        raise Interrupted("it was interrupted", run.tail_text(), clean) from None
     except Interrupted:
         raise
     except BaseException:

@@ -34,11 +34,25 @@ def owner_pid(work: Path) -> int | None:
     return int(tail) if tail.isdigit() else None
 
 
+def _engine_inside(work: Path) -> bool:
+    """Whether a process works in ``work`` (an engine whose runner died may outlive it a while)."""
+    target = str(work.resolve())
+    for cwd in Path("/proc").glob("[0-9]*/cwd"):
+        try:
+            if os.readlink(cwd) == target:
+                return True
+        except OSError:
+            continue
+    return False
+
+
 def owner_alive(work: Path) -> bool:
-    """Whether the process that made ``work`` may still be running it."""
+    """Whether the process that made ``work``, or an engine it started, may still be running it."""
     with _ACTIVE_LOCK:
         if work in _ACTIVE:
             return True
+    if _engine_inside(work):
+        return True
     pid = owner_pid(work)
     if pid is None or pid == os.getpid():
         return False

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 from netwatch import watch_listeners
-from resume_helpers import kill_and_resume
+from resume_helpers import kill_and_resume, terminate_gracefully
 
 import dem_reference
 from dem_reference import DEMError, Protocol, RequestError, RunLimits, RunStopped, load
@@ -194,6 +194,10 @@ def test_a_killed_run_resumes_to_the_uninterrupted_result(engine, run10, tmp_pat
     bit (resume_helpers.py)."""
     assert [str(t) for t in Protocol(**TURN).snapshots] == ["1.0", "3.0"] and TURN["theta_end"] == 3.0
     kill_and_resume(engine, tmp_path / "resumed", run10)
+
+
+def test_sigterm_to_the_command_checkpoints_and_stops_its_engine(engine, tmp_path):
+    terminate_gracefully(engine, tmp_path / "stopped")
 
 
 def test_a_changed_time_limit_reuses_the_cached_result(engine, cache, run10):
