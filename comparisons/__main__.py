@@ -9,7 +9,9 @@ import sys
 from pathlib import Path
 
 import dem_reference
+from dem_reference.limits import add_limit_args, limits_from_args
 from dem_reference.options import add_option_args, options_from_args
+from dem_reference.process import interrupt_on_sigterm
 from linmodel import cliargs, infra
 from linmodel.memory import check_memory
 from linmodel.outdir import OutputFolder
@@ -143,6 +145,7 @@ def verdicts(folders, out, readme=None) -> int:
 
 @cliargs.entry_point(PROG)
 def main(argv=None) -> int:
+    interrupt_on_sigterm()
     p = cliargs.ArgumentParser(prog=PROG, description=__doc__)
     cliargs.add_version(p)
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=cliargs.ArgumentParser)
@@ -172,6 +175,7 @@ def main(argv=None) -> int:
                    help="run the engines one after another (default: side by side, one process each)")
     r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
     add_option_args(r, dem_reference.ENGINES)
+    add_limit_args(r)
     r.add_argument("--rate-factor", type=float, default=SLIDING_RATE_FACTOR,
                    help="DEM wall rate where contacts slide, as a fraction of dem_reference's default "
                         "(default: each engine's own choice; engines that need their own rate keep it)")
@@ -179,7 +183,8 @@ def main(argv=None) -> int:
     names = sorted(dem_reference.ENGINES)
     w.add_argument("table", help="one row per scene; columns named as the options: L, mu, kt, alpha0, phig, walls, "
                                  "rotating, kw, theta_end, dtheta, method, engines (none, "
-                                 f"{', '.join(names)}, or names joined by +)")
+                                 f"{', '.join(names)}, or names joined by +), time_limit (seconds each DEM run "
+                                 "may take; none)")
     w.add_argument("--out", required=True, help="folder for results.csv, summary.md, the figures and scenes/")
     w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
     w.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for that scheduler")
@@ -209,12 +214,8 @@ def main(argv=None) -> int:
         if a.scheduler is not None and not SCHEDULER_RE.match(a.scheduler):
             raise SceneError(f"--scheduler must be a Dask scheduler address such as tcp://HOST:PORT, got "
                              f"{a.scheduler!r}")
-        if not 1 <= a.model_workers <= 64:
-            raise SceneError(f"model_workers must be in [1, 64], got {a.model_workers}")
-        if a.scheduler is not None and not SCHEDULER_RE.match(a.scheduler):
-            raise SceneError(f"--scheduler must be a Dask scheduler address such as tcp://HOST:PORT, got "
-                             f"{a.scheduler!r}")
         options = options_from_args(a, dem_reference.ENGINES, engines)
+        limits = limits_from_args(a)
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))
@@ -234,7 +235,8 @@ def main(argv=None) -> int:
         client = model_client(a.model_workers, a.scheduler)
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
-                        parallel=not a.serial, variants=not a.no_variants, perturbed=a.perturbed, client=client)
+                        parallel=not a.serial, variants=not a.no_variants, perturbed=a.perturbed, client=client,
+                        limits=limits)
     except SceneError as e:  # a protocol, an engine's option, the output folder (taken by another run)
         return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:

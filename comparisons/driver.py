@@ -7,6 +7,7 @@ against each engine (like with like), and engine against engine when there are t
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import itertools
 import platform
 import time
@@ -16,7 +17,8 @@ import numpy as np
 
 import dem_reference
 import linmodel
-from dem_reference.process import kill_running
+from dem_reference.engine import check_request
+from dem_reference.process import RunStopped, kill_running, stop_running
 from linmodel import infra
 from linmodel.outdir import OutputFolder
 from linmodel.provenance import environment
@@ -60,55 +62,103 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
     return {e.name: e.comparison_protocol(base, rate_factor, scene) for e in engines}
 
 
-def start_engines(scene, engines, protocols, options, cache, progress, parallel=True, variants=True):
+def start_engines(scene, engines, protocols, options, cache, progress, parallel=True, variants=True,
+                  limits=None):
     """Start every engine's runs (or find them cached): a dict name -> future of
     ``[(label, protocol, path, seconds)]``, the engine's run first, then its uncertainty variants.
 
     Side by side, one thread per engine around ``dem_reference.run`` (each engine is its own
     subprocess on one core, its runs one after another), so ``ENGINE=all`` costs the slowest
     engine, not the sum; the model runs meanwhile. ``parallel=False`` runs the engines one after
-    another (for timing an engine alone on a shared machine)."""
+    another (for timing an engine alone on a shared machine), none after a failure. When one
+    fails, the others are asked to checkpoint and stop at once (their work is kept for a rerun)."""
     def one(eng):
         out = []
         for label, prot, opts in V.engine_runs(eng, protocols[eng.name], options.get(eng.name), variants):
             if progress:
                 print(f"[compare] {label}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
             t0 = time.perf_counter()
-            path = dem_reference.run(eng, scene, prot, opts, cache, progress=progress)
+            path = dem_reference.run(eng, scene, prot, opts, cache, progress=progress, limits=limits)
             out.append((label, prot, path, time.perf_counter() - t0))
         return out
 
     if not parallel:
-        out = {}
+        out, failed = {}, False
         for eng in engines:
             f = concurrent.futures.Future()
-            f.set_result(one(eng))
+            if failed:
+                f.set_exception(RunStopped(f"{eng.title} run not started: an engine before it failed"))
+            else:
+                try:
+                    f.set_result(one(eng))
+                except Exception as e:
+                    f.set_exception(e)
+                    failed = True
             out[eng.name] = f
         return out
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
     futures = {eng.name: pool.submit(one, eng) for eng in engines}
+    for eng in engines:
+        futures[eng.name].add_done_callback(functools.partial(_stop_the_others, eng))
     pool.shutdown(wait=False)
     return futures
 
 
+def _stop_the_others(eng, future):
+    e = future.exception()
+    if e is not None and not isinstance(e, RunStopped):
+        stop_running(f"{eng.title} failed beside it")
+
+
+def _first_line(e) -> str:
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def failure_report(engines, futures) -> str:
+    """What failed, and what of the others is kept: finished runs (in the cache) and runs stopped
+    with a checkpoint (a rerun of the same command resumes them)."""
+    outcomes = {eng.name: futures[eng.name].exception() for eng in engines}
+    failed = [eng for eng in engines if outcomes[eng.name] is not None and not isinstance(outcomes[eng.name], RunStopped)]
+    stopped = [eng for eng in engines if isinstance(outcomes[eng.name], RunStopped)]
+    first = failed[0] if failed else stopped[0]
+    kept = []
+    for eng in engines:
+        e = outcomes[eng.name]
+        if e is None:
+            kept.append(f"{eng.title} finished ({futures[eng.name].result()[0][2]})")
+        elif isinstance(e, RunStopped) and e.theta is not None:
+            kept.append(f"{eng.title} checkpointed at theta = {e.theta:.6g} ({e.work})")
+        elif isinstance(e, RunStopped) and e.work is not None and eng is not first:
+            kept.append(f"{eng.title} stopped before its first checkpoint")
+    lines = [_first_line(outcomes[first.name])]
+    if kept:
+        lines.append("Kept: " + "; ".join(kept) + ". Rerunning the same command reuses the finished runs and "
+                     "resumes the checkpointed ones.")
+    rest = str(outcomes[first.name]).split("\n", 1)
+    return "\n".join(lines + rest[1:])
+
+
 def dem_sides(engines, futures, ops):
-    """The DEM sides (each with its variants), once every engine has finished; the first engine
-    failure is raised after the others have been stopped (a half-run comparison is no comparison)."""
-    sides = []
+    """The DEM sides (each with its variants), once every engine has finished; if one failed,
+    DEMError (``failure_report``) once the others have stopped (a half-run comparison is no
+    comparison)."""
     try:
-        for eng in engines:
-            runs = [V.dem_run_side(eng, label, path, ops, prot, waited)
-                    for label, prot, path, waited in futures[eng.name].result()]
-            runs[0].variants = runs[1:]
-            sides.append(runs[0])
-    except BaseException:
-        kill_running()
-        for f in futures.values():
-            try:
-                f.result()
-            except BaseException:
-                pass
+        concurrent.futures.wait(list(futures.values()))
+    except BaseException:  # interrupted: stop them (each checkpoints), a second interrupt kills them
+        stop_running("interrupted")
+        try:
+            concurrent.futures.wait(list(futures.values()))
+        finally:
+            kill_running()
         raise
+    if any(f.exception() is not None for f in futures.values()):
+        raise dem_reference.DEMError(failure_report(engines, futures))
+    sides = []
+    for eng in engines:
+        runs = [V.dem_run_side(eng, label, path, ops, prot, waited)
+                for label, prot, path, waited in futures[eng.name].result()]
+        runs[0].variants = runs[1:]
+        sides.append(runs[0])
     return sides
 
 
@@ -123,7 +173,7 @@ def plan(scene, engines, theta_end, rate_factor=SLIDING_RATE_FACTOR, protocol=No
     snaps = snapshot_thetas(theta_end)
     protocols = engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol)
     for e in engines:
-        e.check(scene, protocols[e.name], options[e.name])
+        check_request(e, scene, protocols[e.name], options[e.name])
     kws = {p.kw_for(scene) for p in protocols.values()} or {dem_reference.Protocol().kw_rigid}
     if len(kws) != 1:
         raise dem_reference.RequestError(f"every engine must use the same wall stiffness, got {sorted(kws)}")
@@ -153,23 +203,29 @@ def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, mode
 def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.theta_end, dtheta=RUN.dtheta,
                 out="reports/compare", cache=None, progress=True, protocol=None, options=None,
                 rate_factor=SLIDING_RATE_FACTOR, overwrite=False, parallel=True, variants=True, perturbed=2,
-                client=None):
+                client=None, limits=None):
     """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv``,
     ``out/claims.csv`` and the figures. ``engines``: names in ``dem_reference.ENGINES``;
     ``options``: engine name -> its options; ``variants``: also run each side's uncertainty
     variants (``comparisons.variants``; ``perturbed`` runs of the model with perturbed radii);
-    ``client``: a Dask client for the model runs (default: one after another)."""
+    ``client``: a Dask client for the model runs (default: one after another); ``limits``: each
+    engine's ``dem_reference.RunLimits`` (stall, time limit, checkpoints)."""
     t0 = time.perf_counter()
     cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
     engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)
     # checked (a user's file where an output goes is refused) and locked before any run
     with OutputFolder(out, "comparisons run", overwrite=overwrite, outputs=REPORT_OUTPUTS) as folder:
-        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel, variants)
+        futures = start_engines(scene, engines, protocols, options, cache, progress, parallel, variants,
+                                limits)
         try:
             runs = V.model_runs(scene, kw, dtheta, perturbed, variants)
             all_models = V.model_sides(runs, theta_end, snaps, cache, progress, client)
-        except BaseException:
-            kill_running()
+        except BaseException:  # the engines checkpoint and stop; a second interrupt kills them
+            stop_running("the model side failed")
+            try:
+                concurrent.futures.wait(list(futures.values()))
+            finally:
+                kill_running()
             raise
         models = [s for s, r in zip(all_models, runs) if r.compared]
         V.attach_variants(models, [s for s, r in zip(all_models, runs) if not r.compared])

@@ -93,7 +93,8 @@ def test_bad_output_place_is_found_before_any_work(tmp_path, where):
 
 def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
     out = tmp_path / "run"
-    first = subprocess.Popen([*PY, *RUN[:-1], "--L", "40", "--theta-end", "20", "--dtheta", "1e-4", "--quiet",
+    # long enough to outlast the second one with the compiled kernel (L = 40 at 1e-4 takes 2 s)
+    first = subprocess.Popen([*PY, *RUN[:-1], "--L", "40", "--theta-end", "20", "--dtheta", "5e-6", "--quiet",
                               "--out", str(out)], stderr=subprocess.PIPE, text=True)
     try:
         for _ in range(200):  # until the first run holds the folder
@@ -102,6 +103,7 @@ def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
             time.sleep(0.05)
         time.sleep(0.5)
         second = cli(*RUN, "--theta-end", "1", "--out", str(out))
+        assert first.poll() is None, "the first run ended before the second tried the folder: no test"
         one_line_error(second, "in use")
     finally:
         first.kill()
@@ -187,12 +189,27 @@ def test_figures_with_a_bad_L_write_nothing(tmp_path):
     (["--rate", "0"], "rate"),
     (["--engine", "nosuch"], "--engine"),
     (["--np", "2"], "np"),  # YADE has no MPI option
+    (["--theta-end", "1e300"], "--theta-end"),  # the cost estimate: refused before any engine starts
+    (["--time-limit", "-5"], "--time-limit"),
+    (["--checkpoint-minutes", "nan"], "--checkpoint-minutes"),
 ])
 def test_dem_reference_bad_values_are_one_line_exit_2(tmp_path, args, needle):
     out = tmp_path / "out"
     one_line_error(cli("dem_reference", "run", "--L", "6", "--theta-end", "1", *args, "--cache", str(tmp_path / "c"),
                        "--out", str(out)), needle)
     assert not out.exists() and not (tmp_path / "c").exists()
+
+
+def test_wall_time_limit_is_an_alias_of_time_limit(tmp_path):
+    p = cli("dem_reference", "run", "--L", "6", "--theta-end", "1", "--wall-time-limit", "7", "--dry-run")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["limits"]["time_limit"] == 7.0
+
+
+def test_comparisons_bad_limits_are_one_line(tmp_path):
+    out = tmp_path / "cmp"
+    one_line_error(cli("comparisons", "run", "--L", "6", "--stall-minutes", "-1", "--out", str(out)), "--stall-minutes")
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("factor", ["-1", "nan", "0", "inf"])

@@ -39,15 +39,13 @@ How the scene is represented (the choices the YADE side makes differently are ma
 """
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import numpy as np
 
 from linmodel.scene import Scene
 
 from ..geometry import Geometry
 from ..protocol import Protocol
+from .context import DeckContext, deck_context
 from .datafiles import _fmt, data_text, stl_text
 from .layout import DeckGeometry
 from .options import DeckError, LiggghtsOptions
@@ -56,6 +54,9 @@ DECK = "in.deck"
 DATA = "lattice.data"
 MESH = {"xi": "xi_wall.stl", "eta": "eta_wall.stl"}
 DUMP_DIR = "dump"
+CHECKPOINT_DIR = "checkpoint"
+# included after every chunk of the turning loop: a no-op until dem_reference writes a request
+REQUEST = f"{CHECKPOINT_DIR}/request.in"
 
 
 def check(scene: Scene, protocol: Protocol, options: LiggghtsOptions):
@@ -75,45 +76,21 @@ def _pairs(dd, dw):
     return " ".join([dd, dd, dw, dd, dd, dw, dw, dw, dw])
 
 
-def deck_variables(dg: DeckGeometry) -> dict:
-    """The deck's ``index`` variables (name -> (value, comment)): everything ``-var`` may override."""
-    g, o = dg.g, dg.options
-    u, sc = g.units, g.scene
-    kn, kt, kw = u.kn, sc.kt * u.kn, g.kw * u.kn
-    meff_dd, meff_dw = 0.5 * u.m, u.m
-    # LIGGGHTS' gamman / gammat are per effective mass: c = gamma m_eff; critical c = 2 sqrt(k m_eff)
-    n_h, omega, n_int, _ = dg.turning_plan()
-    w0 = math.sqrt(u.kn / u.m)
-    return dict(
-        kn=(kn, "normal stiffness, disk-disk"), kt=(kt, "tangential stiffness kt kn"),
-        kw=(kw, "wall stiffness"), mu=(sc.mu, "friction between disks (walls: 0)"),
-        gn_dd=(2 * o.zeta * math.sqrt(kn / meff_dd), f"normal dashpot, {o.zeta:g} of critical, per effective mass"),
-        gn_dw=(2 * o.zeta * math.sqrt(kw / meff_dw), "the same against a wall"),
-        gt_dd=(2 * o.zeta_t * math.sqrt(kt / meff_dd), f"tangential dashpot, {o.zeta_t:g} of critical"),
-        gt_dw=(2 * o.zeta_t * math.sqrt(kt / meff_dw), "the same against a wall"),
-        drag_settle=(o.viscous_settle * w0 * u.m, "global drag while settling (frictionless)"),
-        drag_turn=(o.viscous_turn * w0 * u.m, "global drag while the wall turns"),
-        dt=(dg.dt(), "time step (stability bound of the damped lattice: derive again with kn, kw, gn)"),
-        omega=(omega, "wall angular rate, rad per time unit"),
-        n_h=(n_h, "steps per history interval: n_h dt omega is one history_dtheta"),
-        grav=(u.g, "|g|"),
-        settle_tol=(g.protocol.settle_tol, "settled once the unbalanced force is below this"),
-        dither_sigma=(dg.dither_sigma(), "random force per disk while turning (LiggghtsOptions.dither)"),
-    )
-
-
-# dither: the seeds of LIGGGHTS' normal() must be primes above 10000 (others abort without a word)
-DITHER_SEEDS = (15485863, 32452843)
-
-
 def _dither_text(options: LiggghtsOptions) -> str:
     if not options.dither:
         return ""
-    return f"""# dither: a zero-mean random force per disk and step (sigma dither_sigma: {options.dither:g} ulp of the
-# largest coordinate times m / dt^2), so that v dt varies by a fraction of an ulp from step to step
-# and the rounding of x += v dt averages out instead of drifting: YADE's disks vibrate that much
-variable        ditx atom normal(0.0,${{dither_sigma}},{DITHER_SEEDS[0]})
-variable        dity atom normal(0.0,${{dither_sigma}},{DITHER_SEEDS[1]})
+    # A hash of (atom, step), not normal(): LIGGGHTS keeps one random stream for every atom-style
+    # variable, seeded once per process, which no restart file holds, so a resumed run would draw
+    # other numbers. The hash needs no state, and no MPI rank sees another stream.
+    return f"""# dither: a zero-mean random force per disk and step (standard deviation dither_sigma: {options.dither:g} ulp
+# of the largest coordinate times m / dt^2), so that v dt varies by a fraction of an ulp from step to
+# step and the rounding of x += v dt averages out instead of drifting: YADE's disks vibrate that much.
+# Uniform in [-sqrt(3), sqrt(3)) sigma, from a hash of the atom id and the step (no random state)
+variable        dither_amp equal 2*sqrt(3)*${{dither_sigma}}
+variable        hashx atom 43758.5453*sin(12.9898*id+78.233*step+0.5)
+variable        hashy atom 43758.5453*sin(39.3468*id+11.135*step+1.7)
+variable        ditx atom v_dither_amp*(v_hashx-floor(v_hashx)-0.5)
+variable        dity atom v_dither_amp*(v_hashy-floor(v_hashy)-0.5)
 fix             dither all addforce v_ditx v_dity 0.0
 """
 
@@ -127,59 +104,6 @@ shell           mkdir {DUMP_DIR}/vtk
 dump            d_vtk all custom/vtk ${{n_vtk}} {DUMP_DIR}/vtk/disks_*.vtk id type x y z vx vy vz fx fy fz omegaz radius
 dump            d_vtk_walls all mesh/vtk ${{n_vtk}} {DUMP_DIR}/vtk/walls_*.vtk id vel xiw etaw
 """
-
-
-@dataclasses.dataclass(frozen=True)
-class DeckContext:
-    """Every number the deck's sections use, computed once from the geometry and the options."""
-
-    g: Geometry
-    options: LiggghtsOptions
-    variables: str  # the block of index variables
-    dt: float
-    omega: float
-    n_h: int  # steps per history interval
-    n_int: int  # history intervals
-    n_chunks: int  # chunks of check_every intervals
-    rest: int  # intervals after the last whole chunk
-    meanf: float  # the model's mean contact force (unbalanced-force scale)
-    grav: np.ndarray  # gravity in the engine frame
-    R: np.ndarray  # the engine frame's rotation
-    max_settle_chunks: int
-    ke_bound: float  # kinetic energy per particle that means unstable
-    axis: str  # the turning wall's rotation axis
-    excl: str  # the neighbour exclusion that removes the diagonal pairs
-    walls: str  # how the model's walls are represented, for the header
-    atom_fmt: str
-    scene: Scene
-    protocol: Protocol
-    u: object  # the protocol's units
-    n: int  # disks
-    t0: float  # elastic time sqrt(m / k_n)
-    chunk: int  # history intervals per stability check
-
-
-def deck_context(dg: DeckGeometry) -> DeckContext:
-    g, options = dg.g, dg.options
-    scene, protocol = g.scene, g.protocol
-    u = protocol.units
-    V = deck_variables(dg)
-    dt = V["dt"][0]
-    _, _, n_int, _ = dg.turning_plan()
-    width = max(len(k) for k in V)
-    variables = "\n".join(f"variable        {k:<{width}} index {_fmt(v) if isinstance(v, float) else v}   # {c}"
-                          for k, (v, c) in V.items())
-    n_chunks, rest = divmod(n_int, options.check_every)
-    return DeckContext(
-        g=g, options=options, variables=variables, dt=dt, omega=V["omega"][0], n_h=V["n_h"][0], n_int=n_int,
-        n_chunks=n_chunks, rest=rest, meanf=g.mean_contact_force(), grav=np.array(scene.gravity) @ dg.frame.R.T, R=dg.frame.R,
-        max_settle_chunks=max(1, math.ceil(protocol.settle_max_t0 * u.t0 / dt / options.settle_chunk)),
-        ke_bound=protocol.max_kinetic * u.m * u.g * u.diameter, axis="0 0 -1" if g.spin < 0 else "0 0 1",
-        excl="" if protocol.include_diagonal else " exclude type 1 1 exclude type 2 2",
-        walls=("rigid model walls, proxied by" if scene.kw is None else "elastic model walls,") + f" kw = {g.kw:g} kn",
-        atom_fmt="%d %d " + " ".join(["%.17g"] * 10), scene=scene, protocol=protocol, u=u, n=scene.n_sites,
-        t0=u.t0, chunk=options.check_every,
-    )
 
 
 def _deck_header(c: DeckContext) -> str:
@@ -205,6 +129,11 @@ def _deck_header(c: DeckContext) -> str:
 
 # --- parameters: liggghts -var NAME VALUE overrides any of them --------------------------
 {c.variables}
+# resuming (set by dem_reference from checkpoint/position.txt): the step of the restart file, the
+# chunks of the turning loop done, the step at which settling ended; -1: a fresh run
+variable        resume_step index -1
+variable        resume_k index 0
+variable        settle_step index -1
 
 """
 
@@ -212,16 +141,26 @@ def _deck_header(c: DeckContext) -> str:
 def _deck_setup(c: DeckContext) -> str:
     """Atoms, neighbour lists, the contact law, the walls, gravity, the integrator, the measures."""
     return f"""echo            none
+processors      * 1 1
+if "${{resume_step}} < 0" then "jump SELF fresh_start"
+# resumed: the restart file holds the atoms, their store/state values and contact histories,
+# the moved meshes and the wall's elapsed time; everything else is set again below
+log             {DUMP_DIR}/log.lammps append
+atom_modify     map array
+read_restart    {CHECKPOINT_DIR}/restart.${{resume_step}}
+newton          off
+jump            SELF box_ready
+label           fresh_start
 log             {DUMP_DIR}/log.lammps
 atom_style      granular
 atom_modify     map array
 dimension       2
 boundary        f f p
 newton          off
-communicate     single vel yes
 units           si
-processors      * 1 1
 read_data       {DATA}
+label           box_ready
+communicate     single vel yes
 
 neighbor        {c.options.skin * c.u.diameter:g} bin
 # only the model's lattice contacts: same-parity pairs (the diagonals) never interact
@@ -242,6 +181,12 @@ timestep        ${{dt}}
 # --- walls: planar meshes, the {c.scene.rotating}-wall turns about the origin (the pivot) --------------
 fix             xiw all mesh/surface/planar file {MESH['xi']} type 3
 fix             etaw all mesh/surface/planar file {MESH['eta']} type 3
+# the turning wall's motion, at rest until it turns. Defined before the wall contacts: every
+# setup (each run command) then zeroes the mesh velocity before the wall forces are computed.
+# A restart file does not hold the mesh velocity, so a resumed run's first setup sees zero: with
+# this order so does every setup of an uninterrupted run
+variable        w equal 0
+fix             turn all move/mesh mesh {c.scene.rotating}w rotate/variable origin 0 0 0 axis {c.axis} omega v_w
 fix             walls all wall/gran model hooke/stiffness tangential no_history mesh n_meshes 2 meshes xiw etaw
 
 fix             grav all gravity ${{grav}} vector {_fmt(c.grav[0])} {_fmt(c.grav[1])} 0
@@ -262,8 +207,10 @@ variable        keatom equal c_ke/{c.n}
 thermo_style    custom step c_ke v_unbal
 thermo          {c.options.settle_chunk}
 thermo_modify   lost error norm no
-run             0
 print           "DEM_SCENE L={c.scene.L} n={c.n} dt=${{dt}} kw={c.g.kw:g} kn"
+# a resumed run neither settles nor switches friction on again: its restart file is past both
+if "${{resume_step}} >= 0" then "print 'DEM_SETTLED step=${{settle_step}} resumed_at=${{resume_step}}'" "jump SELF friction_on"
+run             0
 
 """
 
@@ -283,6 +230,8 @@ print           "DEM_ERROR settling did not reach unbalanced < ${{settle_tol}} i
 quit
 label           settled
 print           "DEM_SETTLED step=$(step) unbalanced=${{unbal}}"
+variable        settle_step delete
+variable        settle_step index $(step)
 
 """
 
@@ -291,27 +240,45 @@ def _deck_friction_switch(c: DeckContext) -> str:
     """Friction on with every shear history zero; the rotation and displacement accumulators."""
     return f"""# --- 2. friction on, every shear force zero ------------------------------------------------
 # with mu = 0 a contact's shear history is rescaled to zero every step, so none is carried over
+label           friction_on
 fix             m_mu all property/global coefficientFriction peratomtypepair 3 {_pairs("${mu}", "0")}
 unfix           drag
 fix             drag all viscous ${{drag_turn}}
 {_dither_text(c.options)}unfix           twod
 fix             twod all enforce2d
-reset_timestep  0
 
 # disk rotation angle (rad, counter-clockwise), accumulated from here (frictionless: none before),
 # and each disk's displacement, accumulated from the half-step velocity that nve/sphere adds to
 # x, times dt: the shear springs integrate the same velocities, and the sum is never rounded to
-# the ulp of a coordinate (x += v dt is, and its rounding is systematic at slow rates)
+# the ulp of a coordinate (x += v dt is, and its rounding is systematic at slow rates).
+# store/state adds one increment when it is set up: a resumed run's fixes, restored from the
+# restart file, must not add it again (step > resume_step)
+if "${{resume_step}} >= 0" then "jump SELF resume_accumulators"
 variable        rotnew atom f_rot+omegaz*${{dt}}
+variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}
+variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}
+reset_timestep  0
 fix             rot all store/state 0 omegaz
 variable        zero atom 0.0
 fix             acc all store/state 0 v_zero v_zero
 run             0
 unfix           rot
 unfix           acc
+jump            SELF accumulators
+# Resumed: the restart file holds these fixes' values, but LIGGGHTS 3.8 drops restart data at the
+# first run and crashes creating store/state before one. So they start again from the values of
+# the atom dump at resume_step (17 digits: exact), written as atomfiles by dem_reference; at that
+# step (its setup) they take those values, after it the same increments as above.
+label           resume_accumulators
+variable        rot0 atomfile {CHECKPOINT_DIR}/rot.txt
+variable        accx0 atomfile {CHECKPOINT_DIR}/accx.txt
+variable        accy0 atomfile {CHECKPOINT_DIR}/accy.txt
+variable        rotnew atom f_rot+omegaz*${{dt}}*(step>${{resume_step}})+(step==${{resume_step}})*v_rot0
+variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}*(step>${{resume_step}})+(step==${{resume_step}})*v_accx0
+variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}*(step>${{resume_step}})+(step==${{resume_step}})*v_accy0
+run             0
+label           accumulators
 fix             rot all store/state 1 v_rotnew
-variable        dxa atom f_acc[1]+(vx-0.5*${{dt}}*fx/mass)*${{dt}}
-variable        dya atom f_acc[2]+(vy-0.5*${{dt}}*fy/mass)*${{dt}}
 fix             acc all store/state 1 v_dxa v_dya
 
 """
@@ -322,9 +289,6 @@ def _deck_turning(c: DeckContext) -> str:
     return f"""# --- 3. turn the wall: n_h steps per {c.protocol.history_dtheta:g} theta, {c.n_int} intervals -----------------
 variable        theta equal step*${{dt}}*${{omega}}/{_fmt(c.g.rad_per_theta)}
 variable        w equal ${{omega}}
-fix             turn all move/mesh mesh {c.scene.rotating}w rotate/variable origin 0 0 0 axis {c.axis} omega v_w
-unfix           twod
-fix             twod all enforce2d
 
 # one frame per history interval (files named by the step since the friction switch)
 dump            d_atoms all custom ${{n_h}} {DUMP_DIR}/atoms.*.txt id type x y vx vy omegaz fx fy f_rot f_acc[1] f_acc[2]
@@ -336,6 +300,9 @@ dump_modify     d_walls format "%.0f %.0f %.17g %.17g %.17g"
 {_native_vtk(c.options)}thermo_style    custom step v_theta c_ke v_unbal
 variable        n_check equal {c.chunk}*${{n_h}}
 thermo          ${{n_check}}
+# checkpoint requests (dem_reference.liggghts.checkpoint): this file is included after every chunk
+shell           mkdir {CHECKPOINT_DIR}
+print           "# no checkpoint requested" file {REQUEST} screen no
 """
 
 
@@ -344,13 +311,17 @@ def deck_script(dg: DeckGeometry) -> str:
     c = deck_context(dg)
     L = [_deck_header(c), _deck_setup(c), _deck_settle(c), _deck_friction_switch(c), _deck_turning(c)]
     if c.n_chunks:
-        L.append(f"""variable        k loop {c.n_chunks}
+        L.append(f"""variable        k_first equal ${{resume_k}}+1
+if "${{k_first}} > {c.n_chunks}" then "jump SELF turned"
+variable        k loop ${{k_first}} {c.n_chunks}
 label           turning
 run             ${{n_check}}
 if "${{keatom}} > {c.ke_bound:.6g}" then "print 'DEM_ERROR unstable (rotation): kinetic energy per particle ${{keatom}} > bound {c.ke_bound:.6g} m g 2a at theta ${{theta}}'" "quit"
 print           "DEM_PROGRESS theta=${{theta}} step=$(step) unbalanced=${{unbal}}"
+include         {REQUEST}
 next            k
 jump            SELF turning
+label           turned
 """)
     if c.rest:
         L.append(f"variable        n_rest equal {c.rest}*${{n_h}}\nrun             ${{n_rest}}\n")
