@@ -42,7 +42,11 @@ import sys
 import time
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a checkout: the package beside benchmarks/
@@ -50,7 +54,7 @@ sys.path.insert(0, str(HERE.parent))  # run from a checkout: the package beside 
 from bench_model import write_csv  # noqa: E402
 
 from comparisons.measures import eta_share, slipped_set, total_slip, zone_depth, zone_orientation  # noqa: E402
-from linmodel import Scene, simulate  # noqa: E402
+from linmodel import Scene, infra, simulate  # noqa: E402
 
 PAPER = dict(mu=0.5, kt=0.1, alpha0=60.0, phig=-15.0)
 MEASURES = ["onset", "n_slipped", "slip_depth", "zones", "zone_depth", "zone_angle", "total_slip", "eta_share",
@@ -113,10 +117,6 @@ def table(rows: list) -> list:
 def figure(rows: list, path: Path):
     """Per L: every run's measures relative to the ensemble mean, beside the ensemble's own
     +-3 std (grey), and the total slip against theta."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     Ls = sorted({r["L"] for r in rows})
     show = ["onset", "n_slipped", "slip_depth", "zones", "zone_depth", "total_slip", "wall_torque"]
@@ -153,7 +153,7 @@ def figure(rows: list, path: Path):
     fig.suptitle("The paper's insensitivity claims (fixed walls, alpha0 and phi_g by 3 degrees) against "
                  "round-off chaos", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    infra.save_figure(fig, path, dpi=110)
     plt.close(fig)
     print(f"wrote {path}", flush=True)
 

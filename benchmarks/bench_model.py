@@ -286,10 +286,14 @@ def target_rows(rows):
 
 
 def plot_ladder(rows, path):
+    # imported here, not at the top: this file is also every benchmark's worker process, whose
+    # peak memory is measured and must not include matplotlib's
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from linmodel import infra
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for L in sorted({r["L"] for r in rows}):
@@ -315,7 +319,8 @@ def plot_ladder(rows, path):
         ax.axhline(0.01, color="k", lw=0.6, ls="--")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    infra.save_figure(fig, path, dpi=120)
+    plt.close(fig)
     print(f"wrote {path}", flush=True)
 
 

@@ -256,7 +256,7 @@ def main():
     if "figures" in parts:
         from reduced_figures import make_figures
 
-        for p in make_figures(out, HERE.parent / "docs" / "reduced_model", cmd):
+        for p in make_figures(out, HERE.parent / "docs" / "reduced_model"):
             print(p)
 
 

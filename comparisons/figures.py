@@ -14,18 +14,18 @@ from linmodel.lattice import contact_midpoints  # noqa: E402
 from . import measures as M  # noqa: E402
 from .compare import TOL  # noqa: E402
 
+ONSET_ZOOM = 2.5  # the onset panel of the histories spans this many times the latest onset
+
 
 def contact_map(ax, lat, alpha0_rad, values, mask, norm, cmap):
     """Values per contact drawn at the contact points in the real (oblique) geometry, as the V
-    container has them; ``mask`` picks the contacts drawn."""
+    container has them; ``mask`` picks the contacts drawn. The markers are sized by
+    ``fit_markers`` once the figure's layout is final."""
     xy = contact_midpoints(lat, alpha0_rad)[mask]
     ax.set_aspect("equal")
     ax.set_xlim(-0.8, lat.L + 0.3)
     ax.set_ylim(-0.8, (lat.L - 0.5) * np.sin(alpha0_rad) + 0.3)
-    ax.figure.canvas.draw_idle()
-    bbox = ax.get_window_extent().transformed(ax.figure.dpi_scale_trans.inverted())
-    size = (0.92 * bbox.width * 72.0 / (lat.L + 1.1)) ** 2  # neighbouring markers just touch
-    sc = ax.scatter(xy[:, 0], xy[:, 1], c=np.asarray(values)[mask], s=size, marker="h", cmap=cmap, norm=norm,
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=np.asarray(values)[mask], s=1.0, marker="h", cmap=cmap, norm=norm,
                     linewidths=0)
     ax.plot([-0.5, lat.L], [-0.5, -0.5], color="0.3", lw=1.0)  # the walls, as in the paper's Fig. 1
     ax.plot([-0.5, -0.5 + (lat.L + 0.5) * np.cos(alpha0_rad)], [-0.5, -0.5 + (lat.L + 0.5) * np.sin(alpha0_rad)],
@@ -40,6 +40,16 @@ def contact_map(ax, lat, alpha0_rad, values, mask, norm, cmap):
     return sc
 
 
+def fit_markers(fig, maps):
+    """Each ``(axes, scatter, L)`` of ``contact_map`` given markers that just touch their
+    neighbours, from the axes' width after one run of the layout (not one draw per map)."""
+    fig.get_layout_engine().execute(fig)
+    for ax, sc, L in maps:
+        ax.apply_aspect()
+        bbox = ax.get_position(original=False).transformed(fig.transFigure).transformed(fig.dpi_scale_trans.inverted())
+        sc.set_sizes([(0.92 * bbox.width * 72.0 / (L + 1.1)) ** 2])
+
+
 def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, difference=True):
     """Rows: the sides, then each DEM side minus the first (model) side; columns: theta. One
     colour scale per theta for the sides, one (diverging) per theta for the differences."""
@@ -49,6 +59,7 @@ def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, di
     nrow = len(sides) + len(diffs)
     fig, axes = plt.subplots(nrow, len(thetas), figsize=(3.3 * len(thetas) + 0.6, 2.6 * nrow), squeeze=False,
                              layout="constrained")
+    maps = []
     for c, th in enumerate(thetas):
         vals = [field(s, th) for s in sides]
         lo = min(float(v[mask].min()) for v in vals)
@@ -59,6 +70,7 @@ def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, di
             norm = Normalize(lo - 0.04 * (hi - lo), hi if hi > lo else lo + 1)
         for r, (s, v) in enumerate(zip(sides, vals)):
             sc = contact_map(axes[r, c], lat, a0, v, mask, norm, cmap)
+            maps.append((axes[r, c], sc, lat.L))
             if c == 0:
                 axes[r, c].set_ylabel(s.name, fontsize=8)
         fig.colorbar(sc, ax=axes[: len(sides), c].tolist(), fraction=0.04, pad=0.02).set_label(label, fontsize=7)
@@ -69,11 +81,13 @@ def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, di
             dnorm = Normalize(-m, m)
             for k, (s, d) in enumerate(zip(diffs, dv)):
                 sc = contact_map(axes[len(sides) + k, c], lat, a0, d, mask, dnorm, "RdBu_r")
+                maps.append((axes[len(sides) + k, c], sc, lat.L))
                 if c == 0:
                     axes[len(sides) + k, c].set_ylabel(f"{s.name}\nminus {sides[0].name}", fontsize=8)
             fig.colorbar(sc, ax=axes[len(sides):, c].tolist(), fraction=0.04, pad=0.02).set_label(
                 "difference, " + label, fontsize=7)
     fig.suptitle(suptitle, fontsize=10)
+    fit_markers(fig, maps)
     infra.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
@@ -101,37 +115,59 @@ def n_maps(sides, thetas, path):
 
 
 def histories(sides, path):
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    """Coulomb ratio, wall torque and total slip against theta for every side, and the ratio again
+    over the first few onsets in theta: at low mu the onset takes a few percent of the run."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.6), layout="constrained")
+    (whole, zoom), (torque, slip) = axes
+    onsets = [s.onset for s in sides if s.onset is not None and np.isfinite(s.onset)]
+    end = max(float(s.history["theta"].max()) for s in sides)
+    near = min(end, ONSET_ZOOM * max(onsets)) if onsets else end
     for s in sides:
         h = s.history
-        axes[0].plot(h["theta"], h["max_ratio"], label=s.name)
-        axes[1].plot(h["theta"], h["wall_torque"], label=s.name)
+        line, = whole.plot(h["theta"], h["max_ratio"], label=s.name)
+        part = h[h["theta"] <= near * 1.001]
+        zoom.plot(part["theta"], part["max_ratio"], color=line.get_color(), label=s.name)
+        if s.onset is not None and np.isfinite(s.onset):
+            zoom.axvline(s.onset, color=line.get_color(), ls=":", lw=0.8)
+        torque.plot(h["theta"], h["wall_torque"], label=s.name)
         th = sorted(s.thetas)
-        axes[2].plot(th, [M.total_slip(s.at(t)["dPsi"], s.scene) for t in th], "o-", label=s.name, ms=3)
-    axes[0].set_ylabel(r"max $|F_t| / (\mu F_n)$")
-    axes[1].set_ylabel(r"wall torque about the pivot ($m g\, 2a$)")
-    axes[2].set_ylabel(r"total slip $\sum |\Psi - \Psi^0|$")
-    for ax in axes:
+        slip.plot(th, [M.total_slip(s.at(t)["dPsi"], s.scene) for t in th], "o-", label=s.name, ms=3)
+    zoom.set_xlim(0, near)
+    zoom.plot([], [], "k:", lw=0.8, label="onset of slip")
+    whole.set_title("(a) the largest Coulomb ratio, whole run", fontsize=9)
+    zoom.set_title(rf"(b) the same around the onset, $\theta \leq$ {near:.3g}", fontsize=9)
+    torque.set_title("(c) torque of the normal reactions on the rotating wall", fontsize=9)
+    slip.set_title(r"(d) total slip since $\theta$ = 0 (snapshots)", fontsize=9)
+    for ax in (whole, zoom):
+        ax.set_ylabel(r"max $|F_t| / (\mu F_n)$")
+    torque.set_ylabel(r"wall torque about the pivot ($m g\, 2a$)")
+    slip.set_ylabel(r"total slip $\sum |\Psi - \Psi^0|$ ($m g / k_n$)")
+    for ax in axes.ravel():
         ax.set_xlabel(r"$\theta = 2a k_n (\alpha - \alpha_0) / m g$")
         ax.legend(fontsize=7)
-    fig.tight_layout()
     infra.save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
 def orientation(per_side, path, names):
-    fig, ax = plt.subplots(figsize=(6, 4))
+    """Each side's mean zone angle per window, its zone clusters, and the thresholds the
+    comparison uses: the paper's claim on each side, the agreement between sides."""
+    fig, ax = plt.subplots(figsize=(9, 4.4), layout="constrained")
     for name, o in zip(names, per_side):
         th = sorted(o)
-        ax.plot(th, [o[t]["mean"] if o[t]["mean"] is not None else np.nan for t in th], "o-", label=name)
-        for t in th:
-            for c in o[t]["clusters"]:
-                ax.scatter([t], [c["angle"]], s=4 + c["size"], alpha=0.3, color="gray")
-    ax.axhline(TOL["orient_max"], color="r", lw=0.8, ls="--", label=f"tolerance {TOL['orient_max']:g} deg")
+        ax.plot(th, [o[t]["mean"] if o[t]["mean"] is not None else np.nan for t in th], "o-", label=name, zorder=3)
+    pts = [(t, c["angle"], 4 + c["size"]) for o in per_side for t in o for c in o[t]["clusters"]]
+    if pts:
+        t, a, size = zip(*pts)
+        ax.scatter(t, a, s=size, alpha=0.3, color="gray", zorder=2,
+                   label="a zone cluster of any side\n(marker area: its contacts)")
+    ax.axhline(TOL["orient_max"], color="r", lw=0.8, ls="--",
+               label=f"the paper's claim: zones within\n{TOL['orient_max']:g} deg of eta (checked per side)")
     ax.set_xlabel(rf"window end $\theta$ (window $(\theta - {TOL['orient_window']:g}, \theta]$)")
     ax.set_ylabel("zone angle to the eta axis (deg)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    ax.set_title(rf"sides agree when their mean angles over the windows ending at $\theta \geq$ "
+                 rf"{TOL['orient_from']:g} differ by at most {TOL['orient_mean_diff']:g} deg", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     infra.save_figure(fig, path, dpi=110)
     plt.close(fig)
 
@@ -193,3 +229,47 @@ def verdict_figure(summaries: dict, path):
     ax.set_title("model against DEM: every asserted measure, by scene and pair", fontsize=9)
     infra.save_figure(fig, path, dpi=150)
     plt.close(fig)
+
+
+def trend_figures(folder, df, swept, conditions: str) -> dict:
+    """Per swept parameter: the onset and the total slip at theta_end of the model and of each
+    engine, and the share of asserted measures that pass, against each parameter in ``swept``
+    (the tidy table ``df`` of ``comparisons.sweep``); the title gives ``conditions``, what every
+    row shares (L among it). Name -> file name in ``folder``."""
+    figs = {}
+    ok = df[df["error"].isna()] if "error" in df else df
+    if ok.empty:
+        return figs
+    for p in swept:
+        fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), layout="constrained")
+        model = ok[ok["tolerance"] == "model"]
+        for measure, ax in (("onset_theta", axes[0]), ("total_slip", axes[1])):
+            sel = model[model["measure"] == measure].sort_values(p)
+            ax.plot(sel[p], sel["value_a"].astype(float), "o-", label="model (rigid walls)")
+            ax.set_xlabel(p)
+        axes[0].set_ylabel(r"onset of slip, $\theta$")
+        axes[1].set_ylabel(r"total slip at $\theta_{\rm end}$ ($m g / k_n$)")
+        vs_rigid = ok[ok["pair"].str.startswith("model, rigid walls vs ")]
+        dem_on = vs_rigid[vs_rigid["measure"] == "onset theta"]
+        dem_slip = vs_rigid[vs_rigid["measure"].str.startswith("total slip, theta=")
+                            & (vs_rigid["theta"].astype(float) == vs_rigid["theta_end"].astype(float))]
+        for ax, sel in ((axes[0], dem_on), (axes[1], dem_slip)):
+            for pair, g in sel.groupby("pair"):
+                g = g.sort_values(p)
+                ax.plot(g[p], g["value_b"].astype(float), "s--", label=pair.split(" vs ")[1])
+            ax.legend(fontsize=7)
+        asserted = ok[ok["pass"].notna() & (ok["tolerance"] != "model")]
+        if not asserted.empty:
+            share = asserted.assign(passed=asserted["pass"].astype(bool)).groupby(["pair", p])["passed"].mean()
+            for pair, s in share.groupby(level=0):
+                axes[2].plot(s.index.get_level_values(1), s.values, "o-", label=pair)
+            axes[2].set_ylim(0, 1.05)
+            axes[2].legend(fontsize=6)
+        axes[2].set_xlabel(p)
+        axes[2].set_ylabel("share of asserted measures passing")
+        fig.suptitle(f"trends against {p}\n{conditions}", fontsize=9)
+        name = f"trend_{p}.png"
+        infra.save_figure(fig, folder.record(name), dpi=120)
+        plt.close(fig)
+        figs[p] = name
+    return figs

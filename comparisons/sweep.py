@@ -24,8 +24,6 @@ import os
 import time
 from pathlib import Path
 
-import matplotlib
-import matplotlib.pyplot as plt
 import pandas as pd
 from tqdm import tqdm
 
@@ -38,6 +36,7 @@ from linmodel.scene import RUN, Scene, SceneError
 from linmodel.simulate import check_run
 
 from . import driver
+from . import figures as F
 from . import measures as M
 from . import variants as V
 from .sides import model_side
@@ -298,8 +297,9 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
                 cluster.close()
         done.sort(key=lambda d: d["row"]["index"])
         table_df = results_frame(done)
-        infra.write_csv(folder.record("results.csv"), table_df)
-        figs = trend_figures(folder, table_df, [d["row"] for d in done if not d["error"]])
+        infra.write_csv(folder.record("results.csv"), table_df, inputs=COLUMNS)
+        ran = [d["row"] for d in done if not d["error"]]
+        figs = F.trend_figures(folder, table_df, varying(ran), fixed_parameters(ran, varying(ran)))
         infra.write_text(folder.record("summary.md"), summary_text(done, figs, table_df))
     return table_df
 
@@ -338,44 +338,11 @@ def varying(rows) -> list:
     return [c for c in COLUMNS if len({str(r[c]) for r in rows}) > 1 and c not in ("engines", "method")]
 
 
-def trend_figures(folder, df, rows) -> dict:
-    """Per swept parameter: the model's onset, total slip and slipped contacts at the end, the DEM
-    onsets, and the share of asserted measures that pass, against the parameter."""
-
-    matplotlib.use("Agg")
-
-    figs = {}
-    ok = df[df["error"].isna()] if "error" in df else df
-    if ok.empty:
-        return figs
-    for p in varying(rows):
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
-        model = ok[ok["tolerance"] == "model"]
-        for measure, ax in (("onset_theta", axes[0]), ("total_slip", axes[1])):
-            sel = model[model["measure"] == measure].sort_values(p)
-            ax.plot(sel[p], sel["value_a"].astype(float), "o-", label="model (rigid walls)")
-            ax.set_xlabel(p)
-            ax.set_ylabel({"onset_theta": "onset of slip, theta", "total_slip": "total slip at theta_end"}[measure])
-        dem_on = ok[(ok["measure"] == "onset theta") & ok["pair"].str.startswith("model, rigid")]
-        for pair, g in dem_on.groupby("pair"):
-            g = g.sort_values(p)
-            axes[0].plot(g[p], g["value_b"].astype(float), "s--", label=pair.split(" vs ")[1])
-        axes[0].legend(fontsize=7)
-        asserted = ok[ok["pass"].notna() & (ok["tolerance"] != "model")]
-        if not asserted.empty:
-            share = asserted.assign(passed=asserted["pass"].astype(bool)).groupby(["pair", p])["passed"].mean()
-            for pair, s in share.groupby(level=0):
-                axes[2].plot(s.index.get_level_values(1), s.values, "o-", label=pair)
-            axes[2].set_ylim(0, 1.05)
-            axes[2].legend(fontsize=6)
-        axes[2].set_xlabel(p)
-        axes[2].set_ylabel("share of asserted measures passing")
-        fig.suptitle(f"trends against {p}", fontsize=10)
-        name = f"trend_{p}.png"
-        infra.save_figure(fig, folder.record(name), dpi=120)
-        plt.close(fig)
-        figs[p] = name
-    return figs
+def fixed_parameters(rows, swept) -> str:
+    """The parameters every row shares, as ``name = value`` (a trend figure's conditions)."""
+    def text(v):
+        return "rigid" if v is None else (f"{v:g}" if isinstance(v, float) else str(v))
+    return ", ".join(f"{c} = {text(rows[0][c])}" for c in COLUMNS if c not in swept and c != "variants")
 
 
 def summary_text(done, figs, df) -> str:

@@ -6,7 +6,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from linmodel import Scene, simulate
+from linmodel import Scene, infra, simulate
 from linmodel.figures import fig_slip
 
 
@@ -15,7 +15,7 @@ def main(out="ex02_slip_map.png", L=40, theta=16.0):
     fig, ax = plt.subplots(figsize=(5, 4.4))
     fig_slip(ax, res, theta)
     fig.tight_layout()
-    fig.savefig(out, dpi=100)
+    infra.save_figure(fig, out, dpi=100)
     print(f"wrote {out}: {res.summary['n_slipped_total']} contacts slipped, total slip "
           f"{res.summary['total_slip_end']:.1f}")
     return res

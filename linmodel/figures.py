@@ -133,7 +133,7 @@ def fig_slip(ax, res, theta, tag="(c)"):
     s = res.state(theta)
     draw_map(ax, eta_slip_image(res.ops.lat, s.Psi, res.Psi0),
              rf"{tag} slip $\Psi_\eta - \Psi_\eta^0$, $\mu$ = {res.scene.mu:g}, $\theta$ = {s.theta:g}",
-             label=r"$\Psi_\eta - \Psi_\eta^0$")
+             label=r"$\Psi_\eta - \Psi_\eta^0$ ($m g / k_n$)")
 
 
 def make_figures(out: Path, L: int = RUN.paper_L, dtheta: float = RUN.dtheta, theta: float = RUN.theta_end, progress=True,

@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from .figcheck import FigureLayoutError, layout_problems
+
 
 class InputError(ValueError):
     """A parameter outside its allowed range; the message names it and the range."""
@@ -64,9 +66,21 @@ def write_json(path, obj, indent: int = 2, fsync: bool = False):
     write_text(path, json_text(obj, indent), fsync)
 
 
-def write_csv(path, df):
-    """A DataFrame with every float to 17 significant digits (read back bit for bit)."""
+def write_csv(path, df, inputs=()):
+    """A DataFrame with every computed float to 17 significant digits (read back bit for bit).
+    The columns named in ``inputs`` hold values a user typed: they are written as the shortest
+    text that reads back as the same float (``repr``), so that 0.3 stays 0.3."""
+    df = df.copy() if inputs else df
+    for c in inputs:
+        if c in df:
+            df[c] = [_shortest(v) for v in df[c]]
     write_bytes(path, df.to_csv(index=False, float_format="%.17g").encode())
+
+
+def _shortest(v):
+    if isinstance(v, (float, np.floating)):
+        return "" if math.isnan(v) else repr(float(v))
+    return v
 
 
 def write_npz(path, **arrays):
@@ -74,7 +88,12 @@ def write_npz(path, **arrays):
 
 
 def save_figure(fig, path, **kw):
-    """A matplotlib figure (the format from the file name)."""
+    """A matplotlib figure (the format from the file name), checked first at the resolution it is
+    written at (``linmodel.figcheck``): a text off the canvas or on top of another raises
+    ``FigureLayoutError`` naming the file and each defect, and nothing is written."""
+    problems = layout_problems(fig, dpi=kw.get("dpi"))
+    if problems:
+        raise FigureLayoutError(f"figure {path} has layout defects: " + "; ".join(problems))
     atomic_write(path, lambda fh: fig.savefig(fh, format=Path(path).suffix.lstrip(".") or "png", **kw))
 
 
