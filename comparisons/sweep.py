@@ -23,10 +23,9 @@ import json
 import math
 import os
 import time
+import uuid
 from pathlib import Path
 
-import matplotlib
-import matplotlib.pyplot as plt
 import pandas as pd
 from tqdm import tqdm
 
@@ -39,6 +38,7 @@ from linmodel.scene import RUN, Scene, SceneError
 from linmodel.simulate import check_run
 
 from . import driver
+from . import figures as F
 from . import measures as M
 from . import variants as V
 from .sides import model_side
@@ -222,7 +222,7 @@ def local_client(workers: int | None = None):
     return Client(cluster)
 
 
-def submit_row(client, row, cache: Path, out: Path):
+def submit_row(client, row, cache: Path, out: Path, token: str = ""):
     """The row's tasks: model runs and DEM runs, each side's variants among them (independent),
     then the comparison."""
     scene = row_scene(row)
@@ -233,14 +233,14 @@ def submit_row(client, row, cache: Path, out: Path):
             for r in V.model_runs(scene, kw, row["dtheta"], variants=with_variants and bool(engines))]
     if not engines:
         runs = runs[:1]
-    models = [client.submit(guarded, run_task, r, row["theta_end"], str(cache), key=f"model-{label}-{k}", pure=False)
+    models = [client.submit(guarded, run_task, r, row["theta_end"], str(cache), key=f"model-{label}-{k}{token}", pure=False)
               for k, r in enumerate(runs)]
     dems = [client.submit(guarded, dem_task, e.name, scene.to_dict(), prot.to_dict(), str(cache / "dem"),
-                          opts.to_dict(), run_label, row["time_limit"], key=f"dem-{label}-{e.name}-{k}", pure=False)
+                          opts.to_dict(), run_label, row["time_limit"], key=f"dem-{label}-{e.name}-{k}{token}", pure=False)
             for e in engines
             for k, (run_label, prot, opts) in enumerate(V.engine_runs(e, protocols[e.name], options[e.name],
                                                                        with_variants))]
-    cmp = client.submit(compare_task, row, models, dems, str(out / "scenes" / label), key=f"compare-{label}",
+    cmp = client.submit(compare_task, row, models, dems, str(out / "scenes" / label), key=f"compare-{label}{token}",
                         pure=False)
     return models + dems, cmp
 
@@ -285,13 +285,16 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
         client = local_client(workers) if own_client else client
         try:
             done, futures = [], {}
+            # keys of this sweep alone: a client still holding an earlier sweep's futures under the
+            # same keys would hand back their results (cached=False, made before this sweep)
+            token = "-" + uuid.uuid4().hex[:8]
             cache_mod.remove_dead_builds(cache)
             for row in rows:
                 try:
                     why = row_problem(row)
                     if why:
                         raise SceneError(why)
-                    deps, cmp = submit_row(client, row, cache, folder.path)
+                    deps, cmp = submit_row(client, row, cache, folder.path, token)
                     futures[cmp] = row
                 except Exception as e:
                     done.append(dict(row=row, error=f"{type(e).__name__}: {e}", measures=[]))
@@ -307,8 +310,9 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
                 cluster.close()
         done.sort(key=lambda d: d["row"]["index"])
         table_df = results_frame(done)
-        infra.write_csv(folder.record("results.csv"), table_df)
-        figs = trend_figures(folder, table_df, [d["row"] for d in done if not d["error"]])
+        infra.write_csv(folder.record("results.csv"), table_df, inputs=COLUMNS)
+        ran = [d["row"] for d in done if not d["error"]]
+        figs = F.trend_figures(folder, table_df, varying(ran), fixed_parameters(ran, varying(ran)))
         infra.write_text(folder.record("summary.md"), summary_text(done, figs, table_df))
     return table_df
 
@@ -347,44 +351,11 @@ def varying(rows) -> list:
     return [c for c in COLUMNS if len({str(r[c]) for r in rows}) > 1 and c not in ("engines", "method", *OPERATIONAL)]
 
 
-def trend_figures(folder, df, rows) -> dict:
-    """Per swept parameter: the model's onset, total slip and slipped contacts at the end, the DEM
-    onsets, and the share of asserted measures that pass, against the parameter."""
-
-    matplotlib.use("Agg")
-
-    figs = {}
-    ok = df[df["error"].isna()] if "error" in df else df
-    if ok.empty:
-        return figs
-    for p in varying(rows):
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
-        model = ok[ok["tolerance"] == "model"]
-        for measure, ax in (("onset_theta", axes[0]), ("total_slip", axes[1])):
-            sel = model[model["measure"] == measure].sort_values(p)
-            ax.plot(sel[p], sel["value_a"].astype(float), "o-", label="model (rigid walls)")
-            ax.set_xlabel(p)
-            ax.set_ylabel({"onset_theta": "onset of slip, theta", "total_slip": "total slip at theta_end"}[measure])
-        dem_on = ok[(ok["measure"] == "onset theta") & ok["pair"].str.startswith("model, rigid")]
-        for pair, g in dem_on.groupby("pair"):
-            g = g.sort_values(p)
-            axes[0].plot(g[p], g["value_b"].astype(float), "s--", label=pair.split(" vs ")[1])
-        axes[0].legend(fontsize=7)
-        asserted = ok[ok["pass"].notna() & (ok["tolerance"] != "model")]
-        if not asserted.empty:
-            share = asserted.assign(passed=asserted["pass"].astype(bool)).groupby(["pair", p])["passed"].mean()
-            for pair, s in share.groupby(level=0):
-                axes[2].plot(s.index.get_level_values(1), s.values, "o-", label=pair)
-            axes[2].set_ylim(0, 1.05)
-            axes[2].legend(fontsize=6)
-        axes[2].set_xlabel(p)
-        axes[2].set_ylabel("share of asserted measures passing")
-        fig.suptitle(f"trends against {p}", fontsize=10)
-        name = f"trend_{p}.png"
-        infra.save_figure(fig, folder.record(name), dpi=120)
-        plt.close(fig)
-        figs[p] = name
-    return figs
+def fixed_parameters(rows, swept) -> str:
+    """The parameters every row shares, as ``name = value`` (a trend figure's conditions)."""
+    def text(v):
+        return "rigid" if v is None else (f"{v:g}" if isinstance(v, float) else str(v))
+    return ", ".join(f"{c} = {text(rows[0][c])}" for c in COLUMNS if c not in swept and c != "variants")
 
 
 def summary_text(done, figs, df) -> str:
