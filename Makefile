@@ -15,7 +15,8 @@ THETA_END ?=
 # empty: each engine's own sliding-phase rate (dem_reference: Engine.comparison_protocol)
 RATE_FACTOR ?=
 OUT     ?=
-ENSEMBLE ?=
+# model runs with the contact lines turned at random (the model's uncertainty; empty: the default)
+PERTURBED ?=
 # seconds each engine may run in all (empty: no limit; the default limit is on a stall, and a
 # stopped run keeps its checkpoint: the same make compare resumes it)
 TIME_LIMIT ?=
@@ -66,17 +67,17 @@ compare: $(STAMP) engines
 	$(VPY) -m comparisons run $(call opt,--engine,$(ENGINE)) $(call opt,--L,$(L)) $(call opt,--mu,$(MU)) \
 	  $(call opt,--kt,$(KT)) $(call opt,--alpha0,$(ALPHA0)) $(call opt,--phig,$(PHIG)) \
 	  $(call opt,--theta-end,$(THETA_END)) $(call opt,--rate-factor,$(RATE_FACTOR)) \
-	  $(call opt,--ensemble,$(ENSEMBLE)) $(call opt,--time-limit,$(TIME_LIMIT)) $(call opt,--out,$(OUT)) \
+	  $(call opt,--perturbed,$(PERTURBED)) $(call opt,--time-limit,$(TIME_LIMIT)) $(call opt,--out,$(OUT)) \
 	  --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
 
 # The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, into
-# docs/results/ (Fig. 4's scene with the model's round-off ensemble for its chaotic late measures)
+# docs/results/, each side with its uncertainty variants (comparisons.variants)
 paper-results: $(STAMP) engines-all
 	$(MAKE) compare L=100 MU=0.5 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
-	$(MAKE) compare L=100 MU=0.1 ENGINE=$(or $(ENGINE),all) ENSEMBLE=4 OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
+	$(MAKE) compare L=100 MU=0.1 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
 
 # by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts that every
-# row of every pair passes or fails with a measured reason (pytest marker `paper`)
+# row of every pair is decided and every failing one is a named finding (pytest marker `paper`)
 validate-paper: $(STAMP) engines-all
 	PAPER_CACHE=$(abspath $(CACHE)) $(VPY) -m pytest -q -m paper -o addopts=''
 

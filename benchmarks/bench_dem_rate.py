@@ -5,8 +5,8 @@ A rate is quasi-static for the comparison when halving it moves every asserted m
 (the number its tolerance is applied to: a relative difference, a Jaccard index, an angle, ...)
 by less than a third of the tolerance's width. Where the model itself is chaotic, two runs that
 differ in anything at all differ by its round-off spread: with ``--ensemble k`` each row also
-gets the standard deviation of its score over the model against k perturbed copies of itself
-(``comparisons.ensemble``), and a move within two of those is reported as chaos, not rate
+gets the standard deviation of its score over the model against k copies of itself with the
+contact lines turned at random (``comparisons.variants.DIRECTION_PERTURBATION``), and a move within two of those is reported as chaos, not rate
 (column ``within_chaos``; the strict verdict is still printed). Writes ``benchmarks/results/{engine}_rate_L{L}.csv``
 with one row per asserted measure (model against the run at the rate, and at half of it) plus the
 wall times, and prints the verdict.
@@ -91,10 +91,18 @@ def main(argv=None):
     moved = movements(rows_rate, rows_half)
     chaos = {}
     if a.ensemble:
-        from comparisons.ensemble import run_members
+        from comparisons.sides import model_side
+        from comparisons.variants import DIRECTION_PERTURBATION
+        from linmodel import simulate
+
+        def members():  # the model's own spread: its contact lines turned at random (comparisons.variants)
+            for k in range(1, a.ensemble + 1):
+                res = simulate(scene, theta_end=upto, dtheta=a.dtheta, snapshots=[0.0] + list(snaps),
+                               direction_perturbation=DIRECTION_PERTURBATION, seed=k)
+                yield model_side(res, f"model, contacts turned #{k}")
 
         scores = {}
-        for mem in run_members(scene, upto, a.dtheta, snaps, a.ensemble):
+        for mem in members():
             for r in compare_sides(m_rigid, mem)[0]:
                 if r.score is not None:
                     scores.setdefault(r.measure, []).append(r.score)

@@ -291,15 +291,20 @@ def summary_label(s: dict) -> str:
 
 
 def verdict_markdown(summaries: dict) -> str:
-    """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown."""
-    out = ["| scene | pair | pass | fail | not determined | of asserted | run time of each side (s) |",
-           "|---|---|---|---|---|---|---|"]
+    """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown. A report
+    made before the V&V 20 verdict (no ``undetermined`` count: fixed tolerances, no measured
+    uncertainty) says so in its rule column and has no not-determined count."""
+    out = ["| scene | pair | rule | pass | fail | not determined | of asserted | run time of each side (s) |",
+           "|---|---|---|---|---|---|---|---|"]
     for label, s in summaries.items():
         for c in s["comparisons"]:
             secs = [s.get("run_seconds", {}).get(side.lower()) for side in (c["a"], c["b"])]
             t = " / ".join(f"{x:.0f}" for x in secs if isinstance(x, (int, float)))
-            out.append(f"| {label} | {c['a']} vs {c['b']} | {c['passed']} | {c.get('failed', c['asserted'] - c['passed'])}"
-                       f" | {c.get('undetermined', 0)} | {c['asserted']} | {t} |")
+            vv20 = "undetermined" in c
+            rule = "V&V 20" if vv20 else "fixed tolerances"
+            out.append(f"| {label} | {c['a']} vs {c['b']} | {rule} | {c['passed']} | "
+                       f"{c.get('failed', c['asserted'] - c['passed'])} | {c['undetermined'] if vv20 else '-'} | "
+                       f"{c['asserted']} | {t} |")
     return "\n".join(out)
 
 
