@@ -271,21 +271,24 @@ def main():
                  save=str(tmp / "warm.npz")), str(ROOT))
         load0 = load_average()
         rows = []
-        if "scenes" in parts:
-            names = a.scenes.split(",")
-            scenes = [(n, s) for n, s in (("paper", dict(PAPER, L=a.L)), ("fig4", dict(PAPER, L=a.L, mu=0.1)))
-                      if n in names]
-            rows += part_scenes(tmp, a.repeats, base, scenes, a.direct_window, big=False,
+        names = a.scenes.split(",")
+        scenes = [(n, s) for n, s in (("paper", dict(PAPER, L=a.L)), ("fig4", dict(PAPER, L=a.L, mu=0.1)))
+                  if n in names]
+        def note():
+            return (f"   (load average at start {load0}, now {load_average()}; direct loop over theta onset..onset+"
+                    f"{a.direct_window}, seconds_extrapolated = its time per step x the fast runs' steps; 'base' is "
+                    f"the fast stepper of commit {a.base} before the kernel, one run; speedup_of_numba = this "
+                    "variant's time over the kernel's)")
+
+        # written after every scene: an interrupted benchmark keeps the scenes it finished
+        for scene in scenes if "scenes" in parts else []:
+            rows += part_scenes(tmp, a.repeats, base, [scene], a.direct_window, big=False,
                                 numpy_once=a.numpy_once.split(","))
+            write_csv(out / "bench_kernel.csv", rows, cmd + note())
         if "big" in parts:
             rows += part_scenes(tmp, a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))], a.direct_window, big=True,
                                 numpy_once=[f"L{a.big_L}"])
-        note = (f"   (load average at start {load0}, at end {load_average()}; direct loop over theta onset..onset+"
-                f"{a.direct_window}, seconds_extrapolated = its time per step x the fast runs' steps; 'base' is the "
-                f"fast stepper of commit {a.base} before the kernel, one run; speedup_of_numba = this variant's time "
-                "over the kernel's)")
-        if rows:
-            write_csv(out / "bench_kernel.csv", rows, cmd + note)
+            write_csv(out / "bench_kernel.csv", rows, cmd + note())
         if "micro" in parts:  # in a process of its own too: this checkout's linmodel, not an installed one
             env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
             p = subprocess.run([sys.executable, __file__, "--micro-worker"], capture_output=True, text=True, env=env,

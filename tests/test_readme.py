@@ -40,14 +40,22 @@ def _failing_measures(summary):
 
 
 def test_readme_summary_of_the_verdicts_is_the_committed_reports():
-    """The sentence under the verdict table: all pass at L = 30 and on Fig. 3's scene; on Fig. 4's
-    only the onset and the late zone angles fail."""
+    """The sentences under the verdict table: all pass at L = 30, mu = 0.5 and on Fig. 3's scene;
+    on Fig. 4's only the onset and the late zone angles fail; the sweep's failing frictions are
+    exactly those its results.csv fails at."""
+    import pandas as pd
+
     text = " ".join((ROOT / "README.md").read_text().split())
-    assert "Every asserted measure passes on every pair at L = 30 and on Fig. 3's scene" in text
-    assert "On Fig. 4's scene (mu = 0.1) the onset and the late zone angles fail" in text
+    assert "every asserted measure passes on every pair at L = 30, mu = 0.5 and on Fig. 3's scene" in text
+    assert "Fig. 4's scene (mu = 0.1) fails its onset and late zone angles" in text
     results = ROOT / "docs" / "results"
     for name in ("compare_L30", "compare_L100_mu0.5"):
         assert not _failing_measures(json.loads((results / name / "summary.json").read_text())), name
     fails = _failing_measures(json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text()))
     assert "onset theta" in fails and any("zone angle" in m for m in fails)
     assert all(m == "onset theta" or "zone angle" in m for m in fails), fails
+    sweep = pd.read_csv(results / "sweep_mu" / "results.csv")
+    asserted = sweep[sweep["pass"].notna() & (sweep["tolerance"] != "model")]
+    failing = sorted({float(m) for m in asserted[asserted["pass"].astype(str) != "True"]["mu"]})
+    quoted = re.search(r"fails late measures at mu = ([0-9., and]+?)\. ", text).group(1)
+    assert [float(x) for x in re.findall(r"[0-9.]+", quoted)] == failing, (quoted, failing)
