@@ -110,6 +110,16 @@ def _stop_the_others(eng, future):
         stop_running(f"{eng.title} failed beside it")
 
 
+def stop_engines(futures, why: str):
+    """Ask every running engine to checkpoint and stop, and wait for them; a second interrupt
+    while waiting kills them (their last checkpoint is kept)."""
+    stop_running(why)
+    try:
+        concurrent.futures.wait(list(futures.values()))
+    finally:
+        kill_running()
+
+
 def _first_line(e) -> str:
     return str(e).splitlines()[0] if str(e) else type(e).__name__
 
@@ -144,12 +154,8 @@ def dem_sides(engines, futures, ops):
     comparison)."""
     try:
         concurrent.futures.wait(list(futures.values()))
-    except BaseException:  # interrupted: stop them (each checkpoints), a second interrupt kills them
-        stop_running("interrupted")
-        try:
-            concurrent.futures.wait(list(futures.values()))
-        finally:
-            kill_running()
+    except BaseException:
+        stop_engines(futures, "interrupted")
         raise
     if any(f.exception() is not None for f in futures.values()):
         raise dem_reference.DEMError(failure_report(engines, futures))
@@ -220,12 +226,8 @@ def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.th
         try:
             runs = V.model_runs(scene, kw, dtheta, perturbed, variants)
             all_models = V.model_sides(runs, theta_end, snaps, cache, progress, client)
-        except BaseException:  # the engines checkpoint and stop; a second interrupt kills them
-            stop_running("the model side failed")
-            try:
-                concurrent.futures.wait(list(futures.values()))
-            finally:
-                kill_running()
+        except BaseException:
+            stop_engines(futures, "the model side failed")
             raise
         models = [s for s, r in zip(all_models, runs) if r.compared]
         V.attach_variants(models, [s for s, r in zip(all_models, runs) if not r.compared])

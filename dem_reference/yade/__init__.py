@@ -2,7 +2,6 @@
 with a launcher of our own that opens no network port, its raw frames read back."""
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -10,6 +9,7 @@ import shutil
 from pathlib import Path
 
 from linmodel import infra
+from linmodel.outdir import file_digest
 
 from ..engine import Engine
 from ..geometry import Geometry
@@ -22,14 +22,6 @@ SMALL_SCENE_SLIDING_FACTOR = 0.25  # of the default rate where contacts slide, u
 DEBIAN_PYTHON = os.environ.get("DEM_YADE_PYTHON", "/usr/bin/python3")
 STOCK_YADE = os.environ.get("DEM_YADE", "/usr/bin/yade")
 CHECKPOINT_DIR = "checkpoint"  # the script's: sim-NNNNNN.yade, state-NNNNNN.json, request
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _last_number(name: str) -> int | None:
@@ -101,7 +93,7 @@ class YadeEngine(Engine):
             s = json.loads(states[-1].read_text())  # the script loads the last committed one
             sim = states[-1].parent / s["sim"]
             if (s.get("format") != CHECKPOINT_FORMAT or not sim.is_file() or sim.stat().st_size != s["size"]
-                    or _sha256(sim) != s["sha256"]):
+                    or file_digest(sim) != s["sha256"]):
                 return None
             return dict(theta=float(s["theta"]), state=states[-1].name, sim=s["sim"], n_frames=int(s["n_frames"]))
         except (OSError, ValueError, KeyError, TypeError):
