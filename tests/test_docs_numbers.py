@@ -1,0 +1,435 @@
+"""The headline numbers quoted in docs/ and the README are their CSVs' numbers.
+
+Each test reads a committed table with pandas, computes the quoted quantity from it here (not by
+calling the code that wrote the page), pulls the number out of the sentence that quotes it, and
+asserts that they agree at the precision quoted: within half of the quoted number's last digit
+("2.1" covers 2.05-2.15, "8,600" covers 8,599.5-8,600.5, "2.4e8" covers 2.35e8-2.45e8). A changed
+CSV or a hand-edited number fails here; rerunning a benchmark means updating the page it feeds.
+"""
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+NUMBER = r"[+-]?\d[\d,]*(?:\.\d+)?(?:e[+-]?\d+)?"
+
+
+def _doc(name: str) -> str:
+    """The page with its line breaks folded into spaces, so a sentence matches across lines."""
+    return " ".join((ROOT / name).read_text().split())
+
+
+def _csv(name: str) -> pd.DataFrame:
+    return pd.read_csv(RESULTS / name, comment="#")
+
+
+def _one(text: str, pattern: str, doc: str = "") -> re.Match:
+    """The single place the pattern matches (a number quoted twice for one fact is an error too)."""
+    found = list(re.finditer(pattern, text))
+    assert len(found) == 1, f"{doc}: {len(found)} matches for {pattern!r}"
+    return found[0]
+
+
+def _half_last_digit(quoted: str) -> float:
+    m = re.fullmatch(r"[+-]?[\d,]*(?:\.(\d+))?(?:e([+-]?\d+))?", quoted)
+    assert m, quoted
+    return 0.5 * 10.0 ** (int(m.group(2) or 0) - len(m.group(1) or ""))
+
+
+def _agrees(quoted: str, value: float, what: str):
+    """The quoted text is the value rounded as it is written."""
+    q = float(quoted.replace(",", ""))
+    assert abs(q - value) <= _half_last_digit(quoted) * (1 + 1e-9) + 1e-12, \
+        f"{what}: the page says {quoted}, the CSV gives {value:.6g}"
+
+
+def _check(text: str, pattern: str, values, what: str):
+    """Every group of the one match of `pattern` agrees with the value in the same place."""
+    m = _one(text, pattern, what)
+    assert len(m.groups()) == len(values), (what, m.groups())
+    for i, (q, v) in enumerate(zip(m.groups(), values)):
+        _agrees(q, v, f"{what} [{i}]")
+
+
+def _table_rows(name: str, first_cell: str, section: str = "") -> list:
+    """Cells of the markdown table rows of `name` whose first cell matches `first_cell`, in the
+    section whose heading starts with `section` (the whole page if empty)."""
+    text = (ROOT / name).read_text()
+    if section:
+        parts = re.split(r"^(?=#+ )", text, flags=re.M)
+        found = [s for s in parts if re.match(r"#+ " + re.escape(section), s)]
+        assert len(found) == 1, (name, section)
+        text = found[0]
+    rows = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and re.fullmatch(first_cell, cells[0]):
+            rows.append(cells)
+    return rows
+
+
+def test_the_helpers_fail_on_a_wrong_number():
+    _agrees("2.1", 0.021010 * 100, "ok")
+    _agrees("8,600", 8599.94, "ok")
+    _agrees("2.4e8", 2.41078e8, "ok")
+    for quoted, value in [("2.1", 2.16), ("3.0", 2.1), ("8,600", 8598.9), ("2.4e8", 2.3e8), ("16.6", 16.5)]:
+        with pytest.raises(AssertionError):
+            _agrees(quoted, value, "must fail")
+
+
+# ---- the contradictions of issue 27, item 5 ------------------------------------------------------
+
+def test_surface_effect_is_eps_to_the_half_as_measured_not_o_eps():
+    """docs/reduced_model.md: the onset's deviation from -N'^0 (bench_reduced_onset.csv)."""
+    text = _doc("docs/reduced_model.md")
+    d = _csv("bench_reduced_onset.csv")
+    slopes = {}
+    for depth in (2, 8):
+        g = d[d.depth == depth].sort_values("kt", ascending=False)
+        slopes[depth] = np.polyfit(np.log(g.eps), np.log(1 - g.ratio_median), 1)[0]
+    g2 = d[d.depth == 2].sort_values("kt", ascending=False)
+    _check(text, rf"the deviation `1 - ratio` at depth 2 goes ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}), "
+           rf"a least-squares exponent of \*\*({NUMBER})\*\* in eps \(({NUMBER}) at depth 8\)",
+           [*(1 - g2.ratio_median), slopes[2], slopes[8]], "onset deviation")
+    gap = g2.ratio_median - g2.reduced_ratio_median
+    _check(text, rf"gap ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}) at depth 2: exponent ({NUMBER})\)",
+           [*gap, np.polyfit(np.log(g2.eps), np.log(gap), 1)[0]], "reduced-full gap")
+    # the order of the effect, said twice on the page, is the measured one
+    assert abs(slopes[2] - 0.5) < 0.05
+    for m in re.finditer(r"surface effect is O\(eps\^(" + NUMBER + r")\)|shrinks only as \*\*eps\^(" + NUMBER + r")",
+                         text):
+        _agrees(m.group(1) or m.group(2), slopes[2], "order of the surface effect")
+    assert len(re.findall(r"surface effect is O\(eps\^|shrinks only as \*\*eps\^", text)) == 2
+    assert "The effect is O(h') = O(eps)" not in text
+    # k_t = 0.1, depths 2-8: the full model 20-24% and the reduced solver 36-38% below -N'^0
+    g = d[(d.kt == 0.1) & d.depth.between(2, 8)]
+    _check(text, rf"the onset sits ({NUMBER})-({NUMBER})% \(full model\) and ({NUMBER})-({NUMBER})% \(reduced solver\)",
+           [100 * (1 - g.ratio_median.max()), 100 * (1 - g.ratio_median.min()),
+            100 * (1 - g.reduced_ratio_median.max()), 100 * (1 - g.reduced_ratio_median.min())], "onset at k_t = 0.1")
+
+
+def test_screening_direction_states_its_miss():
+    """docs/reduced_model.md: the direction of the largest nu . E' against atan mu'
+    (bench_reduced_zone.csv, 15-degree bins)."""
+    text = _doc("docs/reduced_model.md")
+    d = _csv("bench_reduced_zone.csv")
+    s = d[d.what == "screening"]
+    s200 = s[(s.L == 200) & (s.kt == 0.1)].sort_values("mu_prime")
+    s100 = s[(s.L == 100) & (s.kt == 0.1)].sort_values("mu_prime")
+    assert (s200.angle_bin == 15).all()
+    pairs = ", ".join(rf"({NUMBER}) / ({NUMBER})" for _ in range(len(s200)))
+    _check(text, pairs + r" degrees for `mu' = 0.25, 0.5, 1, 2.236, 4`",
+           [v for a, b in zip(s200.angle_max, np.degrees(np.arctan(s200.mu_prime))) for v in (a, b)],
+           "screening angles, L = 200")
+    # the eq. (29) column is atan(mu') itself
+    assert np.allclose(s200.angle_eq29, np.degrees(np.arctan(s200.mu_prime)), atol=1e-3)
+    miss = (s200.angle_max - s200.angle_eq29).to_numpy()
+    worst = int(np.argmax(np.abs(miss)))
+    assert s200.mu_prime.iloc[worst] == pytest.approx(2.236) and abs(miss[worst]) > 15  # more than a bin
+    _check(text, rf"`mu' = 2.236`, which misses `atan mu'` by \*\*({NUMBER}) degrees\*\*", [miss[worst]], "worst miss")
+    _check(text, rf"`mu' = 0.25` \(({NUMBER}) degrees off\)", [miss[0]], "miss at mu' = 0.25")
+    _check(text, rf"At L = 100 the same five are ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}) "
+           rf"\(misses ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}) degrees\)",
+           [*s100.angle_max, *(s100.angle_max - s100.angle_eq29)], "screening angles, L = 100")
+    assert "within about one bin" not in text
+    # sign agreement and screened fraction
+    _check(text, rf"on ({NUMBER})-({NUMBER})% of the annulus `2 <= r' <= 8` at L = 200 \(({NUMBER})-({NUMBER})% at "
+           rf"L = 100\), and ({NUMBER})-({NUMBER})% of the annulus is screened",
+           [100 * s200.sign_agreement.min(), 100 * s200.sign_agreement.max(), 100 * s100.sign_agreement.min(),
+            100 * s100.sign_agreement.max(), 100 * s200.screened_fraction.min(), 100 * s200.screened_fraction.max()],
+           "screening fractions")
+
+
+def _ensemble(L: int):
+    d = _csv("insensitivity.csv")
+    d = d[d.L == L]
+    ens = d[d.kind == "ensemble"]
+    return d.set_index("run"), ens
+
+
+def test_total_slip_spreads_are_two_named_ensembles():
+    """3.0% is insensitivity.csv's 6 runs at dtheta = 1e-4, 2.1% bench_ladder.csv's 7 runs at
+    2.5e-5; each page says which is which."""
+    runs, ens = _ensemble(100)
+    assert len(ens) == 6 and (ens.dtheta == 1e-4).all()
+    ins = ens.total_slip.std(ddof=1) / ens.total_slip.mean()
+    lad = _csv("bench_ladder.csv")
+    lad100 = lad[(lad.L == 100) & (lad.role == "ladder")]
+    assert lad100.ensemble_spread_total_slip.nunique() == 1
+    ladder = float(lad100.ensemble_spread_total_slip.iloc[0])
+    ref_dt = float(lad[(lad.L == 100) & (lad.role == "reference")].dtheta.iloc[0])
+    assert ref_dt == pytest.approx(2.5e-5)
+    text = _doc("docs/insensitivity.md")
+    _check(text, rf"at L = 100, ({NUMBER}) \+- ({NUMBER}) in the ensemble \(mean and std of its 6 runs at "
+           rf"dtheta = 1e-4: a std of ({NUMBER})%; the 7-run ensemble of `benchmarks/results/bench_ladder.csv`, at "
+           rf"dtheta = 2.5e-5, has ({NUMBER})%",
+           [ens.total_slip.mean(), ens.total_slip.std(ddof=1), 100 * ins, 100 * ladder], "insensitivity.md")
+    text = _doc("docs/solver.md")
+    _check(text, rf"round-off ensemble \(7 runs at dtheta = 2.5e-5, column `ensemble_spread_total_slip`\) is "
+           rf"({NUMBER})% at L = 100. \(`insensitivity.csv`'s ensemble, 6 runs at dtheta = 1e-4, gives ({NUMBER})%",
+           [100 * ladder, 100 * ins], "solver.md")
+    # no page quotes a third value for the spread of the total slip at L = 100
+    for doc in ("docs/solver.md", "docs/insensitivity.md", "README.md"):
+        for m in re.finditer(r"std of the total slip[^.]*?(" + NUMBER + r")%", _doc(doc)):
+            assert m.group(1) in ("2.1", "3.0"), (doc, m.group(0))
+
+
+def test_the_coarse_step_moves_the_depths_and_the_first_tension():
+    """docs/insensitivity.md and docs/reduced_model.md: dtheta = 1e-3 against the ensemble at 1e-4
+    (insensitivity.csv), and the first tension at mu = 0.5, L = 100 for both steps
+    (bench_migration_runs.csv; docs/results/compare_L100_mu0.5/rows.csv)."""
+    runs, ens = _ensemble(100)
+    x = runs.loc["dtheta=0.001"]
+    mean, std = ens.mean(numeric_only=True), ens.std(ddof=1, numeric_only=True)
+    z = (x[mean.index] - mean) / std
+    text = _doc("docs/insensitivity.md")
+    _check(text, rf"\(total slip ({NUMBER})%, ({NUMBER}) std; slipped contacts ({NUMBER}) against ({NUMBER}) \+- "
+           rf"({NUMBER}); zone count ({NUMBER}) against ({NUMBER}) to ({NUMBER}); wall torque ({NUMBER}) std\), but the "
+           rf"depths do not: the zones reach row ({NUMBER}) against ({NUMBER}) \+- ({NUMBER}) \(({NUMBER}) std\) and "
+           rf"the slip row ({NUMBER}) against ({NUMBER}) \+- ({NUMBER}) \(({NUMBER}) std\)",
+           [100 * (x.total_slip / mean.total_slip - 1), z.total_slip, x.n_slipped, mean.n_slipped, std.n_slipped,
+            x.zones, ens.zones.min(), ens.zones.max(), z.wall_torque,
+            x.zone_depth, mean.zone_depth, std.zone_depth, z.zone_depth,
+            x.slip_depth, mean.slip_depth, std.slip_depth, z.slip_depth], "dtheta = 1e-3 at L = 100")
+    assert z.zone_depth > 2  # so the page must not say that the late measures all stay inside
+    assert "the late measures at L = 100 stay inside" not in text
+
+    mr = _csv("bench_migration_runs.csv")
+    t3 = mr[(mr.mu == 0.5) & (mr.dtheta == 1e-3)].first_tension
+    rows = pd.read_csv(ROOT / "docs" / "results" / "compare_L100_mu0.5" / "rows.csv")
+    tens = rows[rows.measure.str.startswith("first theta with tension") & (rows.side_a == "model, rigid walls")]
+    t4 = float(tens.value_a.iloc[0])
+    _check(text, rf"in tension comes at theta = ({NUMBER})-({NUMBER}) with dtheta = 1e-3 .{{0,80}}?only at "
+           rf"theta = ({NUMBER}) with 1e-4", [t3.min(), t3.max(), t4], "first tension, insensitivity.md")
+    text = _doc("docs/reduced_model.md")
+    big = mr[(mr.mu >= 0.5) & (mr.dtheta == 1e-3)].first_tension
+    at_1e4 = mr[(mr.mu == 1) & (mr.dtheta == 1e-4)].first_tension
+    assert mr[mr.mu <= 0.3].first_tension.isna().all()
+    _check(text, rf"Contacts go into tension from theta = ({NUMBER})-({NUMBER}) on for mu >= 0.5 with dtheta = 1e-3 "
+           rf"\(({NUMBER}) at mu = 1 with 1e-4; never for mu <= 0.3",
+           [big.min(), big.max(), float(at_1e4.iloc[0])], "first tension, reduced_model.md")
+    _check(text, rf"has its first tension only at theta = ({NUMBER}) .{{0,120}}?against ({NUMBER})-({NUMBER}) with 1e-3",
+           [t4, t3.min(), t3.max()], "first tension at mu = 0.5, reduced_model.md")
+
+
+# ---- other headline numbers --------------------------------------------------------------------
+
+def test_reduced_onset_table():
+    d = _csv("bench_reduced_onset.csv").set_index(["kt", "depth"])
+    rows = _table_rows("docs/reduced_model.md", r"0\.1|0\.01|0\.001|1e-4", "Onset")
+    assert len(rows) == 4
+    for cells in rows:
+        kt = float(cells[0])
+        values = [d.loc[(kt, 2), "ratio_median"], d.loc[(kt, 2), "reduced_ratio_median"],
+                  d.loc[(kt, 8), "ratio_median"], d.loc[(kt, 8), "reduced_ratio_median"]]
+        for q, v in zip(cells[1:5], values):
+            _agrees(q, v, f"onset table, k_t = {kt}")
+        assert cells[5] == f"{d.loc[(kt, 2), 'first_dir']}, depth {d.loc[(kt, 2), 'first_depth']}"
+
+
+def test_reduced_limit_errors_and_exponents():
+    d = _csv("bench_reduced_limit.csv")
+    runs, fits = d[d.fit.isna()], d[d.fit.notna()]
+    fixed = runs[(runs.family == "fixed L") & (runs.f == 2)].sort_values("kt", ascending=False)
+    scaled = runs[(runs.family != "fixed L") & (runs.f == 2)].sort_values("kt", ascending=False)
+
+    def expo(family, f, what):
+        sel = fits[(fits.family == family) & (fits.f == f) & (fits.fit == f"exponent of {what} in eps")]
+        return float(sel.exponent.iloc[0])
+
+    # the exponents the CSV states are the slopes of its own rows
+    slope = np.polyfit(np.log(fixed.eps), np.log(fixed.err_interior), 1)[0]
+    assert slope == pytest.approx(expo("fixed L", 2, "err_interior"), abs=1e-3)
+    text = _doc("docs/reduced_model.md")
+    scaled_family = scaled.family.iloc[0]
+    _check(text, rf"the interior error is ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}) for "
+           rf"`k_t = 0.1, 0.03, 0.01, 0.003, 0.001`: \*\*exponent ({NUMBER})\*\* in eps \(({NUMBER}) at `f = 1.5`, "
+           rf"({NUMBER}) at `f = 3`\); over all contacts, where the walls and the far corner dominate, the exponent is "
+           rf"({NUMBER})-({NUMBER})",
+           [*fixed.err_interior, expo("fixed L", 2, "err_interior"), expo("fixed L", 1.5, "err_interior"),
+            expo("fixed L", 3, "err_interior"),
+            min(expo("fixed L", f, "err_all") for f in (1.5, 2, 3)),
+            max(expo("fixed L", f, "err_all") for f in (1.5, 2, 3))], "fixed L = 30")
+    _check(text, rf"\(({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER})\), which keeps the height",
+           list(scaled.L), "scaled L")
+    _check(text, rf"falls only as \*\*eps\^({NUMBER})-({NUMBER})\*\* \(({NUMBER}) to ({NUMBER}) at `f = 2`\)",
+           [min(expo(scaled_family, f, "err_interior") for f in (1.5, 2, 3)),
+            max(expo(scaled_family, f, "err_interior") for f in (1.5, 2, 3)),
+            scaled.err_interior.iloc[0], scaled.err_interior.iloc[-1]], "L ~ 1/sqrt(k_t)")
+    assert (runs.xi_slip_full == 0).all()  # "No xi contact slips in any of these full runs"
+
+
+def test_slip_line_decay_table():
+    d = _csv("bench_reduced_zone.csv")
+    decay = d[d.what == "decay"]
+    labels = {"L = 200, tip (60, 60), 79-row line": (200, 0.1, 6), "L = 200, tip (60, 60)": (200, 0.1, 10),
+              "L = 100, tip (30, 30), 39-row line": (100, 0.1, 10), "L = 200, k_t = 0.025": (200, 0.025, 10)}
+    rows = _table_rows("docs/reduced_model.md", r"L = \d+.*", "eq. (29)")
+    assert [r[0] for r in rows] == list(labels)
+    for cells in rows:
+        L, kt, rmax = labels[cells[0]]
+        r = decay[(decay.L == L) & (decay.kt == kt) & (decay.r_max == rmax)].iloc[0]
+        assert cells[1] == f"{r.r_min:g}-{r.r_max:g}"
+        for q, v in zip(cells[2:5], (r.exponent, r.amplitude_over_eq29, r.exponent_eq27_solver)):
+            _agrees(q.strip("*"), v, cells[0])
+
+
+def test_critical_state_thresholds_and_growth():
+    d = _csv("bench_reduced_stability.csv")
+    t = d[d.what == "threshold"]
+    finite = t[np.isfinite(t.threshold)]
+    dev = float((finite.threshold / finite.threshold_eq33 - 1).abs().max())
+    text = _doc("docs/reduced_model.md")
+    m = _one(text, rf"Over (\d+) \(mu', beta\) pairs with a finite threshold it equals eq. \(33\)'s "
+             rf"`[^`]+` within ({NUMBER}); the (\w+) others")
+    assert int(m.group(1)) == len(finite)
+    _agrees(m.group(2), dev, "threshold against eq. (33)")
+    assert {"five": 5}.get(m.group(3)) == len(t) - len(finite)
+    mins, rel = [], []
+    for mu, g in finite.groupby("mu_prime"):
+        i = g.threshold.idxmin()
+        bc = float(g.beta_c.iloc[0])
+        assert bc == pytest.approx((np.sqrt(1 + mu ** 2) - 1) / mu, rel=1e-5)
+        mins += [g.loc[i, "beta"], bc]
+        rel.append(abs(g.loc[i, "threshold"] * bc ** 2 - 1))
+    pairs = ", ".join(rf"({NUMBER}) / ({NUMBER})" for _ in range(len(mins) // 2))
+    _check(text, rf"`beta_c = \(sqrt\(1 \+ mu'\^2\) - 1\)/mu'` \({pairs}", mins, "beta_c bins")
+    _check(text, rf"with the value `1/beta_c\^2` within ({NUMBER})%", [100 * max(rel)], "eq. (34)")
+    grow = d[d.what == "growth at beta_c"]
+    assert (grow[grow.ratio_over_threshold < 1].growth == 1).all()
+    g11 = grow[grow.ratio_over_threshold == 1.1].sort_values("mu_prime").growth
+    _check(text, rf"grows by ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}) in 40 iterations", list(g11), "growth")
+
+
+def test_migration_table_and_its_sensitivity():
+    d = _csv("bench_migration.csv")
+    base = d[d.dtheta == 1e-3].set_index("mu")
+    cols = ["mu_prime", "beta_c", "theta_zones", "beta_late", "drift_early", "drift_late", "migration_distance",
+            "migration_per_length"]
+    rows = _table_rows("docs/reduced_model.md", r"0\.1|0\.3|0\.5|1\.0", "Migration")
+    assert [float(r[0]) for r in rows] == list(base.index)
+    for cells in rows:
+        r = base.loc[float(cells[0])]
+        for q, c in zip(cells[1:9], cols):
+            _agrees(q, r[c], f"migration table, mu = {cells[0]}, {c}")
+    text = _doc("docs/reduced_model.md")
+    _agrees(_one(text, rf"largest std: ({NUMBER}) in the distance at mu = 0.5").group(1),
+            base.migration_distance_std.max(), "largest std")
+    assert base.migration_distance_std.idxmax() == 0.5
+
+    def change(mu, dt, col):
+        a = d[(d.mu == mu) & (d.dtheta == dt)][col].iloc[0]
+        return 100 * abs(a / base.loc[mu, col] - 1), a
+
+    c = {k: change(0.5, 2e-3, k) for k in ("beta_late", "drift_late", "migration_per_length", "drift_early")}
+    _check(text, rf"at mu = 0.5, 2e-3 against 1e-3 changes the tilt by ({NUMBER})%, the late drift by ({NUMBER})% "
+           rf"and the per-length migration by ({NUMBER})%, but the early drift by ({NUMBER})% \(({NUMBER}) against "
+           rf"({NUMBER})\)",
+           [c["beta_late"][0], c["drift_late"][0], c["migration_per_length"][0], c["drift_early"][0],
+            c["drift_early"][1], base.loc[0.5, "drift_early"]], "dtheta at mu = 0.5")
+    c = {k: change(1.0, 1e-4, k) for k in ("beta_late", "drift_late", "migration_distance")}
+    _check(text, rf"at mu = 1, 1e-4 against 1e-3 changes the tilt by ({NUMBER})% \(({NUMBER})\), the late drift by "
+           rf"({NUMBER})% \(({NUMBER})\) and the distance by ({NUMBER})% \(({NUMBER})\)",
+           [v for k in ("beta_late", "drift_late", "migration_distance") for v in c[k]], "dtheta at mu = 1")
+    ratio = base.beta_late / base.beta_c
+    _check(text, rf"tracks `beta_c\(mu'\)` of the stability analysis at ({NUMBER})-({NUMBER})% of it",
+           [100 * ratio.min(), 100 * ratio.max()], "tilt over beta_c")
+
+
+def test_insensitivity_onsets_and_total_slips():
+    text = _doc("docs/insensitivity.md")
+    r100, e100 = _ensemble(100)
+    r30, e30 = _ensemble(30)
+    assert e100.onset.std(ddof=1) < 1e-15 and e30.onset.std(ddof=1) < 1e-15  # "agrees to 5e-16"
+
+    def rel(runs, run, col="onset"):
+        return 100 * (runs.loc[run, col] / runs.loc["paper", col] - 1)
+
+    _check(text, rf"Against the paper's ({NUMBER}) at L = 100 \(({NUMBER}) at L = 30\): fixed walls ({NUMBER})% "
+           rf"\(({NUMBER})%\), alpha0 = 57 / 63 ({NUMBER})% / ({NUMBER})% \(({NUMBER})% / ({NUMBER})% at L = 30\), "
+           rf"phi_g = -12 / -18 ({NUMBER})% / ({NUMBER})%",
+           [r100.loc["paper", "onset"], r30.loc["paper", "onset"], rel(r100, "walls=fixed"), rel(r30, "walls=fixed"),
+            rel(r100, "alpha0=57"), rel(r100, "alpha0=63"), rel(r30, "alpha0=57"), rel(r30, "alpha0=63"),
+            rel(r100, "phig=-12"), rel(r100, "phig=-18")], "onsets")
+    mean, std = e100.total_slip.mean(), e100.total_slip.std(ddof=1)
+    vals = []
+    for run in ("walls=fixed", "alpha0=57", "alpha0=63", "phig=-12", "phig=-18"):
+        x = r100.loc[run, "total_slip"]
+        vals += [x, 100 * (x / mean - 1), abs(x - mean) / std]
+    _check(text, rf"fixed walls give ({NUMBER}) \(({NUMBER})%, ({NUMBER}) std\), alpha0 = 57 / 63 give ({NUMBER}) "
+           rf"\(({NUMBER})%, ({NUMBER}) std\) / ({NUMBER}) \(({NUMBER})%, ({NUMBER}) std\), phi_g = -12 / -18 give "
+           rf"({NUMBER}) \(({NUMBER})%, ({NUMBER}) std\) / ({NUMBER}) \(({NUMBER})%, ({NUMBER}) std\)",
+           vals, "total slips at L = 100")
+    m30 = e30.total_slip.mean()
+    _check(text, rf"At L = 30 \(({NUMBER}) \+- ({NUMBER})\) the changes are ({NUMBER})%, ({NUMBER})% / ({NUMBER})%, "
+           rf"({NUMBER})% / ({NUMBER})%",
+           [m30, e30.total_slip.std(ddof=1)] + [100 * (r30.loc[r, "total_slip"] / m30 - 1) for r in
+                                                ("walls=fixed", "alpha0=57", "alpha0=63", "phig=-12", "phig=-18")],
+           "total slips at L = 30")
+
+
+def test_graded_loop_table():
+    """docs/solver.md's table is bench_target.csv's three rows at L = 100."""
+    t = _csv("bench_target.csv")
+    t = t[t.L == 100]
+    rows = {r[0]: r for r in _table_rows("docs/solver.md", r"field at theta = 5.*|the same within 0\.1%|1%, and .*")}
+    assert len(rows) == 3
+    (r1, r2, r3) = rows.values()
+    a = t[(t.field_tol == 0.01) & ~t.late].iloc[0]
+    _check(" | ".join(r1), rf"dtheta ({NUMBER}): ({NUMBER}) s, ({NUMBER}) solves, ({NUMBER})% \| dtheta ({NUMBER}), "
+           rf"grading ({NUMBER}), dtheta_min 1e-3: ({NUMBER}) s, ({NUMBER}) solves, ({NUMBER})% \| ({NUMBER})x",
+           [a.uniform_dtheta, a.uniform_seconds, a.uniform_solves, 100 * a.uniform_field_err_det, a.graded_dtheta,
+            a.graded_grading, a.graded_seconds, a.graded_solves, 100 * a.graded_field_err_det,
+            a.speedup_graded_vs_uniform], "table row 1")
+    b = t[(t.field_tol == 0.001) & ~t.late].iloc[0]
+    assert b.uniform_method == "fast" and b.uniform_dtheta == 1e-3
+    _check(" | ".join(r2), rf"\(fast\): ({NUMBER}) s, ({NUMBER})% \| dtheta ({NUMBER}), grading ({NUMBER}): "
+           rf"({NUMBER}) s, ({NUMBER}) solves, ({NUMBER})% \| ({NUMBER})x",
+           [b.uniform_seconds, 100 * b.uniform_field_err_det, b.graded_dtheta, b.graded_grading, b.graded_seconds,
+            b.graded_solves, 100 * b.graded_field_err_det, b.speedup_graded_vs_uniform], "table row 2")
+    c = t[(t.field_tol == 0.01) & t.late].iloc[0]
+    assert c.uniform_method == "direct"
+    _check(" | ".join(r3), rf"dtheta ({NUMBER}) \(direct\): ({NUMBER}) s \| dtheta ({NUMBER}), grading ({NUMBER}): "
+           rf"({NUMBER}) s \| ({NUMBER})x",
+           [c.uniform_dtheta, c.uniform_seconds, c.graded_dtheta, c.graded_grading, c.graded_seconds,
+            c.speedup_graded_vs_uniform], "table row 3")
+    lad = _csv("bench_ladder.csv")
+    coarse = lad[(lad.L == 100) & (lad.method == "graded") & (lad.dtheta >= 0.2)].total_slip20_dev
+    _check(_doc("docs/solver.md"), rf"total slip at theta = 20 is ({NUMBER})-({NUMBER})% low with graded steps of "
+           rf"0.2 or more", [100 * coarse.min(), 100 * coarse.max()], "coarse graded steps")
+
+
+def test_memory_of_the_step():
+    m = _csv("bench_memory.csv")
+    cf = m[(m.order == "coarse then fine") & (m.switch_theta == 4.9)].iloc[0]
+    fc = m[(m.order == "fine then coarse") & (m.switch_theta == 4.9)].iloc[0]
+    uc, uf = m[m.order == "uniform 0.004"].iloc[0], m[m.order == "uniform 0.000125"].iloc[0]
+    _check(_doc("docs/solver.md"), rf"the two differ by ({NUMBER}), both are ({NUMBER}) from a run at 3.1e-5, and the "
+           rf"first takes ({NUMBER}) solves instead of ({NUMBER}). Fine steps up to 4.9 and coarse ones after it keep "
+           rf"most of the coarse error \(({NUMBER}); coarse all the way: ({NUMBER})\)",
+           [cf.diff_vs_uniform_fine, uf.field_err_theta5, cf.solves, uf.solves, fc.field_err_theta5,
+            uc.field_err_theta5], "bench_memory")
+
+
+def test_stepper_and_solver_timings():
+    lad = _csv("bench_ladder.csv")
+    lad = lad[lad.role == "ladder"].set_index(["L", "method", "dtheta"])
+    vals = [lad.loc[(L, meth, dt), "seconds"] for dt in (0.004, 0.008) for L in (30, 100)
+            for meth in ("fast", "direct")]
+    _check(_doc("docs/dem_protocol.md"), rf"\(({NUMBER}) s against ({NUMBER}) s, ({NUMBER}) s against ({NUMBER}) s\); "
+           rf"at 6 \(8e-3\) it wins at L = 30 \(({NUMBER}) s against ({NUMBER}) s\) and loses at L = 100 "
+           rf"\(({NUMBER}) s against ({NUMBER}) s\)", vals, "fast against direct")
+    s = _csv("bench_solvers.csv")
+    s = s[s.L == 100]
+    chol, splu = s[s.solver == "cholmod"].solve_ms.min(), s[s.solver == "splu"].solve_ms.min()
+    _check(_doc("README.md"), rf"one solve at L = 100 takes ({NUMBER}) ms against SuperLU's ({NUMBER}) ms",
+           [chol, splu], "README solve times")
+    _check(_doc("docs/dem_protocol.md"), rf"Solves ({NUMBER}) times faster than SuperLU at L = 100",
+           [splu / chol], "CHOLMOD speed-up")
+    big = _csv("bench_big.csv")
+    _check(_doc("docs/solver.md"), rf"L = 300 holds ({NUMBER}) columns", [big[big.L == 300].fast_response_columns.iloc[0]],
+           "response columns at L = 300")
