@@ -6,6 +6,7 @@ asserts that they agree at the precision quoted: within half of the quoted numbe
 ("2.1" covers 2.05-2.15, "8,600" covers 8,599.5-8,600.5, "2.4e8" covers 2.35e8-2.45e8). A changed
 CSV or a hand-edited number fails here; rerunning a benchmark means updating the page it feeds.
 """
+import json
 import re
 from pathlib import Path
 
@@ -433,3 +434,21 @@ def test_stepper_and_solver_timings():
     big = _csv("bench_big.csv")
     _check(_doc("docs/solver.md"), rf"L = 300 holds ({NUMBER}) columns", [big[big.L == 300].fast_response_columns.iloc[0]],
            "response columns at L = 300")
+
+
+def test_dem_rate_and_ensemble_numbers():
+    """docs/dem_protocol.md and the README: halving YADE's rate at L = 100 (yade_rate_L100.csv), and
+    the model's zone-angle spread on Fig. 4's scene (docs/results/compare_L100_mu0.1/summary.json)."""
+    r = _csv("yade_rate_L100.csv")
+    moved = r[~r.quasi_static]
+    window = moved[moved.measure == "zone angle to eta, window (12, 14]"]
+    _check(_doc("docs/dem_protocol.md"), rf"halving it moves ({NUMBER}) of the ({NUMBER}) measures of the rate "
+           rf"benchmark by less than a third of their tolerance, while the zone angle of the window \(12, 14\] moves by "
+           rf"({NUMBER}) degrees", [int(r.quasi_static.sum()), len(r), float(window.movement.iloc[0])], "YADE rate")
+    assert (r.movement_over_width[r.quasi_static] < 1 / 3).all()
+    header = (RESULTS / "yade_rate_L100.csv").read_text().splitlines()
+    end = float(re.search(r"compared up to theta = (" + NUMBER + ")", " ".join(header)).group(1))
+    _check(_doc("README.md"), rf"halving it \(a run to theta = ({NUMBER})\)", [end], "half-rate run")
+    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
+    _check(_doc("README.md"), rf"the spread came out at ({NUMBER}) degrees", [s["ensemble"]["zone_angle_mean"]],
+           "zone-angle spread")
