@@ -452,3 +452,15 @@ def test_dem_rate_and_ensemble_numbers():
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
     _check(_doc("README.md"), rf"the spread came out at ({NUMBER}) degrees", [s["ensemble"]["zone_angle_mean"]],
            "zone-angle spread")
+
+
+def test_yade_damping_lead():
+    """README and docs/dem_protocol.md: at theta = 2 YADE's T field is the model's at theta + lead
+    (yade_damping_L100.csv, yade_damping_L30.csv, column T_lead_theta2)."""
+    lead = {L: _csv(f"yade_damping_L{L}.csv") for L in (100, 30)}
+    lead = {L: d[d.engine == "yade"].set_index("yade_damping_elastic").T_lead_theta2 for L, d in lead.items()}
+    _check(_doc("README.md"), rf"its T field is the model's at theta \+ ({NUMBER}) at L = 100", [lead[100][0.3]],
+           "README lead")
+    _check(_doc("docs/dem_protocol.md"), rf"at theta = 2 YADE's T field is the model's at theta \+ ({NUMBER}) "
+           rf"\(L = 100\) and \+ ({NUMBER}) \(L = 30\) at 0.3, \+ ({NUMBER}) and - ({NUMBER}) at 0.1",
+           [lead[100][0.3], lead[30][0.3], lead[100][0.1], -lead[30][0.1]], "dem_protocol lead")
