@@ -190,8 +190,8 @@ def test_the_coarse_step_moves_the_depths_and_the_first_tension():
     text = _doc("docs/insensitivity.md")
     _check(text, rf"\(total slip ({NUMBER})%, ({NUMBER}) std; slipped contacts ({NUMBER}) against ({NUMBER}) \+- "
            rf"({NUMBER}); zone count ({NUMBER}) against ({NUMBER}) to ({NUMBER}); wall torque ({NUMBER}) std\), but the "
-           rf"depths do not: the zones reach row ({NUMBER}) against ({NUMBER}) \+- ({NUMBER}) \(({NUMBER}) std\) and "
-           rf"the slip row ({NUMBER}) against ({NUMBER}) \+- ({NUMBER}) \(({NUMBER}) std\)",
+           rf"depths sit at its edge or beyond: the active zones reach depth ({NUMBER}) against ({NUMBER}) \+- "
+           rf"({NUMBER}) \(({NUMBER}) std\) and the slip depth ({NUMBER}) against ({NUMBER}) \+- ({NUMBER}) \(({NUMBER}) std\)",
            [100 * (x.total_slip / mean.total_slip - 1), z.total_slip, x.n_slipped, mean.n_slipped, std.n_slipped,
             x.zones, ens.zones.min(), ens.zones.max(), z.wall_torque,
             x.zone_depth, mean.zone_depth, std.zone_depth, z.zone_depth,
