@@ -464,3 +464,14 @@ def test_yade_damping_lead():
     _check(_doc("docs/dem_protocol.md"), rf"at theta = 2 YADE's T field is the model's at theta \+ ({NUMBER}) "
            rf"\(L = 100\) and \+ ({NUMBER}) \(L = 30\) at 0.3, \+ ({NUMBER}) and - ({NUMBER}) at 0.1",
            [lead[100][0.3], lead[30][0.3], lead[100][0.1], -lead[30][0.1]], "dem_protocol lead")
+
+
+def test_elastic_walls_onset():
+    """docs/conventions.md: walls 100 times stiffer than k_n against rigid walls (model_variants_L30_mu0.5.csv)."""
+    v = _csv("model_variants_L30_mu0.5.csv")
+    onset = v[v.measure == "onset theta"].set_index("run").value.astype(float)
+    rel = 100 * (onset["model, k_w = 100"] / onset["model, rigid walls"] - 1)
+    text = _doc("docs/conventions.md")
+    m = _one(text, rf"onset to ({NUMBER})% \(at L = 30 the model with `kw=100` is ({NUMBER})% late", "conventions")
+    _agrees(m.group(2), rel, "k_w = 100 onset at L = 30")
+    assert 0 < rel <= float(m.group(1))  # the bound quoted for L = 20 and 30 holds at L = 30
