@@ -156,3 +156,136 @@ def zone_measures(theta, slip, i, j, L, h, window=1.0, lag=1.0, early=3.0, frac=
                ell_growth=growth, migration_per_length=drift_late / growth if growth and np.isfinite(growth) else np.nan,
                n_zones_late=mean("n_zones", late), slipped_fraction_end=float((final > 0).mean()))
     return out, rows
+
+
+# --- zones followed from window to window ---------------------------------------------------------
+# The pattern shift above counts a zone born at a new place as motion. Following each zone keeps
+# three things apart: its motion across its axis (along xi, row by row, on the rows it had
+# before), its growth along its axis (its eta' extent), and the birth of new zones.
+
+def _rows_xi(idx, i, j):
+    """``{row j: mean xi}`` of one cluster's contacts (unweighted: the depth-mean subtraction
+    weighs the contacts of one row differently, which would move a zone that did not move)."""
+    return {int(jj): float(i[idx[j[idx] == jj]].mean()) for jj in np.unique(j[idx])}
+
+
+def window_zones(inc, i, j, L, h, frac=0.2, min_size=4, min_rows=3):
+    """The zones of one increment field: per cluster spanning ``min_rows`` rows or more, its
+    contacts, weight, tilt ``beta``, eta' extent and mean xi per row."""
+    zones = []
+    for idx in active_clusters(inc, i, j, L, frac, min_size):
+        if np.ptp(j[idx]) + 1 < min_rows:
+            continue
+        zones.append(dict(idx=set(idx.tolist()), weight=float(inc[idx].sum()), beta=cluster_slope(idx, inc, i, j, h),
+                          ell=float(h * (np.ptp(j[idx]) + 1)), rows=_rows_xi(idx, i, j)))
+    return zones
+
+
+def link_zones(prev, cur, reach=2):
+    """For each zone of ``cur``, the index of the zone of ``prev`` it continues, or None (a birth).
+    A zone continues the earlier one with which it shares the most contacts, or failing that the
+    one whose rows it meets within ``reach`` columns; each earlier zone continues at most once."""
+    taken, out = set(), []
+    for z in cur:
+        best, score = None, 0.0
+        for k, p in enumerate(prev):
+            if k in taken:
+                continue
+            shared = len(z["idx"] & p["idx"])
+            common = set(z["rows"]) & set(p["rows"])
+            near = sum(1 for r in common if abs(z["rows"][r] - p["rows"][r]) <= reach)
+            s = shared + 0.5 * near  # shared contacts first; a shift of a column or two keeps the identity
+            if s > score:
+                best, score = k, s
+        if best is not None:
+            taken.add(best)
+        out.append(best)
+    return out
+
+
+def zone_motion(p, z):
+    """Motion of a zone across its axis between two windows: the mean shift of its xi on the rows
+    present in both (growth along the axis adds rows and moves nothing); NaN without common rows."""
+    common = sorted(set(p["rows"]) & set(z["rows"]))
+    if not common:
+        return np.nan
+    return float(np.mean([z["rows"][r] - p["rows"][r] for r in common]))
+
+
+def tracked_zone_measures(theta, slip, i, j, L, h, theta_stop=None, window=1.0, frac=0.2, min_size=4,
+                          min_zones=3, early=3.0):
+    """Zones followed from window to window, up to ``theta_stop`` (the first tension, past which
+    the linear model no longer holds). Windows of ``window`` in theta, one after the other, each
+    its increment's excess over the depth mean (as ``zone_measures``).
+
+    Returns (summary, per-zone-step rows). Summary, over the windows from ``early`` after the zones
+    appear to the end: ``motion`` (columns per unit theta, increment-weighted mean over linked
+    zones: across-axis motion of a zone), ``growth`` (d ell / d theta of linked zones),
+    ``births`` (new zones per unit theta), ``motion_per_growth`` (motion over growth: the slope
+    in the units of ``beta``), ``beta`` (increment-weighted tilt), ``n_zones`` (mean per window)."""
+    theta = np.asarray(theta, float)
+    stop = theta[-1] if theta_stop is None else min(float(theta_stop), theta[-1])
+    dt = float(np.median(np.diff(theta)))
+    kw = max(1, int(round(window / dt)))
+    ends = [t for t in range(kw, theta.size, kw) if theta[t] <= stop + 1e-9]
+    windows = []
+    for t in ends:
+        inc = excess_over_depth_mean(np.maximum(slip[t] - slip[t - kw], 0.0), i, j, L)
+        windows.append((float(theta[t]), window_zones(inc, i, j, L, h, frac, min_size)))
+    counts = np.array([len(zs) for _, zs in windows])
+    appear = windows[int(np.argmax(counts >= min_zones))][0] if (counts >= min_zones).any() else np.inf
+    rows, births = [], []
+    for (t0, prev), (t1, cur) in zip(windows, windows[1:]):
+        links = link_zones(prev, cur)
+        births.append((t1, sum(1 for k in links if k is None)))
+        for z, k in zip(cur, links):
+            if k is None:
+                continue
+            p = prev[k]
+            rows.append(dict(theta=t1, weight=z["weight"], motion=zone_motion(p, z) / (t1 - t0),
+                             growth=(z["ell"] - p["ell"]) / (t1 - t0), beta=z["beta"], ell=z["ell"]))
+    late = [r for r in rows if r["theta"] >= appear + early]
+
+    def wmean(key):
+        v = np.array([r[key] for r in late], float)
+        w = np.array([r["weight"] for r in late], float)
+        ok = np.isfinite(v) & (w > 0)
+        return float(np.average(v[ok], weights=w[ok])) if ok.any() else np.nan
+
+    late_births = [n for t, n in births if t >= appear + early]
+    span = window * len(late_births)
+    growth = wmean("growth")
+    summary = dict(theta_zones=appear, theta_stop=stop, motion=wmean("motion"), growth=growth,
+                   births=float(sum(late_births) / span) if span else np.nan,
+                   motion_per_growth=wmean("motion") / growth if growth else np.nan, beta=wmean("beta"),
+                   n_zones=float(np.mean([len(zs) for t, zs in windows if t >= appear + early]))
+                   if any(t >= appear + early for t, _ in windows) else np.nan)
+    return summary, rows
+
+
+def _row_widths(idx, j):
+    return np.array([np.count_nonzero(j[idx] == r) for r in np.unique(j[idx])], float)
+
+
+def triangle_width(slip_end, inc_last, i, j, L, frac=0.2, min_size=4, min_rows=3, q=90):
+    """Sec. 3's migration distance as the paper reads it off Fig. 4: the width of the triangular
+    regions of accumulated slip. A zone that stayed put leaves a band as wide as itself; one that
+    moved leaves, behind it, a region wider by the distance it moved (a triangle where it moved
+    while it grew). So per cluster of the accumulated slip's excess over its depth mean (``frac``
+    of the largest, as the zones): the ``q`` percentile of its widths along xi, row by row, minus
+    the zones' own width (the median row width of the clusters of ``inc_last``, the last window's
+    increments). Returns (slip-weighted mean over the clusters in columns, number of clusters,
+    the zones' own width)."""
+    own = [_row_widths(idx, j) for idx in active_clusters(excess_over_depth_mean(np.maximum(inc_last, 0.0), i, j, L),
+                                                         i, j, L, frac, min_size)]
+    own = float(np.median(np.concatenate(own))) if own else np.nan
+    ex = excess_over_depth_mean(np.maximum(slip_end, 0.0), i, j, L)
+    widths, weights = [], []
+    for idx in active_clusters(ex, i, j, L, frac, min_size):
+        if np.unique(j[idx]).size < min_rows:
+            continue
+        widths.append(float(np.percentile(_row_widths(idx, j), q)) - own)
+        weights.append(float(ex[idx].sum()))
+    if not widths or not np.isfinite(own):
+        return np.nan, len(widths), own
+    return float(np.average(widths, weights=weights)), len(widths), own
