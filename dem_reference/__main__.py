@@ -38,7 +38,7 @@ from .fileformat import ResultError
 from .limits import add_limit_args, limits_from_args
 from .options import add_option_args, options_from_args
 from .paraview import write_series
-from .process import interrupt_on_sigterm
+from .process import INTERRUPTED, RunStopped, interrupt_on_sigterm
 
 PROG = "python -m dem_reference"
 
@@ -196,6 +196,9 @@ def main(argv=None) -> int:
     try:
         path = run(engine, scene, protocol, options, a.cache, force=a.force, limits=limits)
     except (DEMError, ResultError, OSError) as e:
+        if isinstance(e, RunStopped) and e.reason == INTERRUPTED:  # Ctrl-C: kept, and exit 130 as everywhere
+            print(f"{PROG}: {str(e).splitlines()[0]}", file=sys.stderr)
+            return cliargs.EXIT_INTERRUPTED
         print(f"{PROG}: {engine.name} failed: {e}", file=sys.stderr)
         return cliargs.EXIT_FAILED
     try:

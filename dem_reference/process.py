@@ -32,6 +32,9 @@ class DEMError(RuntimeError):
     """A DEM run that failed: the message says why and ends with the engine's last output."""
 
 
+INTERRUPTED = "it was interrupted"  # the reason of a run stopped by Ctrl-C or SIGTERM to its command
+
+
 class RunStopped(DEMError):
     """A run stopped before its end (a limit, a signal, or ``stop_running``): its work folder is
     kept (``work``), with the theta of its last checkpoint (``theta``, None: none yet)."""
@@ -209,7 +212,7 @@ def execute(cmd, cwd: Path, *, label: str, limits: RunLimits | None = None, env:
             proc.wait()
             raise
         reader.join(5)
-        raise Interrupted("it was interrupted", run.tail_text(), clean) from None
+        raise Interrupted(INTERRUPTED, run.tail_text(), clean) from None
     except Interrupted:
         raise
     except BaseException:

@@ -118,7 +118,7 @@ def kill_and_resume(engine, cache: Path, reference: Path):
 
 def terminate_gracefully(engine, cache: Path):
     """SIGTERM to the command once the engine has checkpointed: the command asks the engine to
-    checkpoint and stop, exits 1 saying where the work is kept and how to resume, and leaves no
+    checkpoint and stop, exits 130 (as Ctrl-C) saying where the work is kept and how to resume, and leaves no
     engine process behind; the kept checkpoint is at least as far as the one seen."""
     proc = subprocess.Popen(cli(engine, cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
@@ -127,7 +127,7 @@ def terminate_gracefully(engine, cache: Path):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     lines = [ln for ln in err.splitlines() if not ln.startswith("[")]
-    assert proc.returncode == 1, err[-3000:]
+    assert proc.returncode == 130, err[-3000:]
     assert "it was interrupted" in lines[0] and "rerun the same command" in lines[0], lines[0]
     assert all(gone(pid) for pid in engines), "the engine outlived its command"
     kept = engine.checkpoint(work)
