@@ -162,7 +162,7 @@ def orientation(per_side, path, names):
         ax.scatter(t, a, s=size, alpha=0.3, color="gray", zorder=2,
                    label="a zone cluster of any side\n(marker area: its contacts)")
     ax.axhline(TOL["orient_max"], color="r", lw=0.8, ls="--",
-               label=f"the paper's claim: zones within\n{TOL['orient_max']:g} deg of eta (checked per side)")
+               label=f"cut-off of the paper's claim: each side's\nmean below {TOL['orient_max']:g} deg in every window")
     ax.set_xlabel(rf"window end $\theta$ (window $(\theta - {TOL['orient_window']:g}, \theta]$)")
     ax.set_ylabel("zone angle to the eta axis (deg)")
     ax.set_title(rf"sides agree when their mean angles over the windows ending at $\theta \geq$ "
@@ -231,11 +231,12 @@ def verdict_figure(summaries: dict, path):
     plt.close(fig)
 
 
-def trend_figures(folder, df, swept, conditions: str) -> dict:
+def trend_figures(path_of, df, swept, conditions: str) -> dict:
     """Per swept parameter: the onset and the total slip at theta_end of the model and of each
     engine, and the share of asserted measures that pass, against each parameter in ``swept``
     (the tidy table ``df`` of ``comparisons.sweep``); the title gives ``conditions``, what every
-    row shares (L among it). Name -> file name in ``folder``."""
+    row shares (L among it). ``path_of(name)`` is where a file goes (an output folder's
+    ``record``). Name -> file name."""
     figs = {}
     ok = df[df["error"].isna()] if "error" in df else df
     if ok.empty:
@@ -269,7 +270,7 @@ def trend_figures(folder, df, swept, conditions: str) -> dict:
         axes[2].set_ylabel("share of asserted measures passing")
         fig.suptitle(f"trends against {p}\n{conditions}", fontsize=9)
         name = f"trend_{p}.png"
-        infra.save_figure(fig, folder.record(name), dpi=120)
+        infra.save_figure(fig, path_of(name), dpi=120)
         plt.close(fig)
         figs[p] = name
     return figs

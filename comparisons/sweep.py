@@ -311,8 +311,7 @@ def sweep(table, out, client=None, progress: bool = True, workers: int | None = 
         done.sort(key=lambda d: d["row"]["index"])
         table_df = results_frame(done)
         infra.write_csv(folder.record("results.csv"), table_df, inputs=COLUMNS)
-        ran = [d["row"] for d in done if not d["error"]]
-        figs = F.trend_figures(folder, table_df, varying(ran), fixed_parameters(ran, varying(ran)))
+        figs = trend_figures_of(table_df, folder.record)
         infra.write_text(folder.record("summary.md"), summary_text(done, figs, table_df))
     return table_df
 
@@ -348,14 +347,43 @@ def results_frame(done) -> pd.DataFrame:
 
 def varying(rows) -> list:
     """The columns that change between rows (the axes of the trend figures)."""
-    return [c for c in COLUMNS if len({str(r[c]) for r in rows}) > 1 and c not in ("engines", "method", *OPERATIONAL)]
+    return [c for c in COLUMNS if len({str(r.get(c)) for r in rows}) > 1 and c not in ("engines", "method", *OPERATIONAL)]
 
 
 def fixed_parameters(rows, swept) -> str:
-    """The parameters every row shares, as ``name = value`` (a trend figure's conditions)."""
-    def text(v):
-        return "rigid" if v is None else (f"{v:g}" if isinstance(v, float) else str(v))
-    return ", ".join(f"{c} = {text(rows[0][c])}" for c in COLUMNS if c not in swept and c != "variants")
+    """The parameters every row shares, as ``name = value`` (a trend figure's conditions); how a
+    row ran (``OPERATIONAL``) is no condition of its results."""
+    def text(c, v):
+        if v is None:
+            return "rigid" if c == "kw" else "none"  # kw None is the paper's rigid wall
+        return f"{v:g}" if isinstance(v, float) else str(v)
+    shown = [c for c in COLUMNS if c not in swept and c != "variants" and c not in OPERATIONAL and c in rows[0]]
+    return ", ".join(f"{c} = {text(c, rows[0][c])}" for c in shown)
+
+
+def frame_rows(df) -> list:
+    """The scene rows of a results table (``results_frame``, or its results.csv read back): one
+    dict of its parameter columns per row, an empty cell as None."""
+    params = [c for c in COLUMNS if c in df.columns]
+    first = df.drop_duplicates("row").sort_values("row")
+    return [{c: (None if pd.isna(v) else v) for c, v in zip(params, r)} for r in first[params].itertuples(index=False)]
+
+
+def trend_figures_of(df, path_of) -> dict:
+    """The trend figures of a results table, ``path_of(name)`` where each goes; name -> file."""
+    ok = df[df["error"].isna()] if "error" in df else df
+    rows = frame_rows(ok)
+    if not rows:
+        return {}
+    swept = varying(rows)
+    return F.trend_figures(path_of, df, swept, fixed_parameters(rows, swept))
+
+
+def redraw_trends(out) -> dict:
+    """The trend figures of the finished sweep in ``out`` drawn again from its results.csv (after
+    a change of the figures; nothing is run)."""
+    out = Path(out)
+    return trend_figures_of(pd.read_csv(out / "results.csv"), lambda name: out / name)
 
 
 def summary_text(done, figs, df) -> str:

@@ -1,0 +1,208 @@
+"""Every figure the project draws comes out without layout defects, and the checker finds them.
+
+The figures are drawn by the project's own functions on small inputs (model runs at L = 12-16
+with dtheta = 1e-3; the comparison figures from two model runs standing in for model and DEM;
+the reduced-model, ladder and sweep figures from the committed CSVs), each written through
+``linmodel.infra.save_figure``, which refuses a figure that ``linmodel.figcheck`` finds a text
+off the canvas or on top of another in. A recorder around it also proves that every figure went
+through the check (a bare ``savefig`` would not be recorded).
+"""
+import importlib.util
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+import linmodel  # noqa: E402
+from comparisons import figures as F  # noqa: E402
+from comparisons import sweep as S  # noqa: E402
+from comparisons.compare import compare_sides, verdict  # noqa: E402
+from comparisons.sides import model_side  # noqa: E402
+from linmodel import infra  # noqa: E402
+from linmodel.figcheck import FigureLayoutError, layout_problems  # noqa: E402
+from linmodel.figures import FIGURES, make_figures  # noqa: E402
+from linmodel.outdir import OutputFolder  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+DTHETA = 1e-3
+# past orient_from + orient_window: the orientation figure then has windows and zone clusters
+THETA_END = 16
+
+
+def _load(path, monkeypatch):
+    """A script of benchmarks/ or examples/ as a module, its folder on the path as when it runs."""
+    monkeypatch.syspath_prepend(str(path.parent))
+    spec = importlib.util.spec_from_file_location(f"figtest_{path.stem}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture
+def saved(monkeypatch):
+    """The files written through ``infra.save_figure`` during a test (the check runs inside it)."""
+    paths = []
+    original = infra.save_figure
+
+    def recording(fig, path, **kw):
+        original(fig, path, **kw)
+        paths.append(Path(path))
+
+    monkeypatch.setattr(infra, "save_figure", recording)
+    return paths
+
+
+def _names(paths):
+    return sorted(p.name for p in paths if p.exists())
+
+
+def _run(L, theta_end=THETA_END, **scene):
+    return linmodel.simulate(linmodel.Scene(L=L, **scene), theta_end=theta_end, dtheta=DTHETA,
+                             snapshots=[float(t) for t in range(0, int(theta_end) + 1)], progress=False)
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """Model against a stand-in engine (the model with elastic walls) at mu = 0.1, where the onset
+    is earliest in the run, and their comparison."""
+    a = model_side(_run(12, mu=0.1), "model, rigid walls")
+    b = model_side(_run(12, mu=0.1, kw=100.0), "stand-in engine")
+    rows, det = compare_sides(a, b)
+    return a, b, rows, det
+
+
+# --- the checker against known defects -------------------------------------------------------------
+def _clean_figure():
+    fig, ax = plt.subplots(figsize=(4, 3), layout="constrained")
+    ax.plot([0, 1], [0, 1])
+    ax.set_title("a title")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    return fig, ax
+
+
+def test_figcheck_passes_a_clean_figure():
+    fig, _ = _clean_figure()
+    assert layout_problems(fig, dpi=100) == []
+    plt.close(fig)
+
+
+def test_figcheck_finds_overlapping_tick_labels():
+    fig, ax = _clean_figure()
+    ax.set_xticks(np.linspace(0, 1, 12), [f"label {k}" for k in range(12)])
+    problems = layout_problems(fig, dpi=100)
+    assert any("x tick labels" in p and "overlap" in p for p in problems), problems
+    plt.close(fig)
+
+
+def test_figcheck_finds_a_title_off_the_canvas():
+    fig, ax = _clean_figure()
+    ax.set_title("a title pushed above the top edge", y=1.6)
+    problems = layout_problems(fig, dpi=100)
+    assert any(p.startswith("title 'a title pushed") and "leaves the canvas" in p for p in problems), problems
+    plt.close(fig)
+
+
+def test_figcheck_finds_a_label_on_the_tick_labels():
+    fig, ax = _clean_figure()
+    ax.set_ylabel("a y label as long as two ticks' spacing")
+    ax.yaxis.labelpad = -15  # drawn onto the axis' own tick labels
+    problems = layout_problems(fig, dpi=100)
+    assert any("axis label 'a y label" in p and "overlaps y tick label" in p for p in problems), problems
+    plt.close(fig)
+
+
+def test_save_figure_refuses_a_defective_figure_and_writes_nothing(tmp_path):
+    fig, ax = _clean_figure()
+    fig.text(1.05, 0.5, "beside the canvas")
+    with pytest.raises(FigureLayoutError, match="beside the canvas.*leaves the canvas"):
+        infra.save_figure(fig, tmp_path / "broken.png", dpi=100)
+    assert list(tmp_path.iterdir()) == []
+    plt.close(fig)
+
+
+# --- every figure of the project --------------------------------------------------------------------
+def test_the_paper_figures_3abc_and_4_have_no_layout_defects(tmp_path, saved):
+    make_figures(tmp_path, L=16, dtheta=DTHETA, theta=8.0, progress=False)
+    assert _names(saved) == sorted(f"{n}.png" for n in FIGURES)
+
+
+def test_the_slip_map_example_has_no_layout_defects(tmp_path, saved, monkeypatch, capsys):
+    _load(ROOT / "examples" / "ex02_slip_map.py", monkeypatch).main(out=str(tmp_path / "ex02.png"), L=16, theta=8.0)
+    capsys.readouterr()
+    assert _names(saved) == ["ex02.png"]
+
+
+def test_the_comparison_report_figures_have_no_layout_defects(tmp_path, saved, pair):
+    a, b, rows, det = pair
+    with OutputFolder(tmp_path / "report", "figure test") as folder:
+        F.report_figures(folder, [a, b], [pair], snaps=list(a.thetas))
+    assert _names(saved) == sorted(F.REPORT_FIGURES)
+
+
+def test_the_verdict_figure_has_no_layout_defects(tmp_path, saved, pair):
+    a, b, rows, _ = pair
+    comparison = dict(a=a.name, b=b.name, **verdict(rows))
+    summaries = {label: dict(comparisons=[comparison, dict(comparison, b="another engine")])
+                 for label in ("L = 100, mu = 0.1", "L = 100, mu = 0.5", "L = 30", "L = 10, fixed walls")}
+    F.verdict_figure(summaries, tmp_path / "verdicts.png")
+    assert _names(saved) == ["verdicts.png"]
+
+
+def _sweep_rows(mus):
+    defaults = {**{k: getattr(linmodel.Scene(), k) for k in S.SCENE_COLUMNS}, **S.RUN_DEFAULTS}
+    return [dict(defaults, index=n, error=None, L=12, mu=mu, theta_end=float(THETA_END), dtheta=DTHETA)
+            for n, mu in enumerate(mus, start=1)]
+
+
+def test_the_sweep_trend_figure_of_model_runs_has_no_layout_defects(tmp_path, saved):
+    done = []
+    for row in _sweep_rows((0.1, 0.5)):
+        a = model_side(_run(12, mu=row["mu"]), "model, rigid walls")
+        b = model_side(_run(12, mu=row["mu"], kw=100.0), "stand-in engine")
+        result = (a, b, *compare_sides(a, b))
+        done.append(dict(row=row, error=None, measures=S.measures_of(row, [a], [result])))
+    with OutputFolder(tmp_path / "sweep", "figure test") as folder:
+        figs = S.trend_figures_of(S.results_frame(done), folder.record)
+    assert figs == {"mu": "trend_mu.png"} and _names(saved) == ["trend_mu.png"]
+
+
+def test_the_committed_sweep_trend_figure_redraws_without_layout_defects(tmp_path, saved):
+    committed = ROOT / "docs" / "results" / "sweep_mu" / "results.csv"
+    figs = S.trend_figures_of(pd.read_csv(committed), lambda name: tmp_path / name)
+    assert figs == {"mu": "trend_mu.png"} and _names(saved) == ["trend_mu.png"]
+
+
+def test_the_reduced_model_figures_from_the_committed_csvs_have_no_layout_defects(tmp_path, saved, monkeypatch):
+    made = _load(ROOT / "benchmarks" / "reduced_figures.py", monkeypatch).make_figures(RESULTS, tmp_path)
+    assert _names(saved) == sorted(p.name for p in made) == ["limit.png", "migration.png", "stability_threshold.png",
+                                                              "zone_field.png"]
+
+
+def test_the_error_against_time_figure_from_the_committed_ladder_has_no_layout_defects(tmp_path, saved, monkeypatch,
+                                                                                       capsys):
+    bench = _load(ROOT / "benchmarks" / "bench_model.py", monkeypatch)
+    ladder = pd.read_csv(RESULTS / "bench_ladder.csv", comment="#")
+    rows = [{k: v for k, v in r.items() if not (isinstance(v, float) and math.isnan(v))}
+            for r in ladder.to_dict("records")]
+    bench.plot_ladder(rows, tmp_path / "error_vs_time.png")
+    capsys.readouterr()
+    assert _names(saved) == ["error_vs_time.png"]
+
+
+def test_the_insensitivity_figure_has_no_layout_defects(tmp_path, saved, monkeypatch, capsys):
+    bench = _load(ROOT / "benchmarks" / "bench_insensitivity.py", monkeypatch)
+    rows = []
+    for label, kind, scene, dtheta, seed in bench.runs(12, 2, DTHETA, 2 * DTHETA)[:5]:
+        m = bench.measure(scene, dtheta, seed, theta_end=6.0)
+        rows.append(dict(L=scene.L, run=label, kind=kind, **m))
+    bench.figure(rows, tmp_path / "insensitivity.png")
+    capsys.readouterr()
+    assert _names(saved) == ["insensitivity.png"]
