@@ -47,20 +47,30 @@ def _load(path, monkeypatch):
 
 @pytest.fixture
 def saved(monkeypatch):
-    """The files written through ``infra.save_figure`` during a test (the check runs inside it)."""
-    paths = []
+    """The files written through ``infra.save_figure`` during a test (the check runs inside it),
+    each with its figure: path -> figure."""
+    figs = {}
     original = infra.save_figure
 
     def recording(fig, path, **kw):
         original(fig, path, **kw)
-        paths.append(Path(path))
+        figs[Path(path)] = fig
 
     monkeypatch.setattr(infra, "save_figure", recording)
-    return paths
+    return figs
 
 
-def _names(paths):
-    return sorted(p.name for p in paths if p.exists())
+def _names(saved):
+    return sorted(p.name for p in saved if p.exists())
+
+
+def _figure(saved, name):
+    (fig,) = [f for p, f in saved.items() if p.name == name]
+    return fig
+
+
+def _legend_texts(fig):
+    return [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
 
 
 def _run(L, theta_end=THETA_END, **scene):
@@ -147,6 +157,23 @@ def test_the_comparison_report_figures_have_no_layout_defects(tmp_path, saved, p
     assert _names(saved) == sorted(F.REPORT_FIGURES)
 
 
+def test_the_histories_give_the_onset_at_low_mu_a_third_of_an_axis(tmp_path, saved, pair):
+    """At mu = 0.1 the onset comes in the first few percent of the run: one panel spans a few
+    onsets, so that the rise of the Coulomb ratio can be read."""
+    a, b, _, _ = pair
+    F.histories([a, b], tmp_path / "histories.png")
+    latest = max(a.onset, b.onset)
+    assert latest / THETA_END < 0.05
+    assert max(latest / ax.get_xlim()[1] for ax in _figure(saved, "histories.png").axes) > 1 / 3
+
+
+def test_the_orientation_plot_names_its_cluster_markers_and_its_cut_off(tmp_path, saved, pair):
+    a, b, _, det = pair
+    F.orientation([det["orientation"]["a"], det["orientation"]["b"]], tmp_path / "orientation.png", [a.name, b.name])
+    legend = " ".join(_legend_texts(_figure(saved, "orientation.png")))
+    assert "zone cluster" in legend and "cut-off" in legend and "tolerance" not in legend
+
+
 def test_the_verdict_figure_has_no_layout_defects(tmp_path, saved, pair):
     a, b, rows, _ = pair
     comparison = dict(a=a.name, b=b.name, **verdict(rows))
@@ -178,6 +205,17 @@ def test_the_committed_sweep_trend_figure_redraws_without_layout_defects(tmp_pat
     committed = ROOT / "docs" / "results" / "sweep_mu" / "results.csv"
     figs = S.trend_figures_of(pd.read_csv(committed), lambda name: tmp_path / name)
     assert figs == {"mu": "trend_mu.png"} and _names(saved) == ["trend_mu.png"]
+
+
+def test_the_trend_figure_states_the_fixed_size_and_each_engines_total_slip(tmp_path, saved):
+    df = pd.read_csv(ROOT / "docs" / "results" / "sweep_mu" / "results.csv")
+    S.trend_figures_of(df, lambda name: tmp_path / name)
+    fig = _figure(saved, "trend_mu.png")
+    (L,) = df["L"].unique()
+    assert any(f"L = {L}," in t.get_text() for t in fig.texts)  # the suptitle
+    engines = {p.split(" vs ")[1] for p in df["pair"] if p.startswith("model, rigid walls vs ")}
+    slip_axes = [ax for ax in fig.axes if ax.get_ylabel().startswith("total slip")]
+    assert engines and {ln.get_label() for ax in slip_axes for ln in ax.get_lines()} >= engines
 
 
 def test_the_reduced_model_figures_from_the_committed_csvs_have_no_layout_defects(tmp_path, saved, monkeypatch):
