@@ -9,6 +9,7 @@ through the check (a bare ``savefig`` would not be recorded).
 """
 import importlib.util
 import math
+import re
 from pathlib import Path
 
 import matplotlib
@@ -99,12 +100,14 @@ def _clean_figure():
 
 
 def test_figcheck_passes_a_clean_figure():
+    """No false alarm: a plain figure with a title and both axis labels has no defect."""
     fig, _ = _clean_figure()
     assert layout_problems(fig, dpi=100) == []
     plt.close(fig)
 
 
 def test_figcheck_finds_overlapping_tick_labels():
+    """Twelve long x tick labels on a 4-inch axis run into each other, and the checker says so."""
     fig, ax = _clean_figure()
     ax.set_xticks(np.linspace(0, 1, 12), [f"label {k}" for k in range(12)])
     problems = layout_problems(fig, dpi=100)
@@ -113,6 +116,7 @@ def test_figcheck_finds_overlapping_tick_labels():
 
 
 def test_figcheck_finds_a_title_off_the_canvas():
+    """A title lifted above the figure's top edge is reported as leaving the canvas."""
     fig, ax = _clean_figure()
     ax.set_title("a title pushed above the top edge", y=1.6)
     problems = layout_problems(fig, dpi=100)
@@ -121,6 +125,7 @@ def test_figcheck_finds_a_title_off_the_canvas():
 
 
 def test_figcheck_finds_a_label_on_the_tick_labels():
+    """A y label pulled onto its axis' tick labels is reported as overlapping them."""
     fig, ax = _clean_figure()
     ax.set_ylabel("a y label as long as two ticks' spacing")
     ax.yaxis.labelpad = -15  # drawn onto the axis' own tick labels
@@ -130,6 +135,7 @@ def test_figcheck_finds_a_label_on_the_tick_labels():
 
 
 def test_save_figure_refuses_a_defective_figure_and_writes_nothing(tmp_path):
+    """``save_figure`` raises naming the text that leaves the canvas, and leaves no file behind."""
     fig, ax = _clean_figure()
     fig.text(1.05, 0.5, "beside the canvas")
     with pytest.raises(FigureLayoutError, match="beside the canvas.*leaves the canvas"):
@@ -139,18 +145,36 @@ def test_save_figure_refuses_a_defective_figure_and_writes_nothing(tmp_path):
 
 
 # --- every figure of the project --------------------------------------------------------------------
+# the files that draw a figure, each rendered by a test below; a new one must be added there
+DRAWN_BY_TESTS = {"linmodel/figures.py", "examples/ex02_slip_map.py", "comparisons/figures.py",
+                  "benchmarks/reduced_figures.py", "benchmarks/bench_model.py", "benchmarks/bench_insensitivity.py"}
+
+
+def test_every_file_that_writes_a_figure_is_rendered_here():
+    """The project's .py files calling ``save_figure`` or ``savefig`` (``infra``, the writer
+    itself, aside) are exactly those whose figures the tests below draw."""
+    writes = re.compile(r"\b(save_figure|savefig)\(")
+    sources = [p for p in ROOT.rglob("*.py")
+               if not any(part.startswith(".") or part in ("tests", "build") for part in p.relative_to(ROOT).parts)]
+    found = {p.relative_to(ROOT).as_posix() for p in sources if writes.search(p.read_text(encoding="utf-8"))}
+    assert found - {"linmodel/infra.py"} == DRAWN_BY_TESTS
+
+
 def test_the_paper_figures_3abc_and_4_have_no_layout_defects(tmp_path, saved):
+    """``linmodel.figures.make_figures`` at L = 16 writes all four PNGs through the check."""
     make_figures(tmp_path, L=16, dtheta=DTHETA, theta=8.0, progress=False)
     assert _names(saved) == sorted(f"{n}.png" for n in FIGURES)
 
 
 def test_the_slip_map_example_has_no_layout_defects(tmp_path, saved, monkeypatch, capsys):
+    """examples/ex02_slip_map.py at L = 16 writes its map through the check."""
     _load(ROOT / "examples" / "ex02_slip_map.py", monkeypatch).main(out=str(tmp_path / "ex02.png"), L=16, theta=8.0)
     capsys.readouterr()
     assert _names(saved) == ["ex02.png"]
 
 
 def test_the_comparison_report_figures_have_no_layout_defects(tmp_path, saved, pair):
+    """The report's slip and N maps, histories and orientation plot of a model pair pass the check."""
     a, b, rows, det = pair
     with OutputFolder(tmp_path / "report", "figure test") as folder:
         F.report_figures(folder, [a, b], [pair], snaps=list(a.thetas))
@@ -168,6 +192,8 @@ def test_the_histories_give_the_onset_at_low_mu_a_third_of_an_axis(tmp_path, sav
 
 
 def test_the_orientation_plot_names_its_cluster_markers_and_its_cut_off(tmp_path, saved, pair):
+    """The grey per-cluster markers have a legend entry, and the claim's 25-degree line is called a
+    cut-off (it decides the claim, it is no tolerance between sides)."""
     a, b, _, det = pair
     F.orientation([det["orientation"]["a"], det["orientation"]["b"]], tmp_path / "orientation.png", [a.name, b.name])
     legend = " ".join(_legend_texts(_figure(saved, "orientation.png")))
@@ -175,6 +201,7 @@ def test_the_orientation_plot_names_its_cluster_markers_and_its_cut_off(tmp_path
 
 
 def test_the_verdict_figure_has_no_layout_defects(tmp_path, saved, pair):
+    """The verdict bars of four scenes and two pairs each (as many as docs/verdicts.png) pass the check."""
     a, b, rows, _ = pair
     comparison = dict(a=a.name, b=b.name, **verdict(rows))
     summaries = {label: dict(comparisons=[comparison, dict(comparison, b="another engine")])
@@ -190,6 +217,8 @@ def _sweep_rows(mus):
 
 
 def test_the_sweep_trend_figure_of_model_runs_has_no_layout_defects(tmp_path, saved):
+    """A sweep's trend figure, from the results table of two mu values (model pairs as in a
+    sweep's rows), passes the check."""
     done = []
     for row in _sweep_rows((0.1, 0.5)):
         a = model_side(_run(12, mu=row["mu"]), "model, rigid walls")
@@ -201,15 +230,12 @@ def test_the_sweep_trend_figure_of_model_runs_has_no_layout_defects(tmp_path, sa
     assert figs == {"mu": "trend_mu.png"} and _names(saved) == ["trend_mu.png"]
 
 
-def test_the_committed_sweep_trend_figure_redraws_without_layout_defects(tmp_path, saved):
-    committed = ROOT / "docs" / "results" / "sweep_mu" / "results.csv"
-    figs = S.trend_figures_of(pd.read_csv(committed), lambda name: tmp_path / name)
-    assert figs == {"mu": "trend_mu.png"} and _names(saved) == ["trend_mu.png"]
-
-
-def test_the_trend_figure_states_the_fixed_size_and_each_engines_total_slip(tmp_path, saved):
+def test_the_committed_sweep_trend_figure_redraws_stating_L_and_each_engines_total_slip(tmp_path, saved):
+    """docs/results/sweep_mu/trend_mu.png drawn again from its results.csv passes the check, says
+    the L every row shares, and has a total-slip line for every engine beside the model's."""
     df = pd.read_csv(ROOT / "docs" / "results" / "sweep_mu" / "results.csv")
-    S.trend_figures_of(df, lambda name: tmp_path / name)
+    figs = S.trend_figures_of(df, lambda name: tmp_path / name)
+    assert figs == {"mu": "trend_mu.png"} and _names(saved) == ["trend_mu.png"]
     fig = _figure(saved, "trend_mu.png")
     (L,) = df["L"].unique()
     assert any(f"L = {L}," in t.get_text() for t in fig.texts)  # the suptitle
@@ -219,6 +245,7 @@ def test_the_trend_figure_states_the_fixed_size_and_each_engines_total_slip(tmp_
 
 
 def test_the_reduced_model_figures_from_the_committed_csvs_have_no_layout_defects(tmp_path, saved, monkeypatch):
+    """benchmarks/reduced_figures.py redraws the four figures of docs/reduced_model.md through the check."""
     made = _load(ROOT / "benchmarks" / "reduced_figures.py", monkeypatch).make_figures(RESULTS, tmp_path)
     assert _names(saved) == sorted(p.name for p in made) == ["limit.png", "migration.png", "stability_threshold.png",
                                                               "zone_field.png"]
@@ -226,6 +253,7 @@ def test_the_reduced_model_figures_from_the_committed_csvs_have_no_layout_defect
 
 def test_the_error_against_time_figure_from_the_committed_ladder_has_no_layout_defects(tmp_path, saved, monkeypatch,
                                                                                        capsys):
+    """benchmarks/bench_model.py's error_vs_time.png, from the committed bench_ladder.csv, passes."""
     bench = _load(ROOT / "benchmarks" / "bench_model.py", monkeypatch)
     ladder = pd.read_csv(RESULTS / "bench_ladder.csv", comment="#")
     rows = [{k: v for k, v in r.items() if not (isinstance(v, float) and math.isnan(v))}
@@ -236,6 +264,8 @@ def test_the_error_against_time_figure_from_the_committed_ladder_has_no_layout_d
 
 
 def test_the_insensitivity_figure_has_no_layout_defects(tmp_path, saved, monkeypatch, capsys):
+    """benchmarks/bench_insensitivity.py's figure, from short L = 12 runs (an ensemble of three and
+    two variants), passes the check."""
     bench = _load(ROOT / "benchmarks" / "bench_insensitivity.py", monkeypatch)
     rows = []
     for label, kind, scene, dtheta, seed in bench.runs(12, 2, DTHETA, 2 * DTHETA)[:5]:
