@@ -13,11 +13,14 @@ from matplotlib.collections import (
     LineCollection,
     PatchCollection,  # noqa: E402
 )
+from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from . import infra  # noqa: E402
 from .equilibrium import initial_state, linear_response
+from .gear import uniform_shear
 from .observables import friction_angle, particle_stress, project_null_mode  # noqa: E402
+from .operators import loaded_sites
 from .outdir import OutputFolder
 from .scene import RUN, paper_scene  # noqa: E402
 from .simulate import check_run, simulate
@@ -56,30 +59,35 @@ def fig_friction_angle(ax, res, theta):
              rf"(a) internal friction angle $\phi_c$, $\theta$ = {s.theta:g}", label=r"$\phi_c$ (degrees)")
 
 
-def deformation_field(res, theta, subtract: str = "no-slip", fill: float = 1.5):
-    """The arrays behind Fig. 3(b): the lattice's deformation at ``theta`` with the initial state
-    and the uniform shear taken off, and the rotations, in the orthogonalized display (U along i,
-    V along j).
+SUBTRACT = ("uniform-shear", "no-slip")
+# the paper's shading of Fig. 3(b): counter-clockwise darker; its light end stays off the white page
+CCW_DARKER = LinearSegmentedColormap.from_list("ccw_darker", ["0.93", "0.0"])
 
-    ``subtract='no-slip'`` (default) takes off the state the wall would produce if nothing had
-    slipped, ``q^0 + theta q^1`` (linmodel.equilibrium.linear_response): Sec. 4's uniform shear
-    ``v' = -theta i`` is that state in the reduced model, and in the full one it also carries
-    the elastic, non-affine response of the wall rows and the surface (at L = 100, theta = 20,
-    the 99th percentile of the displacement left by an affine fit is 110, four times that of
-    the slips' own part). What is left is the deformation the slips made: it is continuous
-    where contacts stick and breaks across the shear zones, which show as kinks of the lattice
-    lines. ``'affine'`` takes off the best affine field instead. ``Phi`` gets the same
-    subtraction (the no-slip rotation is mostly the shear's rigid part, ``-theta/2``), so the
-    colour shows the rotation the slips made, counter-clockwise positive.
 
-    The displacement is magnified so that its 99th percentile is ``fill`` lattice spacings: a
-    few particles move more than the bulk and would set the scale otherwise. Returns a dict:
-    ``X, Y`` displayed centres, ``u, v`` (the unmagnified displacement), ``phi``, ``scale``,
-    ``phi_lim`` (symmetric colour limit, 98th percentile of ``|phi|``), ``subtract``.
+def deformation_field(res, theta, subtract: str = "uniform-shear", fill: float = 1.5):
+    """The arrays behind Fig. 3(b): the lattice's deformation at ``theta`` with a reference taken
+    off, and the rotations, in the orthogonalized display (U along i, V along j).
+
+    ``subtract='uniform-shear'`` (default, the paper's recipe): the initial state (``q^0``,
+    ``Phi^0 = 0``) and the least-squares uniform shear of what is left
+    (``linmodel.gear.uniform_shear``: the affine displacement and the rotation ``phi_fit`` a
+    uniform shear gives the particles, ``-theta/2`` in the no-slip state). ``phi`` is then
+    ``Phi - phi_fit``, counter-clockwise positive. ``'no-slip'``: the state the wall would
+    produce if nothing had slipped, ``q^0 + theta q^1`` (linmodel.equilibrium.linear_response):
+    what is left is what the slips made (continuous where contacts stick, kinked across the
+    zones), but its ``phi`` carries minus the no-slip state's gear (alternating) rotation at the
+    two corners where the free surface meets a wall, which the slips near the surface have
+    relaxed (docs/figures.md): there it is no rotation of the particles.
+
+    The null mode is removed as in the output (``project_null_mode``). The displacement is
+    magnified by ``scale`` so that its 99th percentile is ``fill`` lattice spacings. Returns a
+    dict: ``X, Y`` displayed centres, ``u, v`` (the unmagnified displacement), ``phi``,
+    ``scale``, ``phi_lim`` (symmetric colour limit, 98th percentile of ``|phi|``),
+    ``phi_fit``, ``subtract``, ``theta``.
     """
 
-    if subtract not in ("no-slip", "affine"):
-        raise ValueError(f"subtract must be 'no-slip' or 'affine', got {subtract!r}")
+    if subtract not in SUBTRACT:
+        raise ValueError(f"subtract must be one of {SUBTRACT}, got {subtract!r}")
     s = res.state(theta)
     ops, lat = res.ops, res.ops.lat
     n = lat.n_sites
@@ -89,44 +97,70 @@ def deformation_field(res, theta, subtract: str = "no-slip", fill: float = 1.5):
         q1 = linear_response(ops, LinearSolver(ops.K).solve)
         d = q - project_null_mode(ops, q0 + s.theta * q1)
         u, v, phi = d[:n], d[n : 2 * n], d[2 * n :]
+        phi_fit = 0.0
     else:
-        A = np.column_stack([np.ones(n), lat.i, lat.j]).astype(float)
         du, dv = q[:n] - q0[:n], q[n : 2 * n] - q0[n : 2 * n]
-        u = du - A @ np.linalg.lstsq(A, du, rcond=None)[0]
-        v = dv - A @ np.linalg.lstsq(A, dv, rcond=None)[0]
-        phi = q[2 * n :]
+        U_fit, V_fit, phi_fit, _ = uniform_shear(lat, ops.scene.a0, du, dv)
+        u, v = du - U_fit, dv - V_fit
+        phi = q[2 * n :] - q0[2 * n :] - phi_fit
+        phi[~loaded_sites(lat, ops.loadable)] = 0.0  # a site without contacts: rotation undetermined
     amp = np.percentile(np.hypot(u, v), 99)
     scale = fill / amp if amp > 0 else 1.0
     lim = np.percentile(np.abs(phi), 98)
     return dict(X=lat.i + scale * u, Y=lat.j + scale * v, u=u, v=v, phi=phi, scale=scale,
-                phi_lim=lim if lim > 0 else 1.0, subtract=subtract, theta=s.theta)
+                phi_lim=lim if lim > 0 else 1.0, phi_fit=phi_fit, subtract=subtract, theta=s.theta)
 
 
-def fig_deformation(ax, res, theta, subtract: str = "no-slip", fill: float = 1.5):
+def fig_deformation(ax, res, theta, subtract: str = "uniform-shear", fill: float = 1.5, tag: str = "(b)"):
     """Fig. 3(b): the lattice lines (xi and eta contacts) through the displaced centres of
-    ``deformation_field``, each particle a disk coloured by its rotation, with a colorbar."""
+    ``deformation_field``, each particle a disk shaded by its rotation, with a colorbar: grey,
+    counter-clockwise darker, as the paper shades it (``'uniform-shear'``), or blue-red
+    (``'no-slip'``, the project's variant)."""
 
     f = deformation_field(res, theta, subtract=subtract, fill=fill)
     lat = res.ops.lat
     X, Y = f["X"], f["Y"]
     seg = np.stack([np.column_stack([X[lat.c1], Y[lat.c1]]), np.column_stack([X[lat.c2], Y[lat.c2]])], axis=1)
-    ax.add_collection(LineCollection(seg, colors="0.15", linewidths=0.5, zorder=1))
-    pc = PatchCollection([Circle((x, y), 0.3) for x, y in zip(X, Y)], cmap="RdBu_r", edgecolor="none", zorder=2)
+    paper = f["subtract"] == "uniform-shear"
+    ax.add_collection(LineCollection(seg, colors="0.55" if paper else "0.15", linewidths=0.5, zorder=1))
+    pc = PatchCollection([Circle((x, y), 0.3) for x, y in zip(X, Y)], cmap=CCW_DARKER if paper else "RdBu_r",
+                         edgecolor="none", zorder=2)
     pc.set_array(f["phi"])
     pc.set_clim(-f["phi_lim"], f["phi_lim"])
     ax.add_collection(pc)
     cb = plt.colorbar(pc, ax=ax, fraction=0.046, pad=0.04, extend="both")
-    what = r"$\Phi - \Phi_{\rm no\,slip}$" if f["subtract"] == "no-slip" else r"$\Phi$"
-    cb.set_label(what + r" (counter-clockwise $> 0$, units $mg/k_n$)")
+    if paper:
+        what = rf"$\Phi - \Phi_{{\rm shear}}$, $\Phi_{{\rm shear}}$ = {f['phi_fit']:.3g}"
+    else:
+        what = r"$\Phi - \Phi_{\rm no\,slip}$"
+    cb.set_label(what + r" ($m g / (2a\,k_n)$, counter-clockwise $> 0$)")
     ax.set_xlim(-2, lat.L + 1)
     ax.set_ylim(-2, lat.L + 1)
     ax.set_aspect("equal")
     ax.set_xlabel(r"$i = \xi / 2a$")
     ax.set_ylabel(r"$j = \eta / 2a$")
-    off = "the no-slip state" if f["subtract"] == "no-slip" else "initial state and best affine field"
-    ax.set_title(rf"(b) deformation minus {off}, $\times${f['scale']:.3g}; $\theta$ = {f['theta']:g}",
-                 fontsize=9)
+    off = "initial state and fitted uniform shear" if paper else "the no-slip state"
+    ax.set_title(f"{tag} deformation minus {off}\n"
+                 rf"displacement drawn $\times${f['scale']:.3g}; $\theta$ = {f['theta']:g}", fontsize=9)
     return f
+
+
+def fig3b(res, theta, fill: float = 1.5):
+    """Fig. 3(b) as a figure: (b) the paper's recipe, (b') the no-slip state taken off, with a
+    caption naming the magnifications and the corners' explanation."""
+
+    fig, axs = plt.subplots(1, 2, figsize=(17.0, 8.4))
+    fb = fig_deformation(axs[0], res, theta, "uniform-shear", fill, tag="(b)")
+    fn = fig_deformation(axs[1], res, theta, "no-slip", fill, tag="(b')")
+    fig.text(0.5, 0.015,
+             f"Displacements (in $m g / k_n$, lattice spacing $2a$ = 1) drawn scaled by "
+             f"$\\times${fb['scale']:.3g} in (b) and $\\times${fn['scale']:.3g} in (b'), so that 99% of the particles "
+             f"move less than {fill:g} spacings. (b): the paper's recipe, shaded counter-clockwise darker. (b'): the\n"
+             "slips' own part, blue-red; its checkerboards at the two corners where the free surface meets a wall are "
+             "minus the no-slip state's gear rotation, which the slips relaxed (docs/figures.md).",
+             ha="center", va="bottom", fontsize=9)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig, (fb, fn)
 
 
 def fig_slip(ax, res, theta, tag="(c)"):
@@ -152,14 +186,16 @@ FIGURES = ("fig3a_friction_angle", "fig3b_deformation", "fig3c_slip", "fig4_slip
 def _make_figures(folder, scenes, dtheta, theta, progress, simulate):
     paths = []
     r5 = simulate(scenes[0], theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)
-    for name, fn in (("fig3a_friction_angle", fig_friction_angle), ("fig3b_deformation", fig_deformation),
+    for name, fn in (("fig3a_friction_angle", fig_friction_angle), ("fig3b_deformation", None),
                      ("fig3c_slip", fig_slip)):
-        big = fn is fig_deformation  # one lattice line per particle row must stay resolvable
-        fig, ax = plt.subplots(figsize=(9.0, 7.8) if big else (6.4, 5.6))
-        fn(ax, r5, theta)
-        fig.tight_layout()
+        if fn is None:  # two panels; one lattice line per particle row must stay resolvable
+            fig, _ = fig3b(r5, theta)
+        else:
+            fig, ax = plt.subplots(figsize=(6.4, 5.6))
+            fn(ax, r5, theta)
+            fig.tight_layout()
         p = folder.record(f"{name}.png")
-        infra.save_figure(fig, p, dpi=170 if big else 130)
+        infra.save_figure(fig, p, dpi=150 if fn is None else 130)
         plt.close(fig)
         paths.append(p)
     r1 = simulate(scenes[1], theta_end=theta, dtheta=dtheta, snapshots=[theta], progress=progress)

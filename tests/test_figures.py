@@ -1,5 +1,6 @@
-"""Fig. 3(b)'s arrays: the deformation the slips made (initial state and no-slip response taken
-off), magnified to a visible size, with the rotations as colour; the shear zones as kinks."""
+"""Fig. 3(b)'s arrays: the deformation with the initial state and a fitted uniform shear taken off
+(the paper's recipe), or the deformation the slips made (no-slip response taken off, panel
+(b')), magnified to a visible size, with the rotations as colour; the shear zones as kinks."""
 import matplotlib
 
 matplotlib.use("Agg")
@@ -19,15 +20,33 @@ def run30():
 
 def test_nothing_is_left_before_the_first_slip(run30):
     assert 2 < run30.onset_theta_exact
-    f = deformation_field(run30, 2)
+    f = deformation_field(run30, 2, subtract="no-slip")
     assert max(np.abs(f["u"]).max(), np.abs(f["v"]).max(), np.abs(f["phi"]).max()) < 1e-9 * np.abs(run30.state(2).q).max()
+
+
+def test_the_paper_recipe_takes_off_the_uniform_shear(run30):
+    """Before the first slip the state is q^0 + theta q^1: what the recipe leaves is theta times
+    q^1 minus its own affine fit, and the fitted rotation is the shear's -theta/2."""
+    from linmodel.equilibrium import linear_response
+    from linmodel.solver import LinearSolver
+
+    ops, n = run30.ops, run30.ops.lat.n_sites
+    f2 = deformation_field(run30, 2)
+    q1 = linear_response(ops, LinearSolver(ops.K).solve)
+    i, j = ops.lat.i, ops.lat.j
+    X = np.column_stack([np.ones(n), i, j])
+    for comp, shown in ((q1[:n], f2["u"]), (q1[n : 2 * n], f2["v"])):
+        left = 2 * (comp - X @ np.linalg.lstsq(X, comp, rcond=None)[0])
+        np.testing.assert_allclose(shown, left, atol=1e-9 * np.abs(comp).max())
+    assert f2["phi_fit"] == pytest.approx(-1.0, abs=0.02)
+    assert f2["phi"].mean() == pytest.approx(0.0, abs=0.05)  # the fit took the mean rotation off
 
 
 def test_the_lattice_kinks_where_eta_contacts_slipped(run30):
     """eq. (7) on the displayed field: its tangential jump across each eta contact is minus that
     contact's slip, up to the change of the (bounded) tangential force."""
     sc, lat = run30.scene, run30.ops.lat
-    f = deformation_field(run30, 10)
+    f = deformation_field(run30, 10, subtract="no-slip")
     u, v, phi = f["u"], f["v"], f["phi"]
     a, b, e = lat.c1[lat.is_eta], lat.c2[lat.is_eta], lat.is_eta
     jump = (u[b] - u[a] - np.cos(sc.a0) * (v[b] - v[a])) / np.sin(sc.a0) + (phi[a] + phi[b]) / 2
