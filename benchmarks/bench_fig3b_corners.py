@@ -29,7 +29,7 @@ from linmodel import gear, simulate  # noqa: E402
 from linmodel.equilibrium import initial_state, linear_response  # noqa: E402
 from linmodel.infra import limit_threads  # noqa: E402
 from linmodel.observables import project_null_mode  # noqa: E402
-from linmodel.operators import build_operators  # noqa: E402
+from linmodel.operators import build_operators, loaded_sites  # noqa: E402
 from linmodel.scene import Scene  # noqa: E402
 from linmodel.solver import LinearSolver  # noqa: E402
 
@@ -48,6 +48,19 @@ def spectrum_rows(scene, k):
                          gear_share=(A ** 2).sum() / max((q[2 * n :] ** 2).sum(), 1e-300),
                          corner_weight=(w[r["corner_xi"]].sum() + w[r["corner_eta"]].sum()) / w.sum()))
     return rows
+
+
+def gear_sources(ops, q1):
+    """Where the uniform shear of the no-slip state fails the torque balance: its tangential force
+    ``T`` (median over the contacts) and the largest torque ``k_t B_T^T T`` it leaves on a wall
+    particle and on any other particle."""
+    lat, n = ops.lat, ops.lat.n_sites
+    U, V, phi, _ = gear.uniform_shear(lat, ops.scene.a0, q1[:n], q1[n : 2 * n])
+    T = ops.BT @ np.r_[U, V, np.full(n, phi)]
+    torque = np.abs(ops.scene.kt * (ops.BT.T @ T)[2 * n :])
+    wall = ((lat.i == 0) | (lat.j == 0)) & loaded_sites(lat, ops.loadable)
+    return {"median T": float(np.median(T[ops.loadable])), "max torque on a wall particle": float(torque[wall].max()),
+            "max torque elsewhere": float(torque[~wall].max())}
 
 
 def main(argv=None) -> int:
@@ -80,15 +93,17 @@ def main(argv=None) -> int:
             rows.append(dict(base, theta="", quantity="onset theta", value=res.onset_theta_exact))
             rows.append(dict(base, theta="", quantity="run seconds", value=seconds))
             # the null mode fixed another way: Phi pinned at a bulk site instead of the solver's
-            P, K = gear.repinned(ops, int(lat.index[a.L // 4, a.L // 4]))
+            P, K = gear.repinned(ops, int(lat.index[a.L // 4, a.L // 4 + 1]))
             q1b = P @ spla.splu(K).solve(-(P.T @ (gear.full_stiffness(ops) @ ops.w))) + ops.w
-            for label, q in (("solver's pin", q1), ("pinned at (L/4, L/4)", q1b),
+            for label, q in (("solver's pin", q1), ("pinned at (L/4, L/4 + 1)", q1b),
                              ("projected (output)", project_null_mode(ops, q1))):
                 c = gear.corner_contrast(ops, q[2 * n :])
                 for key in ("corner_xi", "corner_eta", "bulk_level", "bulk_smooth_rms"):
                     rows.append(dict(base, theta="", quantity=f"no-slip q1 per unit theta, {label}: {key}", value=c[key]))
             rows.append(dict(base, theta="", quantity="no-slip q1 per unit theta: uniform-shear rotation",
                              value=gear.uniform_shear(lat, scene.a0, q1[:n], q1[n : 2 * n])[2]))
+            for key, val in gear_sources(ops, q1).items():
+                rows.append(dict(base, theta="", quantity=f"uniform shear of q1, per unit theta: {key}", value=val))
             rows.append(dict(base, theta="", quantity="repinned q1: max translation change",
                              value=float(np.abs(q1b[: 2 * n] - q1[: 2 * n]).max())))
             for th in thetas:
