@@ -97,3 +97,23 @@ def test_the_paper_recipe_leaves_the_corners_to_the_zones(runs):
     cb, cb_ = corner_contrast(res.ops, b["phi"]), corner_contrast(res.ops, b_["phi"])
     assert max(abs(cb["corner_xi"]), abs(cb["corner_eta"])) < 0.1 * b["phi_lim"]
     assert min(abs(cb_["corner_xi"]), abs(cb_["corner_eta"])) > 0.3 * b_["phi_lim"]
+
+
+def test_the_figure_states_its_magnifications_and_has_no_layout_defect(runs):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linmodel.figcheck import layout_problems
+    from linmodel.figures import fig3b
+
+    fig, (b, b_) = fig3b(runs["sliding"], 20)
+    try:
+        assert layout_problems(fig, dpi=150) == []
+        caption = " ".join(t.get_text() for t in fig.texts)
+        assert f"{b['scale']:.3g}" in caption and f"{b_['scale']:.3g}" in caption
+        assert "counter-clockwise darker" in caption
+        assert [ax.get_title().split(" ")[0] for ax in fig.axes[:2]] == ["(b)", "(b')"]
+    finally:
+        plt.close(fig)
