@@ -242,6 +242,8 @@ def main():
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--parts", default="scenes,big,micro")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--big-repeats", type=int, default=None, help="repeats of the big scene (default: --repeats)")
+    ap.add_argument("--name", default="bench_kernel", help="CSV name in --out (a part run on its own keeps the others')")
     ap.add_argument("--base", default="9b9b941", help="git commit of the fast stepper before the kernel ('' to skip)")
     ap.add_argument("--direct-window", type=float, default=0.3, help="theta past the onset the direct loop runs")
     ap.add_argument("--scenes", default="paper,fig4")
@@ -284,11 +286,12 @@ def main():
         for scene in scenes if "scenes" in parts else []:
             rows += part_scenes(tmp, a.repeats, base, [scene], a.direct_window, big=False,
                                 numpy_once=a.numpy_once.split(","))
-            write_csv(out / "bench_kernel.csv", rows, cmd + note())
+            write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "big" in parts:
-            rows += part_scenes(tmp, a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))], a.direct_window, big=True,
+            rows += part_scenes(tmp, a.big_repeats or a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))],
+                                a.direct_window, big=True,
                                 numpy_once=[f"L{a.big_L}"])
-            write_csv(out / "bench_kernel.csv", rows, cmd + note())
+            write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "micro" in parts:  # in a process of its own too: this checkout's linmodel, not an installed one
             env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
             p = subprocess.run([sys.executable, __file__, "--micro-worker"], capture_output=True, text=True, env=env,

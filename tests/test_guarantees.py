@@ -110,14 +110,17 @@ def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
         first.communicate()  # waits and closes the pipe
 
 
-def _start_and_signal(out, sig, after_snapshots=2, L=24):
-    proc = subprocess.Popen([*PY, "linmodel", "run", "--L", str(L), "--dtheta", "1e-4", "--theta-end", "20",
+def _start_and_signal(out, sig, after_snapshots=12, L=24):
+    # past the onset (the 9 snapshots before it are closed forms, written at once), in a run long
+    # enough to be signalled in its loop however fast the machine (the kernel does 1e-4 in seconds)
+    proc = subprocess.Popen([*PY, "linmodel", "run", "--L", str(L), "--dtheta", "1e-5", "--theta-end", "20",
                              "--snapshots", ",".join(str(t) for t in np.arange(0.25, 20, 0.25)), "--quiet",
                              "--out", str(out)], stderr=subprocess.PIPE, text=True)
     for _ in range(1200):
         if out.exists() and len(snapshot_folders(out)) >= after_snapshots:
             break
         time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it was signalled: no test"
     proc.send_signal(sig)
     proc.stderr_text = proc.communicate(timeout=60)[1]  # waits and closes the pipe
     return proc
