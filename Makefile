@@ -28,7 +28,7 @@ OVERWRITE ?=
 # --NAME VALUE for each variable that is set
 opt = $(if $(2),$(1) $(2))
 
-.PHONY: setup setup-cholmod test test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-kernel bench-dem-cost engines engines-all clean
+.PHONY: setup setup-cholmod test test-without-numba test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-kernel bench-dem-cost engines engines-all clean
 
 # Every install takes the exact versions of the lock (pip's constraints, build backend included);
 # only `make upgrade` moves them.
@@ -59,6 +59,11 @@ engines-all: $(STAMP)
 test: $(STAMP) engines-all
 	$(VPY) -m ruff check .
 	$(VPY) -m pytest -q
+
+# the suite as on a machine without the compiler: numba hidden from every Python process (the
+# NumPy path runs; the kernel's own tests skip with the reason)
+test-without-numba: $(STAMP) engines-all
+	PYTHONPATH=$(CURDIR)/tools/without_numba $(VPY) -m pytest -q
 
 validate: $(STAMP) engines-all
 	$(VPY) -m pytest -q -m validate -o addopts=''

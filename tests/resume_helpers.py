@@ -27,9 +27,9 @@ REQUEST = ["--L", "10", "--theta-end", "3", "--snapshots", "1,3"]
 CHECKPOINT_MINUTES = "0.005"  # 0.3 s: many checkpoints in a short run
 
 
-def cli(engine, cache: Path):
-    return [sys.executable, "-m", "dem_reference", "run", "--engine", engine.name, *REQUEST, "--cache", str(cache),
-            "--checkpoint-minutes", CHECKPOINT_MINUTES]
+def cli(engine, cache: Path, request=REQUEST, checkpoint_minutes=CHECKPOINT_MINUTES):
+    return [sys.executable, "-m", "dem_reference", "run", "--engine", engine.name, *request, "--cache", str(cache),
+            "--checkpoint-minutes", checkpoint_minutes]
 
 
 def children(pid: int) -> list:
@@ -84,13 +84,16 @@ def assert_same_result(a: Path, b: Path):
             assert np.array_equal(np.asarray(fa[k]), np.asarray(fb[k]), equal_nan=True), (theta, k)
 
 
-def kill_and_resume(engine, cache: Path, reference: Path):
-    """Start the request, kill it (the command and the engine) at a random moment after its first
-    checkpoint, rerun it; assert it resumed and equals ``reference`` bit for bit."""
+def kill_and_resume(engine, cache: Path, reference: Path, request=REQUEST, checkpoint_minutes=CHECKPOINT_MINUTES,
+                    max_delay=1.0, timeout=240.0):
+    """Start the request, kill it (the command and the engine) at a random moment up to
+    ``max_delay`` seconds after its first checkpoint, rerun it; assert it resumed and equals
+    ``reference`` bit for bit."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    proc = subprocess.Popen(cli(engine, cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    work, first = wait_for_checkpoint(engine, cache, proc)
-    delay = random.uniform(0.0, 1.0)
+    command = cli(engine, cache, request, checkpoint_minutes)
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    work, first = wait_for_checkpoint(engine, cache, proc, timeout)
+    delay = random.uniform(0.0, max_delay)
     time.sleep(delay)
     assert proc.poll() is None, f"{engine.title} finished before the kill ({delay:.2f} s after theta {first['theta']})"
     victims = [proc.pid, *children(proc.pid)]
@@ -102,9 +105,10 @@ def kill_and_resume(engine, cache: Path, reference: Path):
             time.sleep(0.05)
     assert len(victims) > 1, "the engine process was not found: the kill would not be a crash"
     kept = engine.checkpoint(work)
-    assert kept is not None and kept["theta"] < 3.0, kept
+    theta_end = float(request[request.index("--theta-end") + 1])
+    assert kept is not None and kept["theta"] < theta_end, kept
 
-    again = subprocess.run(cli(engine, cache), capture_output=True, text=True, timeout=900, env=env)
+    again = subprocess.run(command, capture_output=True, text=True, timeout=3 * 3600, env=env)
     assert again.returncode == 0, again.stderr[-3000:]
     assert "resuming" in again.stderr, again.stderr[-2000:]
     resumed = Path(json.loads(again.stdout)["path"])

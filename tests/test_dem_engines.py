@@ -4,11 +4,14 @@ behaviour is in test_dem_yade.py and test_dem_liggghts.py."""
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 from netwatch import watch_listeners
-from resume_helpers import kill_and_resume, terminate_gracefully
+from resume_helpers import cli, kill_and_resume, terminate_gracefully
 
 import dem_reference
 from dem_reference import DEMError, Protocol, RequestError, RunLimits, RunStopped, load
@@ -290,3 +293,19 @@ def test_native_vtk_files_when_asked(engine, tmp_path):
         head = f.read_text(errors="replace")[:2000]
         assert head.startswith("# vtk DataFile") and "POINTS 21 " in head, f
     assert not list(load(run(engine, Scene(L=6), Protocol(theta_end=1.0, snapshots=(1.0,)), tmp_path)).path.rglob("*.vtk"))
+
+
+# the paper's scene (L = 100, mu = 0.5) to theta = 3, past its onset (2.2): a few minutes an engine
+PAPER_REQUEST = ["--L", "100", "--mu", "0.5", "--theta-end", "3", "--snapshots", "1,2,3"]
+
+
+@pytest.mark.validate
+def test_a_killed_paper_scene_run_resumes_to_the_uninterrupted_result(engine, tmp_path):
+    """As the L = 10 test, on the paper's scene: the uninterrupted run, then the same request
+    killed at a random moment (up to a minute after its first checkpoint, which comes every
+    0.2 min) and rerun; the result bit for bit (make validate)."""
+    ref = subprocess.run(cli(engine, tmp_path / "reference", PAPER_REQUEST, "0.2"), capture_output=True, text=True,
+                         timeout=3 * 3600, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    reference = Path(json.loads(ref.stdout)["path"])
+    kill_and_resume(engine, tmp_path / "resumed", reference, PAPER_REQUEST, "0.2", max_delay=60.0, timeout=3600.0)
