@@ -83,14 +83,16 @@ def load_average() -> str:
     return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, big: bool, numpy_once=()):
+def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, big: bool, numpy_once=(),
+                theta_end: float = 20.0, only=None):
     rows = []
     here = str(ROOT)
     for name, scene in scenes:
-        full = dict(scene=scene, theta_end=20.0, method="fast")
+        full = dict(scene=scene, theta_end=theta_end, method="fast")
         variants = [("numba", dict(full, kernel="numba"), here), ("numpy", dict(full, kernel="numpy"), here)]
         if not big:
             variants.append(("direct", dict(scene=scene, theta_end=None, method="direct"), here))
+        variants = [v for v in variants if only is None or v[0] in only]
         results = {v[0]: [] for v in variants}
         for rep in range(repeats):
             for label, cfg, path in variants:
@@ -101,7 +103,7 @@ def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, 
                     onset = results["numba"][0]["summary"]["onset_theta"]
                     cfg["theta_end"] = round(onset + window, 4)
                 results[label].append(dict(run(cfg, path), theta_end=cfg["theta_end"]))
-        if base_path and not big:
+        if base_path and not big and (only is None or "base" in only):
             cfg = dict(full, label=f"{name} before the kernel", save=str(tmp / f"{name}_base.npz"))
             results["base"] = [run(cfg, base_path)]
         fast_steps = results["numba"][0]["summary"]["steps_computed"]
@@ -110,7 +112,7 @@ def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, 
             s = rs[0]["summary"]
             secs = [r["seconds"] for r in rs]
             row = dict(scene=name, L=scene["L"], mu=scene["mu"], variant=label, kernel=s.get("kernel"),
-                       theta_range="0-20" if label != "direct" else f"{s['onset_theta']}..{rs[0]['theta_end']}",
+                       theta_range=f"0-{theta_end:g}" if label != "direct" else f"{s['onset_theta']}..{rs[0]['theta_end']}",
                        repeats=len(rs), seconds=";".join(f"{t:.2f}" for t in secs), seconds_median=med[label],
                        steps_computed=s["steps_computed"], us_per_step=1e6 * med[label] / s["steps_computed"],
                        peak_mb_max=max(r["peak_mb"] for r in rs), solves=s["solves"],
@@ -129,6 +131,9 @@ def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, 
             row["speedup_of_numba"] = t / med["numba"]
             if t_direct:
                 row["vs_direct"] = t_direct / t
+        if "numpy" not in results:
+            print(rows[-len(results):], flush=True)
+            continue
         a, b = results["numba"][0], results["numpy"][0]
         same = compare(tmp / f"{name}_numba_0.npz", tmp / f"{name}_numpy_0.npz")
         same.update(onset_identical=a["summary"]["onset_theta"] == b["summary"]["onset_theta"]
@@ -243,6 +248,8 @@ def main():
     ap.add_argument("--parts", default="scenes,big,micro")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--big-repeats", type=int, default=None, help="repeats of the big scene (default: --repeats)")
+    ap.add_argument("--theta-end", type=float, default=20.0, help="the fast runs' last theta (the scenes part)")
+    ap.add_argument("--only", default=None, help="variants to run, of numba,numpy,direct,base (default: all)")
     ap.add_argument("--name", default="bench_kernel", help="CSV name in --out (a part run on its own keeps the others')")
     ap.add_argument("--base", default="9b9b941", help="git commit of the fast stepper before the kernel ('' to skip)")
     ap.add_argument("--direct-window", type=float, default=0.3, help="theta past the onset the direct loop runs")
@@ -261,6 +268,7 @@ def main():
     cmd = "OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_kernel.py " + " ".join(sys.argv[1:])
     out = Path(a.out)
     parts = a.parts.split(",")
+    only = None if a.only is None else a.only.split(",")
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         base = ""
@@ -285,12 +293,11 @@ def main():
         # written after every scene: an interrupted benchmark keeps the scenes it finished
         for scene in scenes if "scenes" in parts else []:
             rows += part_scenes(tmp, a.repeats, base, [scene], a.direct_window, big=False,
-                                numpy_once=a.numpy_once.split(","))
+                                numpy_once=a.numpy_once.split(","), theta_end=a.theta_end, only=only)
             write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "big" in parts:
             rows += part_scenes(tmp, a.big_repeats or a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))],
-                                a.direct_window, big=True,
-                                numpy_once=[f"L{a.big_L}"])
+                                a.direct_window, big=True, numpy_once=[f"L{a.big_L}"], only=only)
             write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "micro" in parts:  # in a process of its own too: this checkout's linmodel, not an installed one
             env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")

@@ -475,3 +475,32 @@ def test_elastic_walls_onset():
     m = _one(text, rf"onset to ({NUMBER})% \(at L = 30 the model with `kw=100` is ({NUMBER})% late", "conventions")
     _agrees(m.group(2), rel, "k_w = 100 onset at L = 30")
     assert 0 < rel <= float(m.group(1))  # the bound quoted for L = 20 and 30 holds at L = 30
+
+
+def test_speed_of_the_model_table():
+    """README "Speed of the model": each scene's medians, the ratios to the kernel and the
+    extrapolated direct loop from its bench_kernel CSV, the kernel's identity with the NumPy
+    path, and the profile shares from the profile CSVs."""
+    text = _doc("README.md")
+    for label, name in (("paper, L = 100, mu = 0.5, theta 0-20", "bench_kernel_paper.csv"),
+                        ("Fig. 4, L = 100, mu = 0.1, theta 0-5", "bench_kernel_fig4_theta5.csv")):
+        d = _csv(name).set_index("variant")
+        k = d.loc["numba", "seconds_median"]
+        cells = [k, d.loc["numpy", "seconds_median"], d.loc["numpy", "seconds_median"] / k,
+                 d.loc["base", "seconds_median"], d.loc["base", "seconds_median"] / k,
+                 d.loc["direct", "seconds_extrapolated"], d.loc["direct", "seconds_extrapolated"] / k]
+        pattern = (rf"\| {re.escape(label)} \| ({NUMBER}) s[^|]*\| ({NUMBER}) s \(({NUMBER})x\) \| ({NUMBER}) s "
+                   rf"\(({NUMBER})x\) \| ({NUMBER}) s \(({NUMBER})x\) \| `benchmarks/results/{re.escape(name)}` \|")
+        _check(text, pattern, cells, label)
+        row = d.loc["numba"]
+        assert row["max_rel_diff_Psi"] == row["max_rel_diff_N"] == row["max_rel_diff_T"] == 0, name
+        assert all(bool(row[c]) for c in d.columns if c.endswith("_identical")), name
+    least = min(float(x) for x in _csv("bench_kernel_paper.csv").set_index("variant").loc["numba", "seconds"].split(";"))
+    _check(text, rf"\| 23.7 s \(({NUMBER}) s least loaded\)", [least], "least loaded")
+    share = {n: _csv(f"profile_{n}_numba.csv").set_index("function")["share_of_total"] for n in ("paper", "fig4")}
+    solve = "~:0(<method 'solve' of 'SuperLU' objects>)"
+    loop = "kernel.py:49(candidate_steps)"
+    _check(text, rf"At the paper scene the response columns' sparse solves \(SuperLU\) take ({NUMBER})% of the time "
+           rf"and the compiled candidate loop ({NUMBER})%; at Fig. 4's \(theta 0-8\) the compiled loop takes ({NUMBER})%, "
+           rf"the solves ({NUMBER})%", [100 * share["paper"][solve], 100 * share["paper"][loop],
+                                        100 * share["fig4"][loop], 100 * share["fig4"][solve]], "profile shares")
