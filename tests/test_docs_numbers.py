@@ -504,3 +504,10 @@ def test_speed_of_the_model_table():
            rf"and the compiled candidate loop ({NUMBER})%; at Fig. 4's \(theta 0-8\) the compiled loop takes ({NUMBER})%, "
            rf"the solves ({NUMBER})%", [100 * share["paper"][solve], 100 * share["paper"][loop],
                                         100 * share["fig4"][loop], 100 * share["fig4"][solve]], "profile shares")
+
+
+def test_speed_of_the_model_at_L300():
+    """README: the L = 300 run's time and peak memory from bench_kernel_L300.csv."""
+    row = _csv("bench_kernel_L300.csv").set_index("variant").loc["numba"]
+    _check(_doc("README.md"), rf"At L = 300 \(mu = 0.5, theta 0-20\) the kernel took ({NUMBER}) s with a peak memory "
+           rf"of ({NUMBER}) MB", [row["seconds_median"], row["peak_mb_max"]], "L = 300")
