@@ -110,19 +110,30 @@ def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
         first.communicate()  # waits and closes the pipe
 
 
+def _default_sigint():
+    # a shell starts background jobs with SIGINT ignored, and Python then installs no
+    # KeyboardInterrupt handler: the run under test gets the default a terminal gives it
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_and_signal(out, sig, after_snapshots=12, L=24):
     # past the onset (the 9 snapshots before it are closed forms, written at once), in a run long
     # enough to be signalled in its loop however fast the machine (the kernel does 1e-4 in seconds)
-    proc = subprocess.Popen([*PY, "linmodel", "run", "--L", str(L), "--dtheta", "1e-5", "--theta-end", "20",
+    proc = subprocess.Popen([*PY, "linmodel", "run", "--L", str(L), "--dtheta", "2e-5", "--theta-end", "20",
                              "--snapshots", ",".join(str(t) for t in np.arange(0.25, 20, 0.25)), "--quiet",
-                             "--out", str(out)], stderr=subprocess.PIPE, text=True)
-    for _ in range(1200):
-        if out.exists() and len(snapshot_folders(out)) >= after_snapshots:
-            break
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run ended before it was signalled: no test"
-    proc.send_signal(sig)
-    proc.stderr_text = proc.communicate(timeout=60)[1]  # waits and closes the pipe
+                             "--out", str(out)], stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    try:
+        for _ in range(4800):
+            if out.exists() and len(snapshot_folders(out)) >= after_snapshots:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it was signalled: no test"
+        proc.send_signal(sig)
+        proc.stderr_text = proc.communicate(timeout=60)[1]  # waits and closes the pipe
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     return proc
 
 
