@@ -311,7 +311,7 @@ def test_migration_table_and_its_sensitivity():
     base = d[d.dtheta == 1e-3].set_index("mu")
     cols = ["mu_prime", "beta_c", "theta_zones", "beta_late", "drift_early", "drift_late", "migration_distance",
             "migration_per_length"]
-    rows = _table_rows("docs/reduced_model.md", r"0\.1|0\.3|0\.5|1\.0", "Migration")
+    rows = _table_rows("docs/reduced_model.md", r"0\.1|0\.3|0\.5|1\.0", "Migration of zones against mu")
     assert [float(r[0]) for r in rows] == list(base.index)
     for cells in rows:
         r = base.loc[float(cells[0])]
@@ -511,3 +511,26 @@ def test_speed_of_the_model_at_L300():
     row = _csv("bench_kernel_L300.csv").set_index("variant").loc["numba"]
     _check(_doc("README.md"), rf"At L = 300 \(mu = 0.5, theta 0-20\) the kernel took ({NUMBER}) s with a peak memory "
            rf"of ({NUMBER}) MB", [row["seconds_median"], row["peak_mb_max"]], "L = 300")
+
+
+def test_tracked_migration_table():
+    """docs/reduced_model.md: every row of the tracked-migration table (mean ± std over the four
+    variants) from bench_migration_tracked.csv, and the first tensions quoted from the runs."""
+    text = _doc("docs/reduced_model.md")
+    d = _csv("bench_migration_tracked.csv")
+    cols = [("tracked_beta", 2), ("tilt_over_beta_c", 2), ("tracked_motion", 2), ("tracked_growth", 2),
+            ("tracked_births", 1), ("triangle_width", 1), ("shift_drift_late", 2)]
+    for _, r in d.iterrows():
+        pattern = (rf"\| {r['mu']:g} \| ({NUMBER}) \| ({NUMBER}) \| ({NUMBER}) ± ({NUMBER}) \| ({NUMBER}) \| "
+                   rf"({NUMBER}) ± ({NUMBER}) \| ({NUMBER}) ± ({NUMBER}) \| ({NUMBER}) ± ({NUMBER}) \| "
+                   rf"({NUMBER}) ± ({NUMBER}) \| ({NUMBER}) ± ({NUMBER}) \|")
+        values = [r["mu_prime"], r["beta_c"]]
+        for c, _digits in cols:
+            values += [r[c]] if c == "tilt_over_beta_c" else [r[c], r[c + "_std"]]
+        _check(text, pattern, values, f"migration row mu = {r['mu']:g}")
+    runs = _csv("bench_migration_tracked_runs.csv")
+    late = runs[runs["mu"] >= 0.5]["first_tension"]
+    _check(text, rf"from theta ({NUMBER})-({NUMBER}) at mu >= 0.5", [late.min(), late.max()], "first tension")
+    one = runs[runs["mu"] == 1.0]["first_tension"]
+    _check(text, rf"the first tension comes at ({NUMBER})-({NUMBER}): two variants", [one.min(), one.max()],
+           "first tension at mu = 1")
