@@ -534,3 +534,23 @@ def test_tracked_migration_table():
     one = runs[runs["mu"] == 1.0]["first_tension"]
     _check(text, rf"the first tension comes at ({NUMBER})-({NUMBER}): two variants", [one.min(), one.max()],
            "first tension at mu = 1")
+
+
+def test_dem_rate_ladder_at_low_friction():
+    """docs/dem_protocol.md: the onset and the first-slip row's T of each engine at each rate of
+    the ladder (dem_rate_ladder_L100_mu0.1.csv)."""
+    text = _doc("docs/dem_protocol.md")
+    d = _csv("dem_rate_ladder_L100_mu0.1.csv")
+    y, lg = d[d.engine == "yade"].sort_values("rate_factor", ascending=False), \
+        d[d.engine == "liggghts"].sort_values("rate_factor", ascending=False)
+    _check(text, rf"YADE's first slip comes ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% early",
+           list(-100 * y.fine_rel), "YADE onsets")
+    f = list(100 * lg.fine_rel)
+    _check(text, rf"LIGGGHTS' ({NUMBER})% early, ({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early",
+           [-f[0], f[1], -f[2], -f[3]], "LIGGGHTS onsets")
+    _check(text, rf"by ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% \(YADE, relative L2\) and ({NUMBER})%, "
+           rf"({NUMBER})%, ({NUMBER})% and ({NUMBER})% \(LIGGGHTS\)",
+           list(100 * y.row_T_rel_l2) + list(100 * lg.row_T_rel_l2), "row T")
+    _check(text, rf"YADE's robust onset \(a tenth of the row at its limit\) is ({NUMBER})%, ({NUMBER})%, ({NUMBER})% "
+           rf"and ({NUMBER})% early", list(-100 * y.robust_rel), "YADE robust onsets")
+    assert lg.robust_rel.isna().iloc[-1]  # "does not reach its limit before theta 0.7"
