@@ -1,10 +1,12 @@
 """The runs that measure each side's uncertainty: physically equivalent runs of the same scene.
 
 The model: the paper's rigid walls and walls as stiff as the DEM's (both are compared with the
-engines), walls ten times stiffer still, half the step, and disks whose radii differ at
-``DIRECTION_PERTURBATION`` of a diameter (seeds 1, 2, ...). Round-off (a ``1e-12`` change of
-``Psi^0``) does not reach the competition of the zones; a change of the disks' lever arms of a
-billionth does (measured: docs/verdict.md). Each engine declares its own variants
+engines), walls ten times stiffer still, half the step, and every contact's line of centres
+turned at random by ``DIRECTION_PERTURBATION`` radians (seeds 1, 2, ...), as disks placed off
+their sites would have them. Round-off (a ``1e-12`` change of ``Psi^0``) does not reach the
+competition of the zones, and a change of the radii alone does not enter the linear model at
+all; the turned contacts do (measured: ``benchmarks/results/model_variants_L30_mu*.csv``, by
+``benchmarks/bench_model_variants.py``). Each engine declares its own variants
 (``Engine.uncertainty_variants``: half the rate, another damping).
 
 A model run is a cache entry (``linmodel.cache``) keyed by everything that determines it, the
