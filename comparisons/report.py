@@ -287,7 +287,9 @@ README_END = "<!-- /verdicts -->"
 def summary_label(s: dict) -> str:
     """How a comparison's scene is named in verdict tables and figures."""
     sc = s["scene"]
-    return f"L = {sc['L']}, mu = {sc['mu']:g}" + (", fixed walls" if sc.get("walls") == "fixed" else "")
+    vv20 = any("undetermined" in c for c in s.get("comparisons", []))  # decided by the V&V 20 rule
+    return (f"L = {sc['L']}, mu = {sc['mu']:g}" + (", fixed walls" if sc.get("walls") == "fixed" else "")
+            + (", V&V 20" if vv20 else ""))
 
 
 def verdict_markdown(summaries: dict) -> str:

@@ -49,6 +49,13 @@ def test_readme_summary_of_the_verdicts_is_the_committed_reports():
     assert "every asserted measure passes on every pair at L = 30, mu = 0.5 and on Fig. 3's scene" in text
     assert "Fig. 4's scene (mu = 0.1) fails its onset and late zone angles" in text
     results = ROOT / "docs" / "results"
+    vv20 = json.loads((ROOT / "docs" / "results" / "compare_L30_yade" / "summary.json").read_text())
+    counts = {(c["passed"], c["failed"], c["undetermined"], c["asserted"]) for c in vv20["comparisons"]}
+    (p, f, u, n), = counts  # every pair the same
+    assert (f"Each of its pairs has {p} measures passing, {f} failing and {u} not determined of {n}: the robust "
+            "onset") in text
+    undetermined = {r["measure"] for c in vv20["comparisons"] for r in c["rows"] if r["status"] == "not determined"}
+    assert undetermined == {"robust onset theta (a tenth of the first slip's row)"}, undetermined
     for name in ("compare_L30", "compare_L100_mu0.5"):
         assert not _failing_measures(json.loads((results / name / "summary.json").read_text())), name
     fails = _failing_measures(json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text()))
