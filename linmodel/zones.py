@@ -254,10 +254,10 @@ def tracked_zone_measures(theta, slip, i, j, L, h, theta_stop=None, window=1.0, 
 
     late_births = [n for t, n in births if t >= appear + early]
     span = window * len(late_births)
-    growth = wmean("growth")
-    summary = dict(theta_zones=appear, theta_stop=stop, motion=wmean("motion"), growth=growth,
+    motion, growth = wmean("motion"), wmean("growth")
+    summary = dict(theta_zones=appear, theta_stop=stop, motion=motion, growth=growth,
                    births=float(sum(late_births) / span) if span else np.nan,
-                   motion_per_growth=wmean("motion") / growth if growth else np.nan, beta=wmean("beta"),
+                   motion_per_growth=motion / growth if growth else np.nan, beta=wmean("beta"),
                    n_zones=float(np.mean([len(zs) for t, zs in windows if t >= appear + early]))
                    if any(t >= appear + early for t, _ in windows) else np.nan)
     return summary, rows

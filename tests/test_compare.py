@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from standin_engine import StandInEngine
 
 from comparisons import measures as M
 from comparisons.compare import TOL
-from dem_reference.engine import Engine
 from linmodel import Scene, simulate
 from linmodel.coulomb import onset_from_ratio_history
 from linmodel.lattice import make_lattice
@@ -154,14 +154,8 @@ sys.exit(1)
 """
 
 
-class FailingEngine(Engine):
-    name, title, packages = "failing", "FAILING", ("none",)
-
-    def available(self):
-        return True
-
-    def version(self):
-        return "stand-in"
+class FailingEngine(StandInEngine):
+    name, title = "failing", "FAILING"
 
     def inputs(self, scene, protocol, options):
         return {"fail.py": WAIT_THEN_FAIL}

@@ -13,10 +13,10 @@ import time
 from pathlib import Path
 
 import pytest
+from standin_engine import StandInEngine
 
 import dem_reference
 from dem_reference import Protocol, RunLimits, RunStopped
-from dem_reference.engine import Engine
 from linmodel import Scene
 
 REPO = Path(__file__).resolve().parents[1]
@@ -29,18 +29,12 @@ exec sleep 120
 """
 
 
-class SilentEngine(Engine):
-    name, title, packages = "silent", "SILENT", ("none",)
+class SilentEngine(StandInEngine):
+    name, title = "silent", "SILENT"
     progress_prefixes = ("PROGRESS",)
 
     def __init__(self):
         self.resumed = []
-
-    def available(self):
-        return True
-
-    def version(self):
-        return "stand-in"
 
     def inputs(self, scene, protocol, options):
         return {"run.sh": SILENT}
