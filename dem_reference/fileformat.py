@@ -25,8 +25,8 @@ WALL_BODY = {"xi": 0, "eta": 1}
 DISK_BODY0 = 2
 CONTACT_FIELDS = ["id1", "id2", "kind", "i", "j", "fn_x", "fn_y", "fs_x", "fs_y", "cp_x", "cp_y",
                   "n_x", "n_y", "overlap"]
-HIST_KEYS = ["theta", "max_ratio", "n_sliding", "n_sliding_xi", "n_near", "n_row_at_limit", "torque_row",
-             "torque_wall", "unbalanced", "kinetic", "n_contacts", "iteration", "rate", "held"]
+HIST_KEYS = ["theta", "max_ratio", "n_sliding", "n_sliding_xi", "n_near", "n_row_at_limit", "n_row_ever_at_limit",
+             "torque_row", "torque_wall", "unbalanced", "kinetic", "n_contacts", "iteration", "rate", "held"]
 SNAPSHOT_KEYS = ["theta", "alpha", "iteration", "time", "contacts", "body_id", "i", "j", "pos", "refpos",
                  "rot", "vel", "wall_rot"]  # and, where the engine integrates displacements, tracked_pos
 META = "meta.json"

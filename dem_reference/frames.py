@@ -100,6 +100,10 @@ class Frames:
         row = geometry.first_slip_row
         self.first_row = np.zeros((2, L + 1, L + 1), bool)
         self.first_row[lat.is_eta[row].astype(int), ci[row], cj[row]] = True
+        # which of them have been at the limit at any history row so far: the model's robust onset
+        # counts contacts that have slipped, not those sliding now, and a DEM contact that reached
+        # its limit can fall back below it between rows
+        self.row_ever = np.zeros_like(self.first_row)
         self.L = L
 
     # --- one frame ----------------------------------------------------------------------------
@@ -150,6 +154,9 @@ class Frames:
         in_row[lat_checked] = self.first_row[kind[lat_checked].astype(int), c[lat_checked, 3].astype(int),
                                              c[lat_checked, 4].astype(int)]
         n_row = int((at_limit & in_row[checked]).sum())
+        hit = checked.copy()
+        hit[checked] = at_limit & in_row[checked]
+        self.row_ever[kind[hit].astype(int), c[hit, 3].astype(int), c[hit, 4].astype(int)] = True
         t_w, n_w = g.wall_frame(fr.alpha)
         turning = c[:, 2] == ff.KIND[self.scene.rotating + "-wall"]
         f_on_disk = c[turning, 5:7] + c[turning, 7:9]
@@ -177,6 +184,7 @@ class Frames:
         return dict(theta=fr.theta, max_ratio=float(ratio.max()) if ratio.size else 0.0,
                     n_sliding=int(at_limit.sum()), n_sliding_xi=int((at_limit & is_xi).sum()),
                     n_near=int(((ratio >= 1 - NEAR_LIMIT) & ~at_limit).sum()), n_row_at_limit=n_row,
+                    n_row_ever_at_limit=int(self.row_ever.sum()),
                     torque_row=torque_row / unit_torque,
                     torque_wall=torque_wall / unit_torque, unbalanced=unbalanced, kinetic=kinetic,
                     n_contacts=int(disk.sum()), iteration=int(fr.iteration), rate=float(fr.rate), held=int(fr.held))

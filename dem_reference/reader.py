@@ -155,8 +155,9 @@ class DemRun:
     def history(self) -> pd.DataFrame:
         """theta, max_ratio (max |F_t|/(mu F_n)), n_sliding (disk contacts at the limit),
         n_sliding_xi (of them on xi contacts), n_near (within ``frames.NEAR_LIMIT`` of it, not at
-        it), torque_row (wall torque about the pivot from the contact forces on the wall row,
-        m g 2a, the model's ``sum_i i R_i``), torque_wall (the same from the wall's own contacts;
+        it), n_row_at_limit (contacts of the model's first slip's row at the limit),
+        n_row_ever_at_limit (of that row, those at the limit at this or an earlier row),
+        torque_row (wall torque about the pivot from the contact forces on the wall row, m g 2a, the model's ``sum_i i R_i``), torque_wall (the same from the wall's own contacts;
         noisy with stiff walls), unbalanced, kinetic, n_contacts, iteration, rate (rad per time
         unit, the last used), held (iterations the wall stood still since the previous row).
         Results written before a column existed lack it."""
@@ -169,15 +170,17 @@ class DemRun:
         return onset_from_ratio_history(h["theta"], h["max_ratio"])
 
     def robust_onset(self) -> float | None:
-        """The theta at which ``robust_count`` contacts of the first slip's row are at their
-        Coulomb limit (``linmodel.coulomb.robust_count``), between the two history rows around it:
-        the k-th contact's arrival taken as evenly spread over that interval (None: never, or a
-        result without the count)."""
+        """The theta at which ``robust_count`` contacts of the first slip's row have been at their
+        Coulomb limit (``linmodel.coulomb.robust_count``; the model counts contacts that have
+        slipped), between the two history rows around it: the k-th contact's arrival taken as
+        evenly spread over that interval (None: never, or a result without the count). Results
+        written before the ``n_row_ever_at_limit`` column count the contacts at the limit at each row."""
         h = self.history()
         k = self.meta.get("robust_count")
-        if k is None or "n_row_at_limit" not in h:
+        col = next((c for c in ("n_row_ever_at_limit", "n_row_at_limit") if c in h), None)
+        if k is None or col is None:
             return None
-        n, th = h["n_row_at_limit"].to_numpy(float), h["theta"].to_numpy(float)
+        n, th = h[col].to_numpy(float), h["theta"].to_numpy(float)
         hit = np.flatnonzero(n >= k)
         if not hit.size:
             return None

@@ -242,3 +242,35 @@ def test_dem_wall_torques_equal_the_moment_of_the_forces_summed_by_hand(tmp_path
     assert row["torque_row"] == pytest.approx(hand, rel=1e-6)
     assert hand == pytest.approx(res.history["wall_torque"].iloc[-1], rel=1e-6)
     assert abs(tw @ n_w) < 1e-15
+
+
+def test_dem_robust_onset_counts_first_row_contacts_that_have_been_at_their_limit(tmp_path):
+    """The model's robust onset counts the first slip's row contacts that have slipped; a DEM
+    contact that reached its limit and fell back below it still counts. Two frames, engine-free:
+    in the first, three contacts of the row (chosen here by their lattice indices) are put on
+    their Coulomb limit by hand, in the second they are back at half of it."""
+    scene = Scene(L=9, mu=0.5)
+    res = simulate(scene, theta_end=1.0, dtheta=1e-2, snapshots=[1.0])
+    s = res.state(1.0)
+    geo = Geometry(scene.L, scene.alpha0)
+    dem = DemGeometry(scene, Protocol(theta_end=1.0, snapshots=(1.0,)))
+    d = geo.pos[geo.upper] - geo.pos[geo.lower]
+    n = d / np.linalg.norm(d, axis=1)[:, None]
+    perp = np.where(geo.is_eta[:, None], geo.eta_perp, geo.xi_perp)
+    # the surface row of eta contacts: upper disk on the free surface i + j = L - 1
+    top = geo.is_eta & (np.array([sum(geo.sites[u]) for u in geo.upper]) == scene.L - 1)
+    picked = np.flatnonzero(top)[:3]
+    frames = Frames(dem, tmp_path)
+    assert frames.first_row.sum() == top.sum()  # the row the model's first slip is on
+    rows = []
+    for share in (1.0, 0.5):
+        t = scene.kt * s.T
+        t[picked] = share * scene.mu * np.abs(s.N[picked]) * np.sign(s.T[picked])
+        f = s.N[:, None] * n + t[:, None] * perp
+        fr = RawFrame(theta=1.0, alpha=dem.units.angle_from_theta(1.0), iteration=0, time=0.0, rate=0.0,
+                      pos=geo.pos.copy(), vel=np.zeros((geo.n, 2)), omega=np.zeros(geo.n), rot=np.zeros(geo.n),
+                      pairs=np.column_stack([geo.lower, geo.upper]), f_pair=-f, wall=np.zeros(0, int),
+                      wall_disk=np.zeros(0, int), f_wall=np.zeros((0, 2)), wall_overlap=np.zeros(0))
+        rows.append(frames.history_row(fr, frames.contacts(fr)))
+    assert [r["n_row_at_limit"] for r in rows] == [3, 0]
+    assert [r["n_row_ever_at_limit"] for r in rows] == [3, 3]
