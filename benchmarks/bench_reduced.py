@@ -12,10 +12,15 @@ migration  the zone measures of each saved run (linmodel.zones): tilt of growing
 onset      onset per depth, full against reduced (theta_c = -N'^0), as k_t -> 0 at fixed mu'.
 limit      the reduced solver's slip field against the full model's as k_t -> 0 at fixed mu'
            (fixed L, and L scaled as 1/sqrt(k_t)); the error exponent in eps = sqrt(k_t).
+limit_fixed  the same on ``walls='fixed'`` scenes (the reduced wall conditions' exact lowest order):
+           ``bench_reduced_limit_fixed.csv``.
 zone       eq. (29): a prescribed straight slip line in the full model, the decay of its field
            with distance from the tip, the screened region and the direction of largest nu.E'.
 stability  eqs. (31)-(34): the critical state of eq. (27) perturbed at slope beta, the threshold
            against eq. (33), and growth above it only.
+fullstability  eqs. (31)-(34) in the full model: its critical state on a torus of the scene's
+           lattice (linmodel.periodic), the band added as extra slip, the threshold against eq.
+           (33) over beta and the full loop's growth at fixed theta: ``bench_reduced_fullstability.csv``.
 figures    PNGs into docs/reduced_model/ from the committed CSVs.
 
 Results: ``<out>/bench_<name>.csv`` with the exact command, date and machine in a comment header.
@@ -113,7 +118,10 @@ def part_onset(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.01, 0.001, 1e-4), L=3
     write_csv(out / "bench_reduced_onset.csv", rows, cmd)
 
 
-def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.001), L=30, fractions=(1.5, 2.0, 3.0)):
+def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.001), L=30, fractions=(1.5, 2.0, 3.0),
+               walls="sliding", name="bench_reduced_limit.csv"):
+    """``walls='fixed'`` (part ``limit_fixed``): the scenes whose lowest order the reduced model's
+    wall conditions are exactly (linmodel.reduced.operators), to set against the sliding walls'."""
     from linmodel.reduced.checks import power_law_exponent, scene_at, slip_field_errors
 
     rows = []
@@ -123,8 +131,8 @@ def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.00
             if LL > 200:
                 continue
             t = time.perf_counter()
-            for r in slip_field_errors(scene_at(mup, kt, L=LL), fractions=fractions, steps_per_unit=1000):
-                rows.append(dict(family="L ~ 1/sqrt(k_t)" if scaled else "fixed L", mu_prime=mup, kt=kt,
+            for r in slip_field_errors(scene_at(mup, kt, L=LL, walls=walls), fractions=fractions, steps_per_unit=1000):
+                rows.append(dict(family="L ~ 1/sqrt(k_t)" if scaled else "fixed L", walls=walls, mu_prime=mup, kt=kt,
                                  eps=np.sqrt(kt), L=LL, seconds=time.perf_counter() - t, **r))
             print(rows[-1], flush=True)
     for fam in ("fixed L", "L ~ 1/sqrt(k_t)"):
@@ -133,8 +141,8 @@ def part_limit(out: Path, cmd: str, mup=2.236, kts=(0.1, 0.03, 0.01, 0.003, 0.00
             if len(sel) >= 2:
                 for key in ("err_interior", "err_all"):
                     p = power_law_exponent([r["eps"] for r in sel], [r[key] for r in sel])
-                    rows.append(dict(family=fam, f=f, fit=f"exponent of {key} in eps", exponent=p))
-    write_csv(out / "bench_reduced_limit.csv", rows, cmd)
+                    rows.append(dict(family=fam, walls=walls, f=f, fit=f"exponent of {key} in eps", exponent=p))
+    write_csv(out / name, rows, cmd)
 
 
 def part_zone(out: Path, cmd: str, mups=(0.25, 0.5, 1.0, 2.236, 4.0)):
@@ -180,6 +188,75 @@ def part_stability(out: Path, cmd: str, mups=(0.5, 1.0, 2.236, 4.0)):
                              growth=critical_state_growth(beta_c(mup), mup, fac * thr_c, nx=min(nx, 512), ny=128, lx=lx)))
         print(rows[-1], flush=True)
     write_csv(out / "bench_reduced_stability.csv", rows, cmd)
+
+
+def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0, n_i=96, n_j=128,
+                       fracs=(0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95), over=1.5,
+                       conv=((0.1, 2.0, 64, 128), (0.1, 4.0, 128, 128), (0.03, 2.0, 64, 232), (0.03, 4.0, 128, 232),
+                             (0.01, 2.0, 64, 405), (0.01, 4.0, 128, 405))):
+    """eqs. (31)-(34) in the full model: its critical state on a torus of the scene's lattice
+    (linmodel.periodic, k_t and alpha0 of the scene, mu = mu' sqrt(k_t/2)), the band of slope beta
+    added as extra slip, the threshold (two equilibrium solves) and the full loop at fixed theta
+    from a perturbation of peak/mean ``over / beta_c^2`` (eq. (34)'s minimum times ``over``), for
+    every beta of the grid ``fracs mu'`` and beta_c; at beta_c also the loop at 0.9-1.1 of the
+    full model's own threshold, and the threshold as k_t -> 0 and with a wider band (``conv``:
+    ``(k_t, width, n_i, n_j)``, mu' = 2.236)."""
+    from linmodel.reduced import band_gain, beta_c, stability_threshold
+    from linmodel.reduced.checks import (
+        critical_state_growth,
+        critical_state_threshold,
+        full_band_torus,
+        full_critical_state_growth,
+        full_critical_state_threshold,
+        lattice_band,
+        scene_at,
+    )
+    from linmodel.solver import LinearSolver
+
+    def case(mup, kt, b, width, n_i, n_j):
+        t = time.perf_counter()
+        ops, be = full_band_torus(scene_at(mup, kt), b, n_i=n_i, n_j=n_j)
+        band = lattice_band(ops, be, width)
+        lin = LinearSolver(ops.K)
+        thr = full_critical_state_threshold(ops, band, solver=lin)
+        lx = float(n_i)
+        fft = critical_state_threshold(be, mup, nx=4 * n_i, ny=256, lx=lx, width=width)
+        row = dict(mu_prime=mup, kt=kt, eps=np.sqrt(kt), width=width, n_i=n_i, n_j=n_j, shift=ops.shift,
+                   beta=be, beta_c=beta_c(mup), threshold_full=thr["threshold"],
+                   threshold_eq33=float(stability_threshold(be, mup)), threshold_eq27_fft=fft,
+                   peak_over_mean_max=float(band.max() / band.mean()), gain_eq32=float(band_gain(be, mup)),
+                   m_uniform=thr["m_uniform_min"], xi_base_margin=thr["xi_base_margin"])
+        return ops, band, lin, row, t
+
+    rows = []
+    for mup in mups:
+        bc = beta_c(mup)
+        R = over / bc**2
+        for b in sorted(list(np.array(fracs) * mup) + [bc]):
+            ops, band, lin, row, t = case(mup, kt, b, width, n_i, n_j)
+            g = full_critical_state_growth(ops, band, R, solver=lin)
+            G = row["gain_eq32"]
+            rows.append(dict(what="beta scan", ratio=R, **row, **g,
+                             grows_eq33=bool(row["threshold_eq33"] < R), grows_full_threshold=bool(row["threshold_full"] < R),
+                             rate_eq32=(1 + G) / 2 if row["threshold_eq33"] < R else 1.0,
+                             growth_eq27_fft=critical_state_growth(row["beta"], mup, R, nx=4 * n_i, ny=128, lx=float(n_i),
+                                                                   width=width),
+                             seconds=time.perf_counter() - t))
+            print({k: rows[-1][k] for k in ("mu_prime", "beta", "threshold_full", "threshold_eq33", "rate", "growth")},
+                  flush=True)
+        ops, band, lin, row, t = case(mup, kt, bc, width, n_i, n_j)
+        for fac in (0.9, 0.99, 1.01, 1.1):
+            g = full_critical_state_growth(ops, band, fac * row["threshold_full"], solver=lin)
+            rows.append(dict(what="growth at beta_c", ratio=fac * row["threshold_full"], ratio_over_threshold=fac, **row,
+                             **g, seconds=time.perf_counter() - t))
+    for kt_c, w, ni, nj in conv:
+        ops, band, lin, row, t = case(2.236, kt_c, beta_c(2.236), w, ni, nj)
+        g = full_critical_state_growth(ops, band, over / beta_c(2.236) ** 2, solver=lin)
+        rows.append(dict(what="convergence at beta_c", ratio=over / beta_c(2.236) ** 2, **row, **g,
+                         rate_eq32=(1 + row["gain_eq32"]) / 2, seconds=time.perf_counter() - t))
+        print({k: rows[-1][k] for k in ("kt", "width", "beta", "threshold_full", "threshold_eq33", "rate", "seconds")},
+              flush=True)
+    write_csv(out / "bench_reduced_fullstability.csv", rows, cmd)
 
 
 def part_migration(out: Path, cmd: str, arrays: Path):
@@ -249,10 +326,14 @@ def main():
         part_onset(out, cmd)
     if "limit" in parts:
         part_limit(out, cmd)
+    if "limit_fixed" in parts:
+        part_limit(out, cmd, walls="fixed", name="bench_reduced_limit_fixed.csv")
     if "zone" in parts:
         part_zone(out, cmd)
     if "stability" in parts:
         part_stability(out, cmd)
+    if "fullstability" in parts:
+        part_fullstability(out, cmd)
     if "figures" in parts:
         from reduced_figures import make_figures
 

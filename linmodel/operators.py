@@ -70,6 +70,18 @@ def contact_operators(lat: Lattice, alpha0_rad: float, angles: np.ndarray | None
     return BN, BT, sgn
 
 
+def contact_stiffness(BN: sp.spmatrix, BT: sp.spmatrix, kt: float) -> sp.csc_matrix:
+    """The contact springs' stiffness, the Hessian of eq. (10) in q: ``B_N^T B_N + k_t B_T^T B_T``
+    (the lattice's and the periodic box's, linmodel.periodic)."""
+    return (BN.T @ BN + kt * (BT.T @ BT)).tocsc()
+
+
+def slip_load(BT: sp.spmatrix, sgn: np.ndarray, kt: float) -> sp.csc_matrix:
+    """The equilibrium's right-hand side per unit slip: ``-dE/dq`` from ``T = B_T q + sgn Psi``
+    at q = 0, ``-k_t B_T^T diag(sgn)`` (eqs. (11)-(13))."""
+    return (-kt * (BT.T.tocsc() @ sp.diags(sgn))).tocsc()
+
+
 def gravity_vector(lat: Lattice, scene: Scene) -> np.ndarray:
     """Gradient of the gravitational energy (eq. (9)): ``E_g = g_xi U + g_eta V`` per site."""
     n = lat.n_sites
@@ -277,7 +289,7 @@ def build_operators(scene: Scene, angles: np.ndarray | None = None) -> Operators
         BT.eliminate_zeros()
     G = gravity_vector(lat, scene)
     P, w, n_trans = rigid_wall_map(lat, scene)
-    Kfull = (BN.T @ BN + scene.kt * (BT.T @ BT)).tocsc()
+    Kfull = contact_stiffness(BN, BT, scene.kt)
     BW = h1 = None
     if scene.kw is not None:
         BW, h1 = wall_operator(lat, scene)
@@ -289,5 +301,5 @@ def build_operators(scene: Scene, angles: np.ndarray | None = None) -> Operators
     b1 = -(PT @ (Kfull @ w))
     if BW is not None:
         b1 = b1 - scene.kw * (PT @ (BW.T @ h1))
-    Bpsi = (-scene.kt * (PT @ BT.T.tocsc() @ sp.diags(sgn))).tocsc()
+    Bpsi = (PT @ slip_load(BT, sgn, scene.kt)).tocsc()
     return Operators(scene, lat, BN, BT, sgn, G, P, w, n_trans, BW, h1, K, b0, b1, Bpsi, prescribed)

@@ -15,13 +15,15 @@ import math
 
 import numpy as np
 
-from ..coulomb import onset_per_contact
+from ..coulomb import coulomb_limit, onset_per_contact
 from ..equilibrium import initial_state, linear_response
 from ..lattice import make_lattice
 from ..operators import build_operators
+from ..periodic import periodic_operators
 from ..scene import Scene
 from ..simulate import simulate
 from ..solver import LinearSolver
+from ..stepping import StepContext, step_at
 from .operators import reduced_grid, reduced_operators
 from .solver import simulate_reduced
 
@@ -86,7 +88,9 @@ def onset_by_depth(scene: Scene, depths=(1, 2, 4, 8, 16)):
 def slip_field_errors(scene: Scene, fractions=(1.5, 2.0, 3.0), steps_per_unit=1000, refine=1, N0="full"):
     """Reduced loop against the full loop at ``theta = f theta_1`` (``theta_1 = 2 mu g_eta / k_t``,
     the surface onset), both with ``dtheta = theta_1 / steps_per_unit``: relative L2 errors of
-    psi_eta over all eta contacts and over the interior."""
+    psi_eta over all eta contacts and over the interior. With ``walls='fixed'`` the eta contacts
+    along the eta-wall are no contacts of the model (``Operators.prescribed``: no spring, no
+    slip) and are left out of both."""
 
     th1 = 2 * scene.mu * scene.g_eta / scene.kt
     snaps = [f * th1 for f in fractions]
@@ -96,12 +100,13 @@ def slip_field_errors(scene: Scene, fractions=(1.5, 2.0, 3.0), steps_per_unit=10
     lat = full.ops.lat
     e = lat.is_eta
     ci, cj = lat.contact_ij()
-    m_in = interior_mask(ci[e], cj[e], scene.L)
+    keep = ~full.ops.prescribed[e]
+    m_in = interior_mask(ci[e], cj[e], scene.L)[keep]
     rows = []
     for f, th in zip(fractions, snaps):
         s = full.state(th)
-        pf = (s.Psi - full.Psi0)[e]
-        pr = red.psi_eta(th)
+        pf = (s.Psi - full.Psi0)[e][keep]
+        pr = red.psi_eta(th)[keep]
         xi_slip = float(np.abs((s.Psi - full.Psi0)[~e]).sum())
         rows.append(dict(f=f, theta=th, err_all=float(np.linalg.norm(pr - pf) / np.linalg.norm(pf)),
                          err_interior=float(np.linalg.norm((pr - pf)[m_in]) / np.linalg.norm(pf[m_in])),
@@ -263,3 +268,97 @@ def critical_state_growth(beta, mup, ratio, iterations=40, nx=128, ny=128, lx=64
             break
         dpsi = dpsi + np.maximum(-margin, 0.0)
     return float((dpsi.max() - dpsi.mean()) / peak0)
+
+
+# ---------------------------------------------------------------------------- eqs. (30)-(34), full model
+def full_band_torus(scene: Scene, beta: float, n_i: int = 96, n_j: int = 128, **base):
+    """The full model's torus (linmodel.periodic) in the critical state, sheared so that a band of
+    ``zeta = xi - beta eta'`` closes on itself: ``shift = round(beta h' n_j)``, so the slope is
+    ``beta h' n_j`` rounded to a whole column, ``beta_eff = shift / (h' n_j)``. Returns
+    ``(ops, beta_eff)``."""
+    h = h_prime(scene)
+    shift = int(round(beta * h * n_j))
+    if not 0 < shift < n_i:
+        raise ValueError(f"beta = {beta} needs a shift of {beta * h * n_j:.3g} columns, outside (0, n_i = {n_i})")
+    return periodic_operators(scene, n_i, n_j, shift, **base), shift / (h * n_j)
+
+
+def lattice_band(ops, beta: float, width: float = 2.0) -> np.ndarray:
+    """``exp(-zeta^2 / 2 w^2)`` on the torus' eta contacts, ``zeta = i - beta eta'`` at the contact's
+    midpoint ``eta' = h' (j + 1/2)`` (periodic in ``n_i``): the band of eq. (31) on the lattice."""
+    lat = ops.lat
+    e = lat.is_eta
+    ci, cj = lat.contact_ij()
+    n_i = int(lat.i.max()) + 1
+    z = ci[e] - beta * h_prime(ops.scene) * (cj[e] + 0.5)
+    z = np.mod(z - n_i / 2.0, n_i) - n_i / 2.0
+    return np.exp(-0.5 * (z / width) ** 2)
+
+
+def _eta_slip(ops, dpsi: np.ndarray) -> np.ndarray:
+    Psi = np.zeros(ops.lat.n_contacts)
+    Psi[ops.lat.is_eta] = dpsi
+    return Psi
+
+
+def _margin(ctx: StepContext, Psi: np.ndarray) -> np.ndarray:
+    """Distance of every contact from its Coulomb limit (eq. (14)) after the equilibrium."""
+    _, N, T = ctx.solve_state(0.0, Psi)
+    return coulomb_limit(N, ctx.mu, ctx.kt) - np.abs(T)
+
+
+def full_critical_state_threshold(ops, band: np.ndarray, solver=None, scale: float = 1e-6) -> dict:
+    """The full model's critical state (``linmodel.periodic``) with extra slip ``dpsi = 1 + A band`` on
+    the eta contacts: the smallest A at which eq. (14) fails somewhere after the equilibrium, as
+    the peak-to-mean ratio of dpsi (to compare with eq. (33)).
+
+    The response is linear, so two solves give it: the margins per unit of uniform slip ``m_u``
+    and of the band ``m_b``, each the change of the Coulomb margin from the base state for a slip
+    ``scale |T_b|`` times the pattern (far below the base state's forces, so that no sign flips)."""
+    ctx = StepContext(ops, solver or LinearSolver(ops.K), 0.0)
+    e = ops.lat.is_eta
+    c = scale * float(np.abs(ops.T_b).max())
+    m0 = _margin(ctx, np.zeros(ops.lat.n_contacts))
+    m_u = ((_margin(ctx, _eta_slip(ops, c * np.ones(e.sum()))) - m0) / c)[e]
+    m_b = ((_margin(ctx, _eta_slip(ops, c * band)) - m0) / c)[e]
+    out = dict(m_uniform_min=float(m_u.min()), m_uniform_max=float(m_u.max()), eta_base_margin=float(np.abs(m0[e]).max()),
+               xi_base_margin=float(m0[~e].min()))
+    neg = m_b < 0
+    if not neg.any():
+        return dict(out, threshold=np.inf, A=np.inf)
+    A = float(np.min(m_u[neg] / -m_b[neg]))
+    return dict(out, A=A, threshold=float((1 + A * band.max()) / (1 + A * band.mean())))
+
+
+def full_critical_state_growth(ops, band: np.ndarray, ratio: float, iterations: int = 40, solver=None,
+                               scale: float = 1e-9, cap: float = 1e8) -> dict:
+    """The full model's own loop at fixed theta (``linmodel.stepping.step_at``: equilibrium, eq. (14)'s
+    check on every contact and the update making equality hold) from its critical state with extra
+    slip ``dpsi = 1 + A band`` of peak/mean ``ratio`` on the eta contacts, repeated ``iterations``
+    times or until the loop stops or the peak has grown ``cap``-fold.
+
+    Returns the growth of the slip perturbation's peak (max minus mean of psi_eta) over its start,
+    the late growth factor per iteration (geometric mean over the last ten iterations that moved),
+    the last moving iteration's largest slip increment over the first's, and how many iterations
+    and xi contacts slipped."""
+    ctx = StepContext(ops, solver or LinearSolver(ops.K), 0.0)
+    e = ops.lat.is_eta
+    A = (ratio - 1) / (band.max() - ratio * band.mean())
+    Psi = _eta_slip(ops, scale * float(np.abs(ops.T_b).max()) * (1 + A * band))
+    peaks = [float(Psi[e].max() - Psi[e].mean())]
+    incs, xi_broken, moved = [], 0, 0
+    for _ in range(iterations):
+        _, _, _, broken, new = step_at(ctx, 0.0, Psi)
+        if not broken.any():
+            break
+        moved += 1
+        xi_broken += int(broken[~e].sum())
+        incs.append(float(np.abs(new - Psi).max()))
+        Psi = new
+        peaks.append(float(Psi[e].max() - Psi[e].mean()))
+        if peaks[-1] / peaks[0] > cap:
+            break
+    m = min(10, moved)
+    rate = (peaks[moved] / peaks[moved - m]) ** (1.0 / m) if m else 1.0
+    return dict(growth=peaks[-1] / peaks[0], rate=float(rate), iterations_moved=moved,
+                increment_ratio=incs[-1] / incs[0] if incs else 0.0, xi_broken=xi_broken)

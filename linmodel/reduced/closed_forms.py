@@ -38,6 +38,18 @@ def stability_threshold(beta, mup: float):
     return (1.0 + mup * beta) / (beta * (mup - beta))
 
 
+def band_gain(beta, mup: float):
+    """eqs. (31)-(32) for a 1-d perturbation ``delta psi(xi - beta eta')`` in eq. (27): the drive it
+    makes, ``nu . delta E' = G (delta psi - <delta psi>)``, with ``G = (1 + mu' beta) / (1 + beta^2)``;
+    eq. (33)'s threshold is ``G / (G - 1)``. Above it a loop that changes the slip by the whole
+    violation (eq. (27)'s update, v' held) multiplies the peak by about G per iteration; one that
+    holds the rotations, as the full loop holds Phi, by about ``(1 + G) / 2``: at fixed phi a slip
+    moves ``T = phi + psi`` (eq. (16)) twice as far as with phi relaxed (eq. (22)), so the update
+    makes half the slip, and the next equilibrium gives half of it back to the violation."""
+    beta = np.asarray(beta, float)
+    return (1.0 + mup * beta) / (1.0 + beta**2)
+
+
 def zone_field(xi, etap, K: float = 1.0):
     """eq. (29): the 'electric field' ``E' = (K / 2 pi r'^2)(-eta', xi)`` of a semi-infinite straight
     zone ``psi = K delta(xi) Theta(eta')`` in the long-wavelength limit (eq. (27))."""
