@@ -191,16 +191,17 @@ def part_stability(out: Path, cmd: str, mups=(0.5, 1.0, 2.236, 4.0)):
 
 
 def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0, n_i=96, n_j=128,
-                       fracs=(0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95), over=1.5,
+                       fracs=(-0.5, -0.25, 0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.1, 1.25),
+                       over=1.5,
                        conv=((0.1, 2.0, 64, 128), (0.1, 4.0, 128, 128), (0.03, 2.0, 64, 232), (0.03, 4.0, 128, 232),
-                             (0.01, 2.0, 64, 405), (0.01, 4.0, 128, 405))):
+                             (0.01, 2.0, 64, 405), (0.01, 4.0, 128, 405)), conv_at=((2.236, None), (1.0, 0.75))):
     """eqs. (31)-(34) in the full model: its critical state on a torus of the scene's lattice
     (linmodel.periodic, k_t and alpha0 of the scene, mu = mu' sqrt(k_t/2)), the band of slope beta
     added as extra slip, the threshold (two equilibrium solves) and the full loop at fixed theta
     from a perturbation of peak/mean ``over / beta_c^2`` (eq. (34)'s minimum times ``over``), for
     every beta of the grid ``fracs mu'`` and beta_c; at beta_c also the loop at 0.9-1.1 of the
     full model's own threshold, and the threshold as k_t -> 0 and with a wider band (``conv``:
-    ``(k_t, width, n_i, n_j)``, mu' = 2.236)."""
+    ``(k_t, width, n_i, n_j)``) at each ``conv_at`` ``(mu', beta / mu')`` (None: beta_c)."""
     from linmodel.reduced import band_gain, beta_c, stability_threshold
     from linmodel.reduced.checks import (
         critical_state_growth,
@@ -219,11 +220,11 @@ def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0
         band = lattice_band(ops, be, width)
         lin = LinearSolver(ops.K)
         thr = full_critical_state_threshold(ops, band, solver=lin)
-        lx = float(n_i)
-        fft = critical_state_threshold(be, mup, nx=4 * n_i, ny=256, lx=lx, width=width)
+        inside = 0 < be < mup  # eq. (33) gives a threshold here only; the FFT box needs beta > 0
+        fft = critical_state_threshold(be, mup, nx=4 * n_i, ny=256, lx=float(n_i), width=width) if be > 0 else np.nan
         row = dict(mu_prime=mup, kt=kt, eps=np.sqrt(kt), width=width, n_i=n_i, n_j=n_j, shift=ops.shift,
                    beta=be, beta_c=beta_c(mup), threshold_full=thr["threshold"],
-                   threshold_eq33=float(stability_threshold(be, mup)), threshold_eq27_fft=fft,
+                   threshold_eq33=float(stability_threshold(be, mup)) if inside else np.inf, threshold_eq27_fft=fft,
                    peak_over_mean_max=float(band.max() / band.mean()), gain_eq32=float(band_gain(be, mup)),
                    m_uniform=thr["m_uniform_min"], xi_base_margin=thr["xi_base_margin"])
         return ops, band, lin, row, t
@@ -240,7 +241,7 @@ def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0
                              grows_eq33=bool(row["threshold_eq33"] < R), grows_full_threshold=bool(row["threshold_full"] < R),
                              rate_eq32=(1 + G) / 2 if row["threshold_eq33"] < R else 1.0,
                              growth_eq27_fft=critical_state_growth(row["beta"], mup, R, nx=4 * n_i, ny=128, lx=float(n_i),
-                                                                   width=width),
+                                                                   width=width) if row["beta"] > 0 else np.nan,
                              seconds=time.perf_counter() - t))
             print({k: rows[-1][k] for k in ("mu_prime", "beta", "threshold_full", "threshold_eq33", "rate", "growth")},
                   flush=True)
@@ -249,11 +250,13 @@ def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0
             g = full_critical_state_growth(ops, band, fac * row["threshold_full"], solver=lin)
             rows.append(dict(what="growth at beta_c", ratio=fac * row["threshold_full"], ratio_over_threshold=fac, **row,
                              **g, seconds=time.perf_counter() - t))
-    for kt_c, w, ni, nj in conv:
-        ops, band, lin, row, t = case(2.236, kt_c, beta_c(2.236), w, ni, nj)
-        g = full_critical_state_growth(ops, band, over / beta_c(2.236) ** 2, solver=lin)
-        rows.append(dict(what="convergence at beta_c", ratio=over / beta_c(2.236) ** 2, **row, **g,
-                         rate_eq32=(1 + row["gain_eq32"]) / 2, seconds=time.perf_counter() - t))
+    for mup, frac in conv_at:
+        for kt_c, w, ni, nj in conv:
+            ops, band, lin, row, t = case(mup, kt_c, beta_c(mup) if frac is None else frac * mup, w, ni, nj)
+            R = 1.2 * row["threshold_eq33"]  # above eq. (33)'s threshold and within what the band can reach
+            g = full_critical_state_growth(ops, band, R, solver=lin)
+            rows.append(dict(what="convergence", beta_over_mu_prime=frac or np.nan, ratio=R, **row, **g,
+                             rate_eq32=(1 + row["gain_eq32"]) / 2, seconds=time.perf_counter() - t))
         print({k: rows[-1][k] for k in ("kt", "width", "beta", "threshold_full", "threshold_eq33", "rate", "seconds")},
               flush=True)
     write_csv(out / "bench_reduced_fullstability.csv", rows, cmd)

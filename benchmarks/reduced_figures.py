@@ -103,6 +103,58 @@ def stability_figure(st, out, made):
     _save(fig, out, "stability_threshold.png", made)
 
 
+def full_stability_figure(fs, out, made):
+    """bench_reduced_fullstability.csv: the full loop's growth factor per iteration against beta at
+    one peak/mean ratio, with eq. (33)'s range of growth at that ratio marked; and the full
+    model's threshold against eq. (33)'s."""
+    from linmodel.reduced import band_gain, stability_threshold, unstable_range
+
+    scan = fs[fs["what"] == "beta scan"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    for mup, g in scan.groupby("mu_prime"):
+        g = g.sort_values("beta")
+        R = float(g["ratio"].iloc[0])
+        bb = np.linspace(0.005, 1.2, 400) * mup
+        lo_hi = unstable_range(R, mup)
+        pred = np.where(stability_threshold(bb, mup) < R, (1 + band_gain(bb, mup)) / 2, 1.0)
+        pred = np.where((bb > 0) & (bb < mup), pred, 1.0)
+        line, = ax[0].plot(bb, pred, "-", lw=1)
+        c = line.get_color()
+        ax[0].plot(g["beta"], g["rate"], "o", color=c, ms=4,
+                   label=rf"$\mu'$ = {mup:g}, peak/mean {R:.2f} (= 1.5 / $\beta_c^2$)")
+        if lo_hi is not None:
+            for edge in lo_hi:
+                ax[0].axvline(edge, color=c, ls="--", lw=0.8)
+        ax[0].axvline(g["beta_c"].iloc[0], color=c, ls=":", lw=1)
+        ax[1].plot(bb[bb < 0.98 * mup], stability_threshold(bb[bb < 0.98 * mup], mup), "-", color=c, lw=1)
+        fin = np.isfinite(g["threshold_full"])
+        ax[1].plot(g["beta"][fin], g["threshold_full"][fin], "o", color=c, ms=4, label=rf"$\mu'$ = {mup:g}")
+        ax[1].plot(g["beta"], g["threshold_eq27_fft"], "x", color=c, ms=5)
+        ax[1].axvline(g["beta_c"].iloc[0], color=c, ls=":", lw=1)
+    ax[0].plot([], [], "k-", lw=1, label=r"$(1 + G)/2$ where eq. (33) says it grows, else 1")
+    ax[0].plot([], [], "k--", lw=0.8, label="eq. (33): edges of the growing range")
+    ax[0].plot([], [], "k:", lw=1, label=r"$\beta_c$ (eq. (34))")
+    ax[0].set_xlabel(r"slope $\beta$ of the band ($k_t$ = 0.1, width 2 columns)")
+    ax[0].set_ylabel("growth factor of the peak per iteration")
+    ax[0].set_title("(a) the full model's loop at fixed theta from its critical state", fontsize=9)
+    ax[0].legend(fontsize=7, loc="upper right")
+    ax[0].set_ylim(0.97, 1.6)  # room above the points for the legend
+    ax[1].plot([], [], "k-", lw=1, label="eq. (33)")
+    ax[1].plot([], [], "ko", ms=4, label="full model (torus)")
+    ax[1].plot([], [], "kx", ms=5, label="eq. (27) by FFT, same band")
+    ax[1].set_yscale("log")
+    ax[1].set_ylim(0.9, 60)  # room below eq. (34)'s minimum for the legend
+    ax[1].yaxis.set_major_locator(FixedLocator([1, 2, 3, 5, 10, 20, 50]))
+    ax[1].yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+    ax[1].yaxis.set_minor_locator(NullLocator())
+    ax[1].set_xlabel(r"slope $\beta$ of the band")
+    ax[1].set_ylabel(r"threshold of $\delta\psi / \langle\delta\psi\rangle$")
+    ax[1].set_title("(b) threshold: full model against eq. (33)", fontsize=9)
+    ax[1].legend(fontsize=7, ncol=3, loc="lower center")
+    _footer(fig, "bench_reduced_fullstability.csv")
+    _save(fig, out, "full_stability.png", made)
+
+
 def migration_figure(m, out, made):
     m = m[m["dtheta"] == 1e-3].sort_values("mu")
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.6), layout="constrained")
@@ -176,6 +228,9 @@ def make_figures(results: Path, out: Path) -> list:
     st = _csv(results / "bench_reduced_stability.csv")
     if st is not None:
         stability_figure(st, out, made)
+    fs = _csv(results / "bench_reduced_fullstability.csv")
+    if fs is not None:
+        full_stability_figure(fs, out, made)
     m = _csv(results / "bench_migration.csv")
     if m is not None and len(m):
         migration_figure(m, out, made)

@@ -245,10 +245,10 @@ def test_the_committed_sweep_trend_figure_redraws_stating_L_and_each_engines_tot
 
 
 def test_the_reduced_model_figures_from_the_committed_csvs_have_no_layout_defects(tmp_path, saved, monkeypatch):
-    """benchmarks/reduced_figures.py redraws the four figures of docs/reduced_model.md through the check."""
+    """benchmarks/reduced_figures.py redraws the five figures of docs/reduced_model.md through the check."""
     made = _load(ROOT / "benchmarks" / "reduced_figures.py", monkeypatch).make_figures(RESULTS, tmp_path)
-    assert _names(saved) == sorted(p.name for p in made) == ["limit.png", "migration.png", "stability_threshold.png",
-                                                              "zone_field.png"]
+    assert _names(saved) == sorted(p.name for p in made) == ["full_stability.png", "limit.png", "migration.png",
+                                                              "stability_threshold.png", "zone_field.png"]
 
 
 def test_the_error_against_time_figure_from_the_committed_ladder_has_no_layout_defects(tmp_path, saved, monkeypatch,

@@ -7,6 +7,15 @@
 ``checks``        the full lattice model measured against them (docs/reduced_model.md)
 ``cli``           ``python -m linmodel reduced``
 """
-from .closed_forms import band_gain, beta_c, mu_prime, stability_threshold, uniform_shear_onset, zone_field
+from .closed_forms import (
+           band_gain,
+           beta_c,
+           mu_prime,
+           stability_threshold,
+           uniform_shear_onset,
+           unstable_range,
+           zone_field,
+)
 
-__all__ = ["band_gain", "beta_c", "mu_prime", "stability_threshold", "uniform_shear_onset", "zone_field"]
+__all__ = ["band_gain", "beta_c", "mu_prime", "stability_threshold", "uniform_shear_onset", "unstable_range",
+           "zone_field"]

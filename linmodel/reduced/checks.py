@@ -278,7 +278,7 @@ def full_band_torus(scene: Scene, beta: float, n_i: int = 96, n_j: int = 128, **
     ``(ops, beta_eff)``."""
     h = h_prime(scene)
     shift = int(round(beta * h * n_j))
-    if not 0 < shift < n_i:
+    if not 0 < abs(shift) < n_i:
         raise ValueError(f"beta = {beta} needs a shift of {beta * h * n_j:.3g} columns, outside (0, n_i = {n_i})")
     return periodic_operators(scene, n_i, n_j, shift, **base), shift / (h * n_j)
 
@@ -343,6 +343,8 @@ def full_critical_state_growth(ops, band: np.ndarray, ratio: float, iterations: 
     and xi contacts slipped."""
     ctx = StepContext(ops, solver or LinearSolver(ops.K), 0.0)
     e = ops.lat.is_eta
+    if not 1 <= ratio < band.max() / band.mean():
+        raise ValueError(f"peak/mean {ratio} is outside what this band can have, [1, {band.max() / band.mean():.4g})")
     A = (ratio - 1) / (band.max() - ratio * band.mean())
     Psi = _eta_slip(ops, scale * float(np.abs(ops.T_b).max()) * (1 + A * band))
     peaks = [float(Psi[e].max() - Psi[e].mean())]

@@ -38,6 +38,18 @@ def stability_threshold(beta, mup: float):
     return (1.0 + mup * beta) / (beta * (mup - beta))
 
 
+def unstable_range(ratio: float, mup: float):
+    """eq. (33) solved for beta: the slopes ``(beta_-, beta_+)`` at which a perturbation of
+    peak/mean ``ratio`` is above the threshold (``R beta (mu' - beta) > 1 + mu' beta``), or None
+    below eq. (34)'s minimum ``1/beta_c^2``."""
+    a, b = ratio, mup * (ratio - 1.0)
+    disc = b * b - 4.0 * a
+    if disc < 0:
+        return None
+    r = float(np.sqrt(disc))
+    return (b - r) / (2 * a), (b + r) / (2 * a)
+
+
 def band_gain(beta, mup: float):
     """eqs. (31)-(32) for a 1-d perturbation ``delta psi(xi - beta eta')`` in eq. (27): the drive it
     makes, ``nu . delta E' = G (delta psi - <delta psi>)``, with ``G = (1 + mu' beta) / (1 + beta^2)``;
