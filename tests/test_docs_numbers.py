@@ -306,6 +306,127 @@ def test_critical_state_thresholds_and_growth():
     _check(text, rf"grows by ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}) in 40 iterations", list(g11), "growth")
 
 
+def test_fixed_wall_limit_exponents_beside_the_sliding_ones():
+    text = _doc("docs/reduced_model.md")
+    fixed, sliding = _csv("bench_reduced_limit_fixed.csv"), _csv("bench_reduced_limit.csv")
+
+    def expo(d, family, f, what):
+        sel = d[(d.family == family) & (d.f == f) & (d.fit == f"exponent of {what} in eps")]
+        return float(sel.exponent.iloc[0])
+
+    runs = fixed[fixed.fit.isna()]
+    fam = {"L = 30": "fixed L", "L ~ 1/sqrt(k_t)": runs[runs.family != "fixed L"].family.iloc[0]}
+    rows = _table_rows("docs/reduced_model.md", r"L = 30|L ~ 1/sqrt\(k_t\)", "Slip field")
+    assert len(rows) == 4
+    for cells in rows:
+        what = {"interior": "err_interior", "all contacts": "err_all"}[cells[1]]
+        for col, d in ((2, fixed), (3, sliding)):
+            for q, f in zip(cells[col].split(" / "), (1.5, 2, 3)):
+                # the sliding CSV names its scaled family as the fixed-wall one does
+                _agrees(q, expo(d, fam[cells[0]], f, what), f"{cells[0]} {cells[1]} f = {f}")
+    f2 = runs[(runs.family == "fixed L") & (runs.f == 2)].sort_values("kt", ascending=False)
+    _check(text, rf"the interior error on fixed walls is ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER}), ({NUMBER})",
+           list(f2.err_interior), "fixed walls, f = 2")
+    s2 = sliding[sliding.fit.isna() & (sliding.family == "fixed L") & (sliding.f == 2)].sort_values("kt", ascending=False)
+    ratio = f2.slip_reduced.iloc[0] / f2.slip_full.iloc[0]
+    _check(text, rf"where the reduced loop slips ({NUMBER}) times as much as the full one; ({NUMBER}) times at 0.001",
+           [ratio, f2.err_interior.iloc[-1] / s2.err_interior.iloc[-1]], "fixed against sliding")
+    assert (f2.err_interior.to_numpy() > s2.err_interior.to_numpy()).all()  # "larger at every k_t measured"
+    assert (runs.xi_slip_full == 0).all()
+
+
+def test_full_model_critical_state_table_and_findings():
+    from linmodel.reduced import band_gain, unstable_range
+
+    d = _csv("bench_reduced_fullstability.csv")
+    scan = d[d.what == "beta scan"]
+    text = _doc("docs/reduced_model.md")
+    rows = _table_rows("docs/reduced_model.md", r"1|2\.236", "eqs. (30)-(34) in the full model")
+    assert len(rows) == 13
+    for cells in rows:
+        mup = float(cells[0])
+        b = float(cells[1].split()[0])
+        r = scan[(scan.mu_prime == mup) & ((scan.beta - b).abs() < 5e-4)].iloc[0]
+        _agrees(cells[1].split()[0], r.beta, "beta")
+        _agrees(cells[2], r.threshold_full, f"full threshold at {b}")
+        if cells[3].startswith("none"):
+            assert not np.isfinite(r.threshold_eq33) and r.beta > mup
+        else:
+            _agrees(cells[3], r.threshold_eq33, f"eq. (33) at {b}")
+            _agrees(cells[4], r.threshold_full / r.threshold_eq33, f"ratio at {b}")
+        if cells[5].startswith("1 (nothing"):
+            assert r.iterations_moved == 0
+        else:
+            _agrees(cells[5], r.rate, f"rate at {b}")
+        _agrees(cells[6], r.rate_eq32, f"(1 + G)/2 at {b}")
+    pos = scan[(scan.beta > 0) & (scan.beta < scan.mu_prime / 2)]
+    fin = pos[np.isfinite(pos.threshold_full)]
+    _check(text, rf"`0 < beta < mu'/2` the full model's threshold is eq. \(33\)'s within ({NUMBER})%",
+           [100 * (fin.threshold_full / fin.threshold_eq33 - 1).abs().max()], "within")
+    (miss,) = pos[~np.isfinite(pos.threshold_full)].itertuples()
+    _check(text, rf"except at beta = ({NUMBER}) \(`mu' = 1`\), where eq. \(33\)'s ({NUMBER}) is just below the ({NUMBER})",
+           [miss.beta, miss.threshold_eq33, miss.peak_over_mean_max], "out of reach")
+    mins = []
+    for mup in (1.0, 2.236):
+        g = scan[scan.mu_prime == mup]
+        k = g.threshold_full.idxmin()
+        mins += [g.threshold_full[k], g.beta[k]]
+    _check(text, rf"minimum over the grid is ({NUMBER}) at beta = ({NUMBER}) for `mu' = 1` and ({NUMBER}) at beta = "
+           rf"({NUMBER}) for `mu' = 2.236`, against eq. \(34\)'s `1/beta_c\^2` = ({NUMBER}) and ({NUMBER}) at ({NUMBER}) "
+           rf"and ({NUMBER})", mins + [1 / scan[scan.mu_prime == m].beta_c.iloc[0] ** 2 for m in (1.0, 2.236)]
+           + [scan[scan.mu_prime == m].beta_c.iloc[0] for m in (1.0, 2.236)], "minimum")
+    edges, reach = [], []
+    for mup in (1.0, 2.236):
+        g = scan[scan.mu_prime == mup]
+        lo, hi = unstable_range(g.ratio.iloc[0], mup)
+        edges += [lo, hi]
+        inside = g[(g.beta > lo) & (g.beta < hi)]
+        assert (inside.iterations_moved == 40).all()  # grows at every slope inside
+        assert (g[g.beta < lo].iterations_moved == 0).all()  # nothing below, negative beta included
+        reach.append(g[g.iterations_moved > 0].beta.max())
+    _check(text, rf"growing range at ({NUMBER})-({NUMBER}) \(`mu' = 1`\) and ({NUMBER})-({NUMBER})", edges, "edges")
+    _check(text, rf"to ({NUMBER}) \(`mu' = 1`\) and ({NUMBER}) \(", reach, "reach")
+    inside = scan[(scan.beta > 0) & (scan.threshold_eq33 < scan.ratio)]
+    dev = inside.rate / inside.rate_eq32 - 1
+    _check(text, rf"from ({NUMBER})% below to ({NUMBER})% above it", [-100 * dev.min(), 100 * dev.max()], "rate")
+    assert (d.xi_broken.fillna(0) == 0).all()
+    grow = d[d.what == "growth at beta_c"].sort_values("mu_prime")
+    assert (grow[grow.ratio_over_threshold < 1].iterations_moved == 0).all()
+    g101 = list(grow[grow.ratio_over_threshold == 1.01].growth)
+    g11 = list(grow[grow.ratio_over_threshold == 1.1].growth)
+    _check(text, rf"at 1.01 the peak grows by ({NUMBER}) \(`mu' = 1`\) and ({NUMBER}) \(`mu' = 2.236`\) in 40 "
+           rf"iterations, at 1.1 by ({NUMBER}) and ({NUMBER})", g101 + g11, "around the threshold")
+    bc = scan[(scan.mu_prime == 2.236) & ((scan.beta - 0.6354) .abs() < 1e-3)].iloc[0]
+    _check(text, rf"FFT loop grows by ({NUMBER}) in 40 iterations at beta_c, `mu' = 2.236`, where the full loop grows by "
+           rf"({NUMBER})", [bc.growth_eq27_fft, bc.growth], "eq. (27) loop against the full loop")
+    conv = d[d.what == "convergence"]
+    c = conv[conv.mu_prime == 2.236]
+    vals = [r.threshold_full / r.threshold_eq33 for w in (2, 4) for r in c[c.width == w].sort_values("kt", ascending=False)
+            .itertuples()]
+    _check(text, rf"\(`mu' = 2.236`\) the full threshold over eq. \(33\)'s is ({NUMBER}), ({NUMBER}), ({NUMBER}) "
+           rf"\(w = 2\) and ({NUMBER}), ({NUMBER}), ({NUMBER}) \(w = 4\)", vals, "convergence at beta_c")
+    e = conv[(conv.mu_prime == 1.0) & (conv.width == 4)].sort_values("kt", ascending=False)
+    ratio = e.threshold_full / e.threshold_eq33
+    slope = np.polyfit(np.log(e.eps), np.log(1 - ratio), 1)[0]
+    G_full = e.threshold_full / (e.threshold_full - 1)
+    _check(text, rf"it is ({NUMBER}), ({NUMBER}), ({NUMBER}) \(w = 4\): the deficit closes, slowly, about as "
+           rf"\*\*eps\^({NUMBER})\*\*", list(ratio) + [slope], "convergence near the edge")
+    _check(text, rf"\(G = ({NUMBER})\): the full model's G, read back from its threshold, exceeds eq. \(32\)'s by "
+           rf"({NUMBER}), ({NUMBER}), ({NUMBER})", [e.gain_eq32.iloc[0]] + list(G_full - e.gain_eq32), "G")
+    neg = scan[(scan.mu_prime == 2.236) & (scan.beta < 0)].sort_values("beta")
+    trough_eq27, trough_full = [], []
+    for r in neg.itertuples():
+        G = abs(float(band_gain(r.beta, 2.236)))
+        m = 1 / r.peak_over_mean_max
+        A = (r.threshold_full - 1) / (1 - r.threshold_full * m)
+        trough_eq27.append((1 + G) / G)
+        trough_full.append(1 + A * m)
+    _check(text, rf"\(thresholds ({NUMBER}) and ({NUMBER}) at beta = ({NUMBER}) and ({NUMBER})\)",
+           list(neg.threshold_full) + list(neg.beta), "negative slopes")
+    _check(text, rf"\(1 \+ \|G\|\)/\|G\|`, ({NUMBER}) and ({NUMBER})\), which eq. \(33\), a condition on the peak, "
+           rf"leaves out; the full model reaches it at ({NUMBER}) and ({NUMBER})", trough_eq27 + trough_full, "troughs")
+
+
 def test_migration_table_and_its_sensitivity():
     d = _csv("bench_migration.csv")
     base = d[d.dtheta == 1e-3].set_index("mu")
