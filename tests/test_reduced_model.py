@@ -132,6 +132,21 @@ def test_full_slip_field_tends_to_the_reduced_one_like_a_power_of_eps():
     assert p > 0.6, (p, errs)
 
 
+def test_on_fixed_walls_the_reduced_loop_is_the_lowest_order_and_converges_faster():
+    """On walls='fixed' the reduced model's wall conditions are the full model's exact lowest order
+    (linmodel.reduced.operators), so the interior error falls faster than on the paper's sliding
+    walls: like eps^p with p > 1 at L = 30 (bench_reduced_limit_fixed.csv: 1.14 at f = 2), where the
+    sliding walls give about 0.94. The eta-wall's prescribed contacts are no contacts of the model
+    and are left out."""
+    kts = (0.1, 0.01, 0.001)
+    fixed = [slip_field_errors(scene_at(MUP, kt, L=30, walls="fixed"), fractions=(2.0,), steps_per_unit=400)[0]
+             for kt in kts]
+    errs = [r["err_interior"] for r in fixed]
+    assert errs[0] > errs[1] > errs[2] and errs[2] < 0.08, errs
+    assert power_law_exponent(np.sqrt(kts), errs) > 1.0, errs
+    assert all(r["xi_slip_full"] == 0 for r in fixed)
+
+
 def test_slip_line_field_decays_like_one_over_r_as_in_eq_29():
     """A prescribed straight slip line in the full model (no Coulomb loop): the field around its
     tip falls like 1/r' (eq. (29)), and the full model's field is the reduced solvers' (eqs. (24) and
