@@ -359,6 +359,9 @@ def test_full_model_critical_state_table_and_findings():
         else:
             _agrees(cells[5], r.rate, f"rate at {b}")
         _agrees(cells[6], r.rate_eq32, f"(1 + G)/2 at {b}")
+    fft = d[np.isfinite(d.threshold_eq27_fft) & np.isfinite(d.threshold_eq33)]
+    assert (fft.threshold_eq27_fft / fft.threshold_eq33 - 1).abs().max() < 1e-5  # "to the CSV's six digits"
+    assert scan.groupby("mu_prime").size().eq(15).all()
     pos = scan[(scan.beta > 0) & (scan.beta < scan.mu_prime / 2)]
     fin = pos[np.isfinite(pos.threshold_full)]
     _check(text, rf"`0 < beta < mu'/2` the full model's threshold is eq. \(33\)'s within ({NUMBER})%",
