@@ -194,12 +194,14 @@ def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0
                        fracs=(-0.5, -0.25, 0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.1, 1.25),
                        over=1.5,
                        conv=((0.1, 2.0, 64, 128), (0.1, 4.0, 128, 128), (0.03, 2.0, 64, 232), (0.03, 4.0, 128, 232),
-                             (0.01, 2.0, 64, 405), (0.01, 4.0, 128, 405)), conv_at=((2.236, None), (1.0, 0.75))):
+                             (0.01, 2.0, 64, 405), (0.01, 4.0, 128, 405)), conv_at=((2.236, None), (1.0, 0.75)),
+                       scan_kts=(0.1, 0.01)):
     """eqs. (31)-(34) in the full model: its critical state on a torus of the scene's lattice
     (linmodel.periodic, k_t and alpha0 of the scene, mu = mu' sqrt(k_t/2)), the band of slope beta
     added as extra slip, the threshold (two equilibrium solves) and the full loop at fixed theta
     from a perturbation of peak/mean ``over / beta_c^2`` (eq. (34)'s minimum times ``over``), for
-    every beta of the grid ``fracs mu'`` and beta_c; at beta_c also the loop at 0.9-1.1 of the
+    every beta of the grid ``fracs mu'`` and beta_c, at each k_t of ``scan_kts`` (the torus' height
+    scaled as ``1/sqrt(k_t)``, so the same in eta'); at beta_c also the loop at 0.9-1.1 of the
     full model's own threshold, and the threshold as k_t -> 0 and with a wider band (``conv``:
     ``(k_t, width, n_i, n_j)``) at each ``conv_at`` ``(mu', beta / mu')`` (None: beta_c)."""
     from linmodel.reduced import band_gain, beta_c, stability_threshold
@@ -230,11 +232,12 @@ def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0
         return ops, band, lin, row, t
 
     rows = []
-    for mup in mups:
+    for mup, kt_s in [(m, k) for k in scan_kts for m in mups]:
         bc = beta_c(mup)
         R = over / bc**2
+        nj = int(round(n_j * np.sqrt(kt / kt_s)))
         for b in sorted(list(np.array(fracs) * mup) + [bc]):
-            ops, band, lin, row, t = case(mup, kt, b, width, n_i, n_j)
+            ops, band, lin, row, t = case(mup, kt_s, b, width, n_i, nj)
             g = full_critical_state_growth(ops, band, R, solver=lin)
             G = row["gain_eq32"]
             rows.append(dict(what="beta scan", ratio=R, **row, **g,
@@ -243,9 +246,10 @@ def part_fullstability(out: Path, cmd: str, mups=(1.0, 2.236), kt=0.1, width=2.0
                              growth_eq27_fft=critical_state_growth(row["beta"], mup, R, nx=4 * n_i, ny=128, lx=float(n_i),
                                                                    width=width) if row["beta"] > 0 else np.nan,
                              seconds=time.perf_counter() - t))
-            print({k: rows[-1][k] for k in ("mu_prime", "beta", "threshold_full", "threshold_eq33", "rate", "growth")},
-                  flush=True)
-        ops, band, lin, row, t = case(mup, kt, bc, width, n_i, n_j)
+            print({k: rows[-1][k] for k in ("mu_prime", "kt", "beta", "threshold_full", "threshold_eq33", "rate",
+                                            "growth")}, flush=True)
+    for mup in mups:
+        ops, band, lin, row, t = case(mup, kt, beta_c(mup), width, n_i, n_j)
         for fac in (0.9, 0.99, 1.01, 1.1):
             g = full_critical_state_growth(ops, band, fac * row["threshold_full"], solver=lin)
             rows.append(dict(what="growth at beta_c", ratio=fac * row["threshold_full"], ratio_over_threshold=fac, **row,

@@ -109,10 +109,13 @@ def full_stability_figure(fs, out, made):
     model's threshold against eq. (33)'s."""
     from linmodel.reduced import band_gain, stability_threshold, unstable_range
 
-    scan = fs[fs["what"] == "beta scan"]
+    allscan = fs[fs["what"] == "beta scan"]
+    kts = sorted(allscan["kt"].unique(), reverse=True)
+    scan = allscan[allscan["kt"] == kts[0]]
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     for mup, g in scan.groupby("mu_prime"):
         g = g.sort_values("beta")
+        small = allscan[(allscan["mu_prime"] == mup) & (allscan["kt"] == kts[-1])].sort_values("beta")
         R = float(g["ratio"].iloc[0])
         bb = np.linspace(0.005, 1.2, 400) * mup
         lo_hi = unstable_range(R, mup)
@@ -129,18 +132,25 @@ def full_stability_figure(fs, out, made):
         ax[1].plot(bb[bb < 0.98 * mup], stability_threshold(bb[bb < 0.98 * mup], mup), "-", color=c, lw=1)
         fin = np.isfinite(g["threshold_full"])
         ax[1].plot(g["beta"][fin], g["threshold_full"][fin], "o", color=c, ms=4, label=rf"$\mu'$ = {mup:g}")
+        if len(small) and kts[-1] != kts[0]:
+            ax[0].plot(small["beta"], small["rate"], "o", color=c, ms=6, mfc="none", mew=0.8)
+            fs_ = np.isfinite(small["threshold_full"])
+            ax[1].plot(small["beta"][fs_], small["threshold_full"][fs_], "o", color=c, ms=6, mfc="none", mew=0.8)
         ax[1].plot(g["beta"], g["threshold_eq27_fft"], "x", color=c, ms=5)
         ax[1].axvline(g["beta_c"].iloc[0], color=c, ls=":", lw=1)
     ax[0].plot([], [], "k-", lw=1, label=r"$(1 + G)/2$ where eq. (33) says it grows, else 1")
     ax[0].plot([], [], "k--", lw=0.8, label="eq. (33): edges of the growing range")
     ax[0].plot([], [], "k:", lw=1, label=r"$\beta_c$ (eq. (34))")
-    ax[0].set_xlabel(r"slope $\beta$ of the band ($k_t$ = 0.1, width 2 columns)")
+    if kts[-1] != kts[0]:
+        for a in ax:
+            a.plot([], [], "ko", ms=6, mfc="none", mew=0.8, label=f"full model at $k_t$ = {kts[-1]:g}")
+    ax[0].set_xlabel(rf"slope $\beta$ of the band (filled: $k_t$ = {kts[0]:g}; width 2 columns)")
     ax[0].set_ylabel("growth factor of the peak per iteration")
     ax[0].set_title("(a) the full model's loop at fixed theta from its critical state", fontsize=9)
     ax[0].legend(fontsize=7, loc="upper right")
     ax[0].set_ylim(0.97, 1.6)  # room above the points for the legend
     ax[1].plot([], [], "k-", lw=1, label="eq. (33)")
-    ax[1].plot([], [], "ko", ms=4, label="full model (torus)")
+    ax[1].plot([], [], "ko", ms=4, label=f"full model (torus), $k_t$ = {kts[0]:g}")
     ax[1].plot([], [], "kx", ms=5, label="eq. (27) by FFT, same band")
     ax[1].set_yscale("log")
     ax[1].set_ylim(0.9, 60)  # room below eq. (34)'s minimum for the legend

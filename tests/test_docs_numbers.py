@@ -339,7 +339,7 @@ def test_full_model_critical_state_table_and_findings():
     from linmodel.reduced import band_gain, unstable_range
 
     d = _csv("bench_reduced_fullstability.csv")
-    scan = d[d.what == "beta scan"]
+    scan = d[(d.what == "beta scan") & (d.kt == 0.1)]
     text = _doc("docs/reduced_model.md")
     rows = _table_rows("docs/reduced_model.md", r"1|2\.236", "eqs. (30)-(34) in the full model")
     assert len(rows) == 13
@@ -416,6 +416,24 @@ def test_full_model_critical_state_table_and_findings():
            rf"\*\*eps\^({NUMBER})\*\*", list(ratio) + [slope], "convergence near the edge")
     _check(text, rf"\(G = ({NUMBER})\): the full model's G, read back from its threshold, exceeds eq. \(32\)'s by "
            rf"({NUMBER}), ({NUMBER}), ({NUMBER})", [e.gain_eq32.iloc[0]] + list(G_full - e.gain_eq32), "G")
+    small = d[(d.what == "beta scan") & (d.kt == 0.01)]
+    assert small.groupby("mu_prime").size().eq(15).all() and (small.n_j == 405).all()
+    sp = small[(small.beta > 0) & (small.beta < small.mu_prime / 2)]
+    near = [g[(g.beta / g.mu_prime - 0.85).abs() < 0.01].iloc[0] for _, g in small.groupby("mu_prime")]
+    near01 = [g[(g.beta / g.mu_prime - 0.85).abs() < 0.01].iloc[0] for _, g in scan.groupby("mu_prime")]
+    _check(text, rf"for `0 < beta < mu'/2` the threshold is eq. \(33\)'s within ({NUMBER})%; at `0.85 mu'` it is "
+           rf"({NUMBER}) and ({NUMBER}) of it \(({NUMBER}) and ({NUMBER}) at `k_t = 0.1`\)",
+           [100 * (sp.threshold_full / sp.threshold_eq33 - 1).abs().max()]
+           + [r.threshold_full / r.threshold_eq33 for r in near + near01], "k_t = 0.01 scan")
+    assert not np.isfinite(small[small.beta > small.mu_prime].threshold_full).any()  # "no finite threshold is left"
+    ends = [g[g.iterations_moved > 0].sort_values("beta").iloc[-1] for _, g in small.groupby("mu_prime")]
+    _check(text, rf"growing range now ends at ({NUMBER}) \(`mu' = 1`, where the peak grows only by ({NUMBER}) in 40 "
+           rf"iterations\) and ({NUMBER}) \(`mu' = 2.236`\), against eq. \(33\)'s ({NUMBER}) and ({NUMBER})",
+           [ends[0].beta, ends[0].growth, ends[1].beta, edges[1], edges[3]], "k_t = 0.01 range")
+    for _, g in small.groupby("mu_prime"):
+        lo, hi = unstable_range(g.ratio.iloc[0], g.mu_prime.iloc[0])
+        assert (g[(g.beta > lo) & (g.beta < hi)].iterations_moved == 40).all()
+        assert (g[g.beta < lo].iterations_moved == 0).all()
     neg = scan[(scan.mu_prime == 2.236) & (scan.beta < 0)].sort_values("beta")
     trough_eq27, trough_full = [], []
     for r in neg.itertuples():
