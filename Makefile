@@ -90,7 +90,7 @@ figures: $(STAMP)
 	$(VPY) -m linmodel figures --out reports/figures
 
 # the README's verdict table and docs/verdicts.png, from the committed reports
-VERDICT_DIRS ?= $(sort $(patsubst %/,%,$(dir $(wildcard docs/results/compare_*/summary.json))))
+VERDICT_DIRS ?= $(sort $(patsubst %/,%,$(dir $(wildcard docs/results/compare_*/summary.json docs/results/*/scenes/*/summary.json))))
 verdicts: $(STAMP)
 	$(VPY) -m comparisons verdicts $(VERDICT_DIRS) --out docs/verdicts.png --readme README.md
 

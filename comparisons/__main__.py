@@ -21,7 +21,7 @@ from linmodel.solver import SolverError
 
 from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
 from .figures import verdict_figure
-from .report import README_BEGIN, README_END, replace_readme_block, summary_label, verdict_markdown
+from .report import README_BEGIN, README_END, folder_label, replace_readme_block, verdict_markdown
 from .sweep import check_rows, local_client, read_table, sweep
 from .variants import DIRECTION_PERTURBATION
 
@@ -109,7 +109,7 @@ def _verdict_inputs(folders, out, readme):
             raise SceneError(f"{path}: no readable summary.json ({e})") from None
         if not (isinstance(s, dict) and isinstance(s.get("comparisons"), list) and isinstance(s.get("scene"), dict)):
             raise SceneError(f"{path}/summary.json is not a comparison's summary (python -m comparisons run writes one)")
-        key = label or summary_label(s)
+        key = label or folder_label(path, s)
         if key in summaries:
             raise SceneError(f"two folders would be labelled {key!r}: give one a label as LABEL={path}")
         summaries[key] = s

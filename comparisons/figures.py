@@ -201,32 +201,37 @@ def report_figures(folder, sides, results, snaps) -> dict:
 
 
 def verdict_figure(summaries: dict, path):
-    """Passed / asserted measures per pair and scene, from ``{scene label: summary.json dict}``:
-    the one-glance answer to whether the model agrees with each engine."""
+    """Every comparison's verdict at one glance, from ``{scene label: summary.json dict}``: one
+    row per scene, one column per pair, each cell coloured by its worst outcome (a failing
+    measure, else one not determined, else all pass) and labelled pass / fail / not determined of
+    asserted (fixed tolerances: no third count). A grid, not bars: a sweep adds rows, and row
+    labels do not collide however many there are."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
     labels = list(summaries)
     pairs = list(dict.fromkeys(f"{c['a']} vs {c['b']}" for s in summaries.values() for c in s["comparisons"]))
-    fig, ax = plt.subplots(figsize=(1.6 + 1.9 * len(labels), 4.6),
-                           layout="constrained")
-    width = 0.8 / len(pairs)
-    for k, pair in enumerate(pairs):
-        xs, fr, txt = [], [], []
-        for x, lab in enumerate(labels):
-            c = next((c for c in summaries[lab]["comparisons"] if f"{c['a']} vs {c['b']}" == pair), None)
-            if c is None:
-                continue
-            xs.append(x + (k - (len(pairs) - 1) / 2) * width)
-            fr.append(c["passed"] / c["asserted"] if c["asserted"] else 0.0)
-            txt.append(f"{c['passed']}/{c['asserted']}")
-        bars = ax.bar(xs, fr, width * 0.92, label=pair)
-        for b, t in zip(bars, txt):
-            ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 0.01, t, ha="center", va="bottom", fontsize=6,
-                    rotation=90)
-    ax.set_xticks(range(len(labels)), labels, fontsize=8)
-    ax.set_ylim(0, 1.25)
-    ax.set_ylabel("share of asserted measures within tolerance")
-    ax.axhline(1.0, color="0.4", lw=0.6, ls=":")
-    ax.legend(fontsize=6, loc="upper center", ncol=2, frameon=False)
-    ax.set_title("model against DEM: every asserted measure, by scene and pair", fontsize=9)
+    outcome = np.full((len(labels), len(pairs)), np.nan)  # 0 all pass, 1 some not determined, 2 some fail
+    fig, ax = plt.subplots(figsize=(max(7.0, 2.6 + 1.55 * len(pairs)), 1.5 + 0.34 * len(labels)), layout="constrained")
+    for y, lab in enumerate(labels):
+        for c in summaries[lab]["comparisons"]:
+            x = pairs.index(f"{c['a']} vs {c['b']}")
+            n, p = c["asserted"], c["passed"]
+            f, u = c.get("failed", n - p), c.get("undetermined")
+            outcome[y, x] = 2 if f else (1 if u else 0)
+            txt = f"{p} / {f} / {u} of {n}" if u is not None else f"{p} / {f} of {n}"
+            ax.text(x, y, txt, ha="center", va="center", fontsize=6.5)
+    colours = ["#7fc97f", "#fdc086", "#f0027f"]
+    ax.imshow(outcome, cmap=ListedColormap(colours), vmin=-0.5, vmax=2.5, aspect="auto")
+    ax.set_xticks(range(len(pairs)), [p.replace(" vs ", "\nvs ") for p in pairs], fontsize=6.5)
+    ax.set_yticks(range(len(labels)), labels, fontsize=7)
+    ax.tick_params(axis="x", top=True, labeltop=True, bottom=False, labelbottom=False)
+    ax.legend(handles=[Patch(color=c, label=t) for c, t in
+                       zip(colours, ("every asserted measure passes", "none fails, some not determined",
+                                     "some fail"))],
+              fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=3, frameon=False)
+    ax.set_title("model against DEM, every committed comparison:\npass / fail / not determined of asserted "
+                 "(V&V 20), or pass / fail (fixed tolerances)", fontsize=7.5)
     infra.save_figure(fig, path, dpi=150)
     plt.close(fig)
 

@@ -292,6 +292,14 @@ def summary_label(s: dict) -> str:
             + (", V&V 20" if vv20 else ""))
 
 
+def folder_label(folder, s: dict) -> str:
+    """``summary_label`` of the comparison in ``folder``, with the sweep named for a sweep's scene
+    (``SWEEP/scenes/ROW``): a sweep row and a single comparison of the same scene stay apart."""
+    folder = Path(folder)
+    label = summary_label(s)
+    return f"{label}, sweep {folder.parent.parent.name}" if folder.parent.name == "scenes" else label
+
+
 def verdict_markdown(summaries: dict) -> str:
     """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown. A report
     made before the V&V 20 verdict (no ``undetermined`` count: fixed tolerances, no measured

@@ -201,13 +201,17 @@ def test_the_orientation_plot_names_its_cluster_markers_and_its_cut_off(tmp_path
 
 
 def test_the_verdict_figure_has_no_layout_defects(tmp_path, saved, pair):
-    """The verdict bars of four scenes and two pairs each (as many as docs/verdicts.png) pass the check."""
+    """The verdict grid passes the check with two pairs (the narrowest) and with a dozen scenes of
+    five pairs, sweep rows among them (as many as docs/verdicts.png)."""
     a, b, rows, _ = pair
     comparison = dict(a=a.name, b=b.name, **verdict(rows))
-    summaries = {label: dict(comparisons=[comparison, dict(comparison, b="another engine")])
-                 for label in ("L = 100, mu = 0.1", "L = 100, mu = 0.5", "L = 30", "L = 10, fixed walls")}
-    F.verdict_figure(summaries, tmp_path / "verdicts.png")
-    assert _names(saved) == ["verdicts.png"]
+    scenes = ["L = 100, mu = 0.1", "L = 100, mu = 0.5", "L = 30", "L = 10, mu = 0.5, fixed walls, V&V 20"]
+    narrow = {label: dict(comparisons=[comparison, dict(comparison, b="another engine")]) for label in scenes}
+    F.verdict_figure(narrow, tmp_path / "verdicts.png")
+    wide = {label: dict(comparisons=[dict(comparison, b=f"engine {k}") for k in range(5)])
+            for label in scenes + [f"L = 30, mu = {mu:g}, sweep sweep_mu" for mu in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)]}
+    F.verdict_figure(wide, tmp_path / "verdicts_wide.png")
+    assert _names(saved) == ["verdicts.png", "verdicts_wide.png"]
 
 
 def _sweep_rows(mus):

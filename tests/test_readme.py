@@ -3,16 +3,19 @@ import json
 import re
 from pathlib import Path
 
-from comparisons.report import README_BEGIN, README_END, summary_label, verdict_markdown
+from comparisons.report import README_BEGIN, README_END, folder_label, verdict_markdown
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _committed_summaries():
+    """Every committed comparison, single ones and a sweep's scenes, in `make verdicts`' order."""
     out = {}
-    for f in sorted((ROOT / "docs" / "results").glob("compare_*/summary.json")):
+    res = ROOT / "docs" / "results"
+    for f in sorted([*res.glob("compare_*/summary.json"), *res.glob("*/scenes/*/summary.json")],
+                    key=lambda f: str(f.parent.relative_to(ROOT))):
         s = json.loads(f.read_text())
-        out[summary_label(s)] = s
+        out[folder_label(f.parent, s)] = s
     return out
 
 
