@@ -3,8 +3,9 @@
 All rates are wall angular velocities in rad per DEM time unit (see ``units``). What makes
 a rate slow is theta per elastic time ``sqrt(m / k_n)``: with the default units
 (``k_n = 1e9``, ``m = g = 2a = 1``) ``RATE_T0 = 1e-3`` theta per ``sqrt(m/k_n)`` is
-``3.16e-8`` rad per time unit (``Units.rate_for`` converts; change ``units`` and the rates
-together).
+``3.16e-8`` rad per time unit (``Units.rate_for`` converts). A protocol's default ``rate``
+follows its own ``units``; a rate given explicitly is in rad per time unit, so change ``units``
+and such rates together.
 """
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ class Protocol:
     """Parameters of one DEM run of a scene (everything the Scene does not say).
 
     settle_tol      stop settling once the engine's unbalanced force is below this
-    rate            wall angular rate (rad per time unit) where contacts slide
+    rate            wall angular rate (rad per time unit) where contacts slide; ``None``:
+                    ``RATE_T0`` in this protocol's ``units`` (``units.rate_for(RATE_T0)``)
     rate_elastic    faster rate used while every contact is below ``elastic_ratio`` of its
                     Coulomb limit (the state is then linear, so speed costs no accuracy);
                     ``None``: ``rate`` throughout
@@ -65,7 +67,7 @@ class Protocol:
     """
 
     settle_tol: float = 1e-5
-    rate: float = DEFAULT_UNITS.rate_for(RATE_T0)
+    rate: float | None = None
     rate_elastic: float | None = None
     elastic_ratio: float = 0.9
     rate_fast: float | None = None
@@ -94,6 +96,8 @@ class Protocol:
         object.__setattr__(self, "snapshots", snaps)
         if isinstance(self.units, dict):
             object.__setattr__(self, "units", Units.from_dict(self.units))
+        if self.rate is None:  # the default rate in the protocol's own units, whatever their k_n
+            object.__setattr__(self, "rate", self.units.rate_for(RATE_T0))
 
         def positive(name):
             v = getattr(self, name)

@@ -48,3 +48,34 @@ def test_comparison_rates_by_scene_size():
         assert p["liggghts"].rate == base.rate and p["liggghts"].rate_elastic is None
     p = engine_protocols(Scene(L=100), [yade], 20.0, snapshot_thetas(20.0), 0.5)["yade"]
     assert p.rate == pytest.approx(0.5 * dem_reference.default_protocol(Scene(L=100)).rate)
+
+
+@pytest.mark.parametrize("kn", [1e8, 1e9, 1e10])
+def test_a_stiffness_other_than_the_default_reaches_both_engines_with_its_own_rate(kn):
+    """Units with another k_n: the protocol's default rate, the size-slowed default and what each
+    engine is given are the same theta per elastic time ``sqrt(m/k_n)`` (a rate fixed for
+    k_n = 1e9 would be sqrt(k_n / 1e9) too fast there), and the engines get that k_n and a time
+    step scaled with the elastic time (the k_n ladder, benchmarks/bench_dem_kn.py)."""
+    from dem_reference import Units
+    from dem_reference.geometry import Geometry
+    from dem_reference.liggghts.context import deck_context
+    from dem_reference.liggghts.layout import DeckGeometry
+    from dem_reference.protocol import RATE_T0
+
+    units = Units(kn=kn)
+    p = Protocol(units=units, theta_end=1.0, snapshots=())
+    assert units.theta_per_t0(p.rate) == pytest.approx(RATE_T0, rel=1e-12)
+    big = dem_reference.default_protocol(Scene(L=100), units=units)
+    assert units.theta_per_t0(big.rate) == pytest.approx(RATE_T0 * 50 / 100, rel=1e-12)
+    sc = Scene(L=6)
+    ref = Protocol(theta_end=1.0, snapshots=())
+    P, P9 = (script_params(sc, q, dem_reference.get_engine("yade").Options()) for q in (p, ref))
+    assert P["kn"] == kn and P["rate"] == p.rate
+    assert P["dt_turn"] / units.t0 == pytest.approx(P9["dt_turn"] / ref.units.t0, rel=1e-12)
+    lig = dem_reference.get_engine("liggghts")
+    c, c9 = (deck_context(DeckGeometry(Geometry(sc, q), lig.Options())) for q in (p, ref))
+    # the deck turns at the rate rounded to whole steps per history row: the same rounding at any k_n
+    assert units.theta_per_t0(c.omega) == pytest.approx(ref.units.theta_per_t0(c9.omega), rel=1e-9)
+    assert units.theta_per_t0(c.omega) == pytest.approx(RATE_T0, rel=1e-2)
+    assert c.dt / units.t0 == pytest.approx(c9.dt / ref.units.t0, rel=1e-12)
+    assert f"{kn:g}" in deck_text(sc, p)
