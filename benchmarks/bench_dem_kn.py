@@ -79,6 +79,7 @@ def main(argv=None):
     ap.add_argument("--onset-spacing", type=float, default=0.002, help="history spacing of the onset runs")
     ap.add_argument("--snapshot", type=float, default=0.4, help="onset runs: the first-slip row's T at this theta")
     ap.add_argument("--cache", type=Path, default=None, help="keep the DEM runs here (a rerun reuses them)")
+    ap.add_argument("--only-cached", action="store_true", help="skip the runs --cache does not hold (run nothing)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     kns = [float(k) for k in a.kns.split(",")]
@@ -91,6 +92,13 @@ def main(argv=None):
                     f"theta 0-{a.theta_field:g}, T and N against the model's per snapshot; (onset) mu = "
                     f"{a.mu_onset:g}, theta 0-{a.theta_onset:g}, history every {a.onset_spacing:g}; the rate "
                     "scaled with sqrt(m/k_n), otherwise each engine's comparison protocol", FIELDS, rows)
+
+    def get(eng, sc, prot):
+        """The run (None: not cached and --only-cached)."""
+        if a.only_cached and dem_reference.cached_result(eng, sc, prot, None, a.cache) is None:
+            print(f"{eng.name} L={sc.L} mu={sc.mu:g} kn={prot.units.kn:g}: not cached, skipped", flush=True)
+            return None
+        return dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=a.cache, progress=False))
 
     def base_row(part, eng, kn, sc, prot, run):
         return dict(part=part, engine=eng.name, kn=kn, L=sc.L, mu=sc.mu, theta_end=prot.theta_end, rate=prot.rate,
@@ -107,7 +115,8 @@ def main(argv=None):
         for kn in kns:
             for eng in engines:
                 prot = protocol_for(eng, sc, kn, a.theta_field, snaps)
-                run = dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=a.cache, progress=False))
+                if (run := get(eng, sc, prot)) is None:
+                    continue
                 onset = run.onset()
                 if onset is not None and onset <= snaps[-1]:
                     print(f"{eng.name} kn={kn:g}: onset {onset:.4f} before theta = {snaps[-1]:g}", flush=True)
@@ -130,7 +139,8 @@ def main(argv=None):
             for eng in engines:
                 prot = protocol_for(eng, sc, kn, a.theta_onset, (a.snapshot,), history_dtheta=a.onset_spacing)
                 coarse = protocol_for(eng, sc, kn, a.theta_onset, ()).history_dtheta  # the comparison's spacing
-                run = dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=a.cache, progress=False))
+                if (run := get(eng, sc, prot)) is None:
+                    continue
                 h = run.history()
                 th, r = h["theta"].to_numpy(float), h["max_ratio"].to_numpy(float)
                 fine = onset_from_ratio_history(th, r)
