@@ -8,8 +8,9 @@ protocol at that scene (``Engine.comparison_protocol``), on two scenes:
 
 (a) ``--L``, ``--mu-field`` (0.5), theta 0 to --theta-field (2): the relative L2 difference of T
     at each snapshot against the model's, the comparison's "pre-onset T" row (all contacts,
-    ``comparisons.measures.relative_l2``), the same over the eta contacts alone, and the largest
-    relative difference of an eta contact's T (contacts carrying at least 1e-3 of the largest T);
+    ``comparisons.measures.relative_l2``), the same over the eta contacts alone, the largest
+    relative difference of an eta contact's T (contacts carrying at least a tenth of the largest T)
+    and the RMS difference of T (in m g: an offset that does not grow with theta is not a lag);
 (b) ``--L``, ``--mu-onset`` (0.1), theta 0 to --theta-onset (0.7), a history row every
     --onset-spacing: the onset (first contact at its Coulomb limit) and the robust onset relative
     to the model's, as ``bench_dem_onset.py`` measures them, and (its ``row_T_*``) the T of the
@@ -35,11 +36,12 @@ from linmodel import Scene, simulate
 from linmodel.coulomb import first_slip_row, onset_from_ratio_history
 
 FIELDS = ["part", "engine", "kn", "L", "mu", "theta_end", "rate", "rate_elastic", "rate_theta_per_t0", "history_dtheta", "theta",
-          "T_rel_l2", "T_eta_rel_l2", "T_eta_max_rel", "N_rel_l2",
+          "T_rel_l2", "T_eta_rel_l2", "T_eta_max_rel", "T_rms_diff", "N_rel_l2",
           "onset_fine", "onset_coarse", "onset_model", "fine_rel", "coarse_rel",
           "robust_onset", "robust_onset_model", "robust_rel", "row_T_rel_l2", "row_T_max_rel", "wall_seconds", "path"]
 
-BIG = 1e-3  # an eta contact enters the max relative difference when its model T is this share of the largest
+BIG = 0.1  # an eta contact enters the max relative difference when its model T is this share of the largest
+# (near-zero T, at the corners, would make any difference infinitely large)
 
 
 def protocol_for(engine, scene, kn, theta_end, snapshots, **replace):
@@ -62,7 +64,8 @@ def field_errors(run, model, thetas):
         Tm, Td = s.T, d["T"]
         big = eta & (np.abs(Tm) > BIG * np.abs(Tm[eta]).max())
         out[t] = dict(T_rel_l2=relative_l2(Td, Tm), T_eta_rel_l2=relative_l2(Td[eta], Tm[eta]),
-                      T_eta_max_rel=float(np.max(np.abs(Td[big] / Tm[big] - 1))), N_rel_l2=relative_l2(d["N"], s.N))
+                      T_eta_max_rel=float(np.max(np.abs(Td[big] / Tm[big] - 1))),
+                      T_rms_diff=float(np.sqrt(np.mean((Td - Tm) ** 2))), N_rel_l2=relative_l2(d["N"], s.N))
     return out
 
 
@@ -134,7 +137,7 @@ def main(argv=None):
         oc = model.summary["onset_contact"]
         row_mask = first_slip_row(model.ops.lat, model.ops.lat.contact_id(oc["i"], oc["j"], oc["dir"]))
         T_model = model.state(a.snapshot).T[row_mask]
-        big = np.abs(T_model) > BIG * np.abs(T_model).max()  # as bench_dem_onset.py: not the corner's
+        big = np.abs(T_model) > 1e-3 * np.abs(T_model).max()  # as bench_dem_onset.py: not the corner's
         for kn in kns:
             for eng in engines:
                 prot = protocol_for(eng, sc, kn, a.theta_onset, (a.snapshot,), history_dtheta=a.onset_spacing)
