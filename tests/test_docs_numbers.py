@@ -554,3 +554,46 @@ def test_dem_rate_ladder_at_low_friction():
     _check(text, rf"YADE's robust onset \(a tenth of the row at its limit\) is ({NUMBER})%, ({NUMBER})%, ({NUMBER})% "
            rf"and ({NUMBER})% early", list(-100 * y.robust_rel), "YADE robust onsets")
     assert lg.robust_rel.isna().iloc[-1]  # "does not reach its limit before theta 0.7"
+
+
+def test_dem_kn_ladder():
+    """docs/dem_protocol.md: the pre-onset T field, the onset and the first-slip row's T of each
+    engine at each k_n of the ladder (dem_kn_ladder_L100.csv), and the quadrature split of
+    LIGGGHTS' field error."""
+    text = _doc("docs/dem_protocol.md")
+    d = _csv("dem_kn_ladder_L100.csv")
+    f, o = d[d.part == "field"], d[d.part == "onset"]
+
+    def col(frame, engine, name, theta=None):
+        s = frame[(frame.engine == engine) & ((frame.theta == theta) if theta is not None else True)]
+        return list(100 * s.sort_values("kn")[name])
+
+    y2, l2 = col(f, "yade", "T_rel_l2", 2.0), col(f, "liggghts", "T_rel_l2", 2.0)
+    assert sorted(f[f.engine == "yade"].kn.unique()) == [1e9, 1e10]  # YADE at 1e8: not settled
+    _check(text, rf"is ({NUMBER})% and ({NUMBER})% off for YADE at `1e9` and `1e10`, ({NUMBER})%, ({NUMBER})% and "
+           rf"({NUMBER})% for LIGGGHTS", y2 + l2, "pre-onset T at theta 2")
+    _check(text, rf"At theta = 1 it is ({NUMBER})% and ({NUMBER})% \(YADE\), ({NUMBER})%, ({NUMBER})% and ({NUMBER})% "
+           rf"\(LIGGGHTS\)", col(f, "yade", "T_rel_l2", 1.0) + col(f, "liggghts", "T_rel_l2", 1.0), "theta 1")
+    rms = f[f.engine == "yade"].sort_values(["kn", "theta"]).T_rms_diff.to_numpy()
+    _check(text, rf"\(YADE: ({NUMBER}) m g at theta 1 and ({NUMBER}) at 2 at `1e9`, ({NUMBER}) at both at `1e10`\)",
+           [rms[0], rms[1], rms[2]], "RMS offsets")
+    _agrees("0.0113", rms[3], "RMS at 1e10, theta 2")
+    _check(text, rf"\(RMS ({NUMBER}) m g at theta 1, ({NUMBER}) at 2\)",
+           list(f[(f.engine == "liggghts") & (f.kn == 1e8)].sort_values("theta").T_rms_diff), "LIGGGHTS at 1e8")
+    _check(text, rf"is ({NUMBER})% and ({NUMBER})% early for YADE at `1e9` and `1e10`, ({NUMBER})%, ({NUMBER})% and "
+           rf"({NUMBER})% early for LIGGGHTS", [-v for v in col(o, "yade", "fine_rel") + col(o, "liggghts", "fine_rel")],
+           "onsets")
+    _check(text, rf"is off by ({NUMBER})% and ({NUMBER})% \(YADE; the one number that falls with `k_n`\), ({NUMBER})%, "
+           rf"({NUMBER})% and ({NUMBER})% \(LIGGGHTS\)", col(o, "yade", "row_T_rel_l2") + col(o, "liggghts", "row_T_rel_l2"),
+           "row T")
+    _check(text, rf"({NUMBER}) times from `1e9` to `1e8` for LIGGGHTS", [l2[0] / l2[1]], "below")
+    _check(text, rf"\(({NUMBER}) to ({NUMBER}) times from `1e9` to `1e10` on both engines",
+           [min(y2[1] / y2[0], l2[2] / l2[1]), max(y2[1] / y2[0], l2[2] / l2[1])], "above")
+    x = np.array([0.1, 1.0, 10.0])  # k_n / 1e9
+    c = np.sqrt(np.linalg.solve(np.column_stack([np.ones(3), 1 / x ** 2, x ** 2]), np.square(l2)))
+    _check(text, rf"LIGGGHTS' ({NUMBER})% is ({NUMBER})% nonlinearity, ({NUMBER})% round-off and ({NUMBER})% neither",
+           [l2[1], c[1], c[2], c[0]], "quadrature split")
+    k = np.logspace(-1, 1, 2001)
+    _check(text, rf"no `k_n` gets below about ({NUMBER})%", [np.sqrt(c[0] ** 2 + (c[1] / k) ** 2 + (c[2] * k) ** 2).min()],
+           "best k_n")
+    assert max(y2 + l2) > 0.5 and min(y2 + l2) > 0.5  # "no k_n of the ladder brings it within 0.5%"
