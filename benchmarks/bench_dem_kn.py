@@ -22,7 +22,7 @@ rewritten after every run, so an interrupted ladder keeps what it measured.
     .venv/bin/python benchmarks/bench_dem_kn.py --cache /work/cache-knladder --out benchmarks/results/dem_kn_ladder_L100.csv
 
 (the committed table: the runs made piecewise into that cache with --parts / --kns / --engines,
-then written with --only-cached; YADE at k_n = 1e8 had not settled after 12 minutes and is not in it)
+then written with --only-cached; YADE at k_n = 1e8 had not settled in two tries of 12 minutes and is not in it)
 """
 from __future__ import annotations
 
