@@ -21,7 +21,7 @@ from linmodel.solver import SolverError
 
 from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
 from .figures import verdict_figure
-from .report import README_BEGIN, README_END, folder_label, replace_readme_block, verdict_markdown
+from .report import README_BEGIN, README_END, folder_label, readme_block, replace_readme_block
 from .sweep import check_rows, local_client, read_table, sweep
 from .variants import DIRECTION_PERTURBATION
 
@@ -138,7 +138,7 @@ def verdicts(folders, out, readme=None) -> int:
     verdict_figure(summaries, Path(out))
     print(out)
     if readme:
-        infra.write_text(readme, replace_readme_block(text, verdict_markdown(summaries)))
+        infra.write_text(readme, replace_readme_block(text, readme_block(summaries)))
         print(readme)
     return 0
 

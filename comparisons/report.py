@@ -297,7 +297,7 @@ def folder_label(folder, s: dict) -> str:
     (``SWEEP/scenes/ROW``): a sweep row and a single comparison of the same scene stay apart."""
     folder = Path(folder)
     label = summary_label(s)
-    return f"{label}, sweep {folder.parent.parent.name}" if folder.parent.name == "scenes" else label
+    return f"{label}, {folder.parent.parent.name}" if folder.parent.name == "scenes" else label
 
 
 def verdict_markdown(summaries: dict) -> str:
@@ -316,6 +316,30 @@ def verdict_markdown(summaries: dict) -> str:
                        f"{c.get('failed', c['asserted'] - c['passed'])} | {c['undetermined'] if vv20 else '-'} | "
                        f"{c['asserted']} | {t} |")
     return "\n".join(out)
+
+
+def findings_markdown(summaries: dict) -> str:
+    """Every failing row of the comparisons decided by the V&V 20 rule: scene, pair, measure, both
+    sides' values, the comparison error E and the bound it exceeds (``max(target, 2 u)``). A
+    failing row is a finding (the sides disagree beyond their measured uncertainty), not a defect;
+    the reports decided by fixed tolerances have no measured uncertainty and are left out."""
+    out = ["| scene | pair | measure | side a | side b | E | bound max(target, 2u) |", "|---|---|---|---|---|---|---|"]
+    for label, s in summaries.items():
+        for c in s["comparisons"]:
+            if "undetermined" not in c:
+                continue
+            for r in c["rows"]:
+                if r.get("status") == "fail":
+                    out.append(f"| {label} | {c['a']} vs {c['b']} | {r['measure']} | {_cell(r['a'])} | {_cell(r['b'])} | "
+                               f"{_cell(r['diff'])} | {_cell(r['bound'])} |")
+    return "\n".join(out) if len(out) > 2 else "No row of a V&V 20 report fails."
+
+
+def readme_block(summaries: dict) -> str:
+    """What `make verdicts` writes between the README's markers: the verdict table, then the
+    findings (``findings_markdown``)."""
+    return (verdict_markdown(summaries) + "\n\nThe failing rows of the reports decided by V&V 20, each a finding "
+            "(E relative for onsets, slips and torques, in degrees for angles):\n\n" + findings_markdown(summaries))
 
 
 def replace_readme_block(text: str, table: str) -> str:

@@ -209,7 +209,7 @@ def test_the_verdict_figure_has_no_layout_defects(tmp_path, saved, pair):
     narrow = {label: dict(comparisons=[comparison, dict(comparison, b="another engine")]) for label in scenes}
     F.verdict_figure(narrow, tmp_path / "verdicts.png")
     wide = {label: dict(comparisons=[dict(comparison, b=f"engine {k}") for k in range(5)])
-            for label in scenes + [f"L = 30, mu = {mu:g}, sweep sweep_mu" for mu in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)]}
+            for label in scenes + [f"L = 30, mu = {mu:g}, sweep_mu" for mu in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)]}
     F.verdict_figure(wide, tmp_path / "verdicts_wide.png")
     assert _names(saved) == ["verdicts.png", "verdicts_wide.png"]
 

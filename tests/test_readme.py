@@ -3,7 +3,7 @@ import json
 import re
 from pathlib import Path
 
-from comparisons.report import README_BEGIN, README_END, folder_label, verdict_markdown
+from comparisons.report import README_BEGIN, README_END, folder_label, readme_block
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,7 +22,7 @@ def _committed_summaries():
 def test_readme_verdict_table_is_the_committed_reports():
     text = (ROOT / "README.md").read_text()
     block = text[text.index(README_BEGIN) + len(README_BEGIN): text.index(README_END)].strip()
-    assert block == verdict_markdown(_committed_summaries()).strip(), "run `make verdicts`"
+    assert block == readme_block(_committed_summaries()).strip(), "run `make verdicts`"
 
 
 def test_readme_and_code_point_at_nothing_outside_the_repository():
@@ -42,30 +42,75 @@ def _failing_measures(summary):
     return {r["measure"] for c in summary["comparisons"] for r in c["rows"] if r["ok"] is False}
 
 
-def test_readme_summary_of_the_verdicts_is_the_committed_reports():
-    """The sentences under the verdict table: all pass at L = 30, mu = 0.5 and on Fig. 3's scene;
-    on Fig. 4's only the onset and the late zone angles fail; the sweep's failing frictions are
-    exactly those its results.csv fails at."""
-    import pandas as pd
+def _vv20_rows(status):
+    """(mu, pair, measure, row) of every row with ``status`` in the committed V&V 20 reports."""
+    out = []
+    for s in _committed_summaries().values():
+        for c in s["comparisons"]:
+            if "undetermined" in c:
+                out += [(s["scene"]["mu"], f"{c['a']} vs {c['b']}", r["measure"], r) for r in c["rows"]
+                        if r.get("status") == status]
+    return out
 
+
+def _kind(measure):
+    return re.sub(r"(, theta.*| to eta, window.*| theta \(a tenth.*)$", "", measure)
+
+
+def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
+    """The first lines of the verdict section: the frictions at which the model agrees with YADE
+    on everything, and each failing row named by engine, friction and measure, with the sizes
+    quoted; nothing fails that the text leaves out."""
     text = " ".join((ROOT / "README.md").read_text().split())
-    assert "every asserted measure passes on every pair at L = 30, mu = 0.5 and on Fig. 3's scene" in text
-    assert "Fig. 4's scene (mu = 0.1) fails its onset and late zone angles" in text
+    fails = _vv20_rows("fail")
+    yade_clean = sorted({mu for s in _committed_summaries().values() for mu in [s["scene"]["mu"]]
+                         if s["scene"]["L"] == 30 and any("undetermined" in c for c in s["comparisons"])}
+                        - {mu for mu, pair, _, _ in fails if pair.endswith("vs YADE")})
+    assert yade_clean == [0.1, 0.2, 0.3, 0.5]
+    assert "agrees with YADE on every asserted measure at L = 30 for mu = 0.1, 0.2, 0.3 and 0.5" in text
+    # every failing row, as the text names it: (engine side, mu, kind of measure)
+    named = {("YADE", 0.7, "zone angle"), ("YADE", 1.0, "robust onset"), ("LIGGGHTS", 0.1, "robust onset"),
+             ("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 0.7, "zone angle"), ("LIGGGHTS", 1.0, "total slip"),
+             ("LIGGGHTS", 1.0, "zone angle")}
+    found = {(pair.split(" vs ")[1], mu, _kind(m)) for mu, pair, m, _ in fails}
+    assert found == named, found ^ named
+
+    def size(mu, pair, measure):
+        (r,) = [r for m_, p, m, r in fails if m_ == mu and p == pair and m == measure]
+        return f"{100 * abs(r['diff']):.2g}%"
+
+    onset = "robust onset theta (a tenth of the first slip's row)"
+    assert f"reaches its limit {size(1.0, 'model, rigid walls vs YADE', onset)} later than the model's" in text
+    assert f"(the robust onset, {size(0.1, 'model, rigid walls vs LIGGGHTS', onset)} later than the model's)" in text
+    assert f"total slip at theta = 3, {size(0.7, 'model, rigid walls vs LIGGGHTS', 'total slip, theta=3')} more" in text
+    # LIGGGHTS against YADE fails where LIGGGHTS against the model does
+    lig = {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.startswith("model") and pair.endswith("LIGGGHTS")}
+    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig
+
+
+def test_readme_lists_every_kind_of_not_determined_row():
+    text = " ".join((ROOT / "README.md").read_text().split())
+    nd = {(mu, _kind(m), "LIGGGHTS" in pair) for mu, pair, m, _ in _vv20_rows("not determined")}
+    named = {(0.7, "total slip", False), (0.7, "total slip", True), (1.0, "total slip", False),
+             (1.0, "total slip", True), (0.7, "robust onset", True), (1.0, "robust onset", True),
+             (0.7, "wall torque", True), (0.1, "onset theta", True), (0.2, "onset theta", True),
+             (1.0, "zone angle", True)}
+    assert nd == named, nd ^ named
+    assert ("the total slip at theta = 16 at mu = 0.7 and 1, LIGGGHTS' robust onset at mu = 0.7 and 1 and its "
+            "wall torque at mu = 0.7, LIGGGHTS' first contact's onset at mu = 0.1") in text
+
+
+def test_readme_summary_of_the_fixed_tolerance_reports_is_the_committed_reports():
+    """Fig. 3's scene passes everything by the fixed tolerances; on Fig. 4's only the onset and
+    the late zone angles fail; the default scene passes everything under V&V 20."""
+    text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
-    vv20 = json.loads((ROOT / "docs" / "results" / "compare_L30_yade" / "summary.json").read_text())
-    counts = {(c["passed"], c["failed"], c["undetermined"], c["asserted"]) for c in vv20["comparisons"]}
-    (p, f, u, n), = counts  # every pair the same
-    assert (f"Each of its pairs has {p} measures passing, {f} failing and {u} not determined of {n}: the robust "
-            "onset") in text
-    undetermined = {r["measure"] for c in vv20["comparisons"] for r in c["rows"] if r["status"] == "not determined"}
-    assert undetermined == {"robust onset theta (a tenth of the first slip's row)"}, undetermined
-    for name in ("compare_L30", "compare_L100_mu0.5"):
-        assert not _failing_measures(json.loads((results / name / "summary.json").read_text())), name
+    assert "every asserted measure passes on every pair on Fig. 3's scene (mu = 0.5)" in text
+    assert "Fig. 4's scene (mu = 0.1) fails its onset and late zone angles" in text
+    assert not _failing_measures(json.loads((results / "compare_L100_mu0.5" / "summary.json").read_text()))
     fails = _failing_measures(json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text()))
     assert "onset theta" in fails and any("zone angle" in m for m in fails)
     assert all(m == "onset theta" or "zone angle" in m for m in fails), fails
-    sweep = pd.read_csv(results / "sweep_mu" / "results.csv")
-    asserted = sweep[sweep["pass"].notna() & (sweep["tolerance"] != "model")]
-    failing = sorted({float(m) for m in asserted[asserted["pass"].astype(str) != "True"]["mu"]})
-    quoted = re.search(r"fails late measures at mu = ([0-9., and]+?)\. ", text).group(1)
-    assert [float(x) for x in re.findall(r"[0-9.]+", quoted)] == failing, (quoted, failing)
+    default = json.loads((results / "compare_L30" / "summary.json").read_text())
+    assert all(c["passed"] == c["asserted"] and "undetermined" in c for c in default["comparisons"])
+    assert "The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every" in text
