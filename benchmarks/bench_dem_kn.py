@@ -38,7 +38,7 @@ from comparisons.measures import relative_l2
 from linmodel import Scene, simulate
 from linmodel.coulomb import first_slip_row, onset_from_ratio_history
 
-FIELDS = ["part", "engine", "kn", "L", "mu", "theta_end", "rate", "rate_elastic", "rate_theta_per_t0", "history_dtheta", "theta",
+FIELDS = ["part", "engine", "kn", "settle_tol", "L", "mu", "theta_end", "rate", "rate_elastic", "rate_theta_per_t0", "history_dtheta", "theta",
           "T_rel_l2", "T_eta_rel_l2", "T_eta_max_rel", "T_rms_diff", "N_rel_l2",
           "onset_fine", "onset_coarse", "onset_model", "fine_rel", "coarse_rel",
           "robust_onset", "robust_onset_model", "robust_rel", "row_T_rel_l2", "row_T_max_rel", "wall_seconds", "path"]
@@ -86,9 +86,12 @@ def main(argv=None):
     ap.add_argument("--snapshot", type=float, default=0.4, help="onset runs: the first-slip row's T at this theta")
     ap.add_argument("--cache", type=Path, default=None, help="keep the DEM runs here (a rerun reuses them)")
     ap.add_argument("--only-cached", action="store_true", help="skip the runs --cache does not hold (run nothing)")
+    ap.add_argument("--settle-tols", default=None,
+                    help="a ladder of the settling's unbalanced-force tolerance (default: the protocol's own)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     kns = [float(k) for k in a.kns.split(",")]
+    tols = [None] if a.settle_tols is None else [float(t) for t in a.settle_tols.split(",")]
     engines = [dem_reference.get_engine(e) for e in a.engines.split(",")]
     parts = a.parts.split(",")
     rows = []
@@ -107,7 +110,7 @@ def main(argv=None):
         return dem_reference.load(dem_reference.run(eng, sc, prot, cache_dir=a.cache, progress=False))
 
     def base_row(part, eng, kn, sc, prot, run):
-        return dict(part=part, engine=eng.name, kn=kn, L=sc.L, mu=sc.mu, theta_end=prot.theta_end, rate=prot.rate,
+        return dict(part=part, engine=eng.name, kn=kn, settle_tol=prot.settle_tol, L=sc.L, mu=sc.mu, theta_end=prot.theta_end, rate=prot.rate,
                     rate_elastic=prot.rate_elastic,
                     rate_theta_per_t0=prot.units.theta_per_t0(prot.rate), history_dtheta=prot.history_dtheta,
                     wall_seconds=run.meta.get("wall_seconds"), path=run.path.name)
@@ -118,9 +121,10 @@ def main(argv=None):
         model = simulate(sc, theta_end=a.theta_field, dtheta=1e-4, snapshots=[0.0] + snaps)
         if model.onset_theta_exact is not None and model.onset_theta_exact <= snaps[-1]:
             raise SystemExit(f"the model's onset {model.onset_theta_exact:.4f} comes before theta = {snaps[-1]:g}")
-        for kn in kns:
+        for kn, tol in [(kn, tol) for kn in kns for tol in tols]:
             for eng in engines:
-                prot = protocol_for(eng, sc, kn, a.theta_field, snaps)
+                prot = protocol_for(eng, sc, kn, a.theta_field, snaps,
+                                    **({} if tol is None else dict(settle_tol=tol)))
                 if (run := get(eng, sc, prot)) is None:
                     continue
                 onset = run.onset()

@@ -655,6 +655,16 @@ def test_speed_of_the_model_at_L300():
            rf"of ({NUMBER}) MB", [row["seconds_median"], row["peak_mb_max"]], "L = 300")
 
 
+def test_speed_of_the_model_over_fig4s_whole_range():
+    """README: Fig. 4's theta 0-20 kernel median, time per step and peak memory from
+    bench_kernel_fig4_full.csv, and the ratio to the 60 s target."""
+    row = _csv("bench_kernel_fig4_full.csv").set_index("variant").loc["numba"]
+    _check(_doc("README.md"), rf"Over Fig. 4's whole range \(theta 0-20\) the kernel took a median of ({NUMBER}) s of "
+           rf"three runs \(({NUMBER}) us per step, ({NUMBER}) MB peak\)",
+           [row["seconds_median"], row["us_per_step"], row["peak_mb_max"]], "Fig. 4 whole range")
+    assert row["repeats"] == 3 and 2.3 < row["seconds_median"] / 60 < 2.7  # "two and a half times"
+
+
 def test_tracked_migration_table():
     """docs/reduced_model.md: every row of the tracked-migration table (mean ± std over the four
     variants) from bench_migration_tracked.csv, and the first tensions quoted from the runs."""
