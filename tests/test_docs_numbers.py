@@ -749,3 +749,27 @@ def test_dem_kn_ladder():
     _check(text, rf"no `k_n` gets below about ({NUMBER})%", [np.sqrt(c[0] ** 2 + (c[1] / k) ** 2 + (c[2] * k) ** 2).min()],
            "best k_n")
     assert max(y2 + l2) > 0.5 and min(y2 + l2) > 0.5  # "no k_n of the ladder brings it within 0.5%"
+
+
+def test_settle_tol_ladder():
+    """docs/dem_protocol.md: the settle_tol ladder's pre-onset T errors and YADE's run times
+    from dem_settle_ladder_L100.csv."""
+    d = _csv("dem_settle_ladder_L100.csv")
+    d = d.assign(tol=d["settle_tol"].astype(float), th=d["theta"].astype(float))
+
+    def cell(engine, tol, th, col="T_rel_l2"):
+        (v,) = d[(d.engine == engine) & np.isclose(d.tol, tol) & np.isclose(d.th, th)][col]
+        return float(v)
+
+    text = _doc("docs/dem_protocol.md")
+    _check(text, rf"YADE's pre-onset T field at theta = 2 goes from ({NUMBER})% to ({NUMBER})% off the model at "
+           rf"3e-6 \(({NUMBER})% to ({NUMBER})% at theta = 1; RMS difference ({NUMBER}) to ({NUMBER}) m g\)",
+           [100 * cell("yade", 1e-5, 2), 100 * cell("yade", 3e-6, 2), 100 * cell("yade", 1e-5, 1),
+            100 * cell("yade", 3e-6, 1), cell("yade", 1e-5, 2, "T_rms_diff"), cell("yade", 3e-6, 2, "T_rms_diff")],
+           "YADE settle ladder")
+    _check(text, rf"\(the run ({NUMBER}) s against ({NUMBER}) s\)",
+           [cell("yade", 3e-6, 2, "wall_seconds"), cell("yade", 1e-5, 2, "wall_seconds")], "YADE run times")
+    assert cell("liggghts", 3e-6, 2) == cell("liggghts", 1e-5, 2)  # "the same bits"
+    _check(text, rf"so 3e-6 gives the same bits \(({NUMBER})%\); at 1e-6 it is ({NUMBER})%",
+           [100 * cell("liggghts", 1e-5, 2), 100 * cell("liggghts", 1e-6, 2)], "LIGGGHTS settle ladder")
+    assert cell("yade", 3e-6, 2) < 0.005 < cell("liggghts", 1e-6, 2)  # under / above the 0.5% target
