@@ -145,9 +145,10 @@ def main(argv=None):
         row_mask = first_slip_row(model.ops.lat, model.ops.lat.contact_id(oc["i"], oc["j"], oc["dir"]))
         T_model = model.state(a.snapshot).T[row_mask]
         big = np.abs(T_model) > 1e-3 * np.abs(T_model).max()  # as bench_dem_onset.py: not the corner's
-        for kn in kns:
+        for kn, tol in [(kn, tol) for kn in kns for tol in tols]:
             for eng in engines:
-                prot = protocol_for(eng, sc, kn, a.theta_onset, (a.snapshot,), history_dtheta=a.onset_spacing)
+                prot = protocol_for(eng, sc, kn, a.theta_onset, (a.snapshot,), history_dtheta=a.onset_spacing,
+                                    **({} if tol is None else dict(settle_tol=tol)))
                 coarse = protocol_for(eng, sc, kn, a.theta_onset, ()).history_dtheta  # the comparison's spacing
                 if (run := get(eng, sc, prot)) is None:
                     continue
