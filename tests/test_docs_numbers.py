@@ -773,3 +773,26 @@ def test_settle_tol_ladder():
     _check(text, rf"so 3e-6 gives the same bits \(({NUMBER})%\); at 1e-6 it is ({NUMBER})%",
            [100 * cell("liggghts", 1e-5, 2), 100 * cell("liggghts", 1e-6, 2)], "LIGGGHTS settle ladder")
     assert cell("yade", 3e-6, 2) < 0.005 < cell("liggghts", 1e-6, 2)  # under / above the 0.5% target
+
+
+def test_settle_tol_ladder_at_fig4s_onset():
+    """docs/dem_protocol.md: Fig. 4's onsets at the tighter settling (dem_settle_ladder_L100.csv)
+    beside the default's (dem_kn_ladder_L100.csv)."""
+    d, kn = _csv("dem_settle_ladder_L100.csv"), _csv("dem_kn_ladder_L100.csv")
+
+    def onset(table, engine, col, tol=None):
+        sel = (table.part == "onset") & (table.engine == engine) & np.isclose(table.kn.astype(float), 1e9)
+        if tol is not None:
+            sel &= np.isclose(table.settle_tol.astype(float), tol)
+        (v,) = table[sel][col]
+        return 100 * float(v)
+
+    _check(_doc("docs/dem_protocol.md"),
+           rf"at 3e-6 YADE's first contact reaches its limit ({NUMBER})% before the model's \(({NUMBER})% at the "
+           rf"default, `dem_kn_ladder_L100.csv`\) and its robust onset is ({NUMBER})% late, both within the 1% "
+           rf"target; LIGGGHTS at 1e-6 is ({NUMBER})% early \(({NUMBER})% at the default\), its robust onset "
+           rf"({NUMBER})% early",
+           [-onset(d, "yade", "fine_rel", 3e-6), -onset(kn, "yade", "fine_rel"), onset(d, "yade", "robust_rel", 3e-6),
+            -onset(d, "liggghts", "fine_rel", 1e-6), -onset(kn, "liggghts", "fine_rel"),
+            -onset(d, "liggghts", "robust_rel", 1e-6)], "settle ladder at Fig. 4's onset")
+    assert abs(onset(d, "yade", "fine_rel", 3e-6)) < 1 and abs(onset(d, "yade", "robust_rel", 3e-6)) < 1
