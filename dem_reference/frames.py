@@ -153,9 +153,9 @@ class Frames:
         in_row = np.zeros(len(c), bool)
         in_row[lat_checked] = self.first_row[kind[lat_checked].astype(int), c[lat_checked, 3].astype(int),
                                              c[lat_checked, 4].astype(int)]
-        n_row = int((at_limit & in_row[checked]).sum())
-        hit = checked.copy()
+        hit = np.zeros(len(c), bool)  # the row's contacts at the limit now
         hit[checked] = at_limit & in_row[checked]
+        n_row = int(hit.sum())
         self.row_ever[kind[hit].astype(int), c[hit, 3].astype(int), c[hit, 4].astype(int)] = True
         t_w, n_w = g.wall_frame(fr.alpha)
         turning = c[:, 2] == ff.KIND[self.scene.rotating + "-wall"]

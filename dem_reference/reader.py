@@ -157,8 +157,9 @@ class DemRun:
         n_sliding_xi (of them on xi contacts), n_near (within ``frames.NEAR_LIMIT`` of it, not at
         it), n_row_at_limit (contacts of the model's first slip's row at the limit),
         n_row_ever_at_limit (of that row, those at the limit at this or an earlier row),
-        torque_row (wall torque about the pivot from the contact forces on the wall row, m g 2a, the model's ``sum_i i R_i``), torque_wall (the same from the wall's own contacts;
-        noisy with stiff walls), unbalanced, kinetic, n_contacts, iteration, rate (rad per time
+        torque_row (wall torque about the pivot from the contact forces on the wall row, m g 2a,
+        the model's ``sum_i i R_i``), torque_wall (the same from the wall's own contacts; noisy
+        with stiff walls), unbalanced, kinetic, n_contacts, iteration, rate (rad per time
         unit, the last used), held (iterations the wall stood still since the previous row).
         Results written before a column existed lack it."""
         df = pd.read_csv(self.path / "history.csv")

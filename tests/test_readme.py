@@ -97,7 +97,11 @@ def test_readme_lists_every_kind_of_not_determined_row():
              (1.0, "zone angle", True)}
     assert nd == named, nd ^ named
     assert ("the total slip at theta = 16 at mu = 0.7 and 1, LIGGGHTS' robust onset at mu = 0.7 and 1 and its "
-            "wall torque at mu = 0.7, LIGGGHTS' first contact's onset at mu = 0.1") in text
+            "wall torque at mu = 0.7, LIGGGHTS' first contact's onset at mu = 0.1 (against the model and YADE) and "
+            "0.2 (against YADE), and a late zone angle between the engines at mu = 1.") in text
+    # "against YADE" only at 0.2, and the zone angle between the engines only
+    assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if mu == 0.2} == {"YADE vs LIGGGHTS"}
+    assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if "zone angle" in m} == {"YADE vs LIGGGHTS"}
 
 
 def test_readme_summary_of_the_fixed_tolerance_reports_is_the_committed_reports():
