@@ -18,6 +18,13 @@ big     L = 300, mu = 0.5: the kernel's time and peak memory (median of --repeat
 micro   (bench_kernel_micro.csv) the kernel's column update on the block layouts it could use,
         at the scenes' sizes; a solve against adding columns (FastStepper.RESOLVE_COST); the
         residual check against a solve (linmodel.solver).
+roofline (bench_kernel_roofline.csv) what bounds Fig. 4's kernel: one run of Fig. 4's scene
+        counting the response-column entries its candidate loop adds (and the part on rows of
+        candidates that broke in their interval: what freezing the other rows could save at
+        most), against the machine's ceiling for such adds, timed side by side at Fig. 4's late
+        size: the kernel's add, BLAS's dgemv on the same columns (its sums reordered, so not
+        exact: a ceiling, not an option) and one read of every entry; the floor of the run's
+        column adds at each of those rates.
 """
 from __future__ import annotations
 
@@ -54,7 +61,8 @@ def worker(cfg: dict) -> dict:
     s = r.state(cfg["theta_end"])
     np.savez(cfg["save"], Psi=s.Psi, N=s.N, T=s.T, slipped=s.slipped, ever=s.Psi != r.Psi0)
     keep = ("stepper", "kernel", "solves", "steps_computed", "onset_theta", "onset_contact", "n_slipped_total",
-            "fast_rollbacks", "fast_syncs", "fast_response_columns", "fast_candidates_max")
+            "fast_rollbacks", "fast_syncs", "fast_response_columns", "fast_candidates_max", "fast_column_entries",
+            "fast_column_entries_broken_rows")
     return dict(seconds=sec, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                 summary={k: r.summary.get(k) for k in keep})
 
@@ -240,10 +248,70 @@ def part_micro():
     return rows
 
 
+def part_roofline_micro(shapes=((2200, 1300), (1000, 440), (300, 160))):
+    """Entries per second of three ways to add ``nS`` columns of length ``2 nC``, side by side."""
+    from linmodel import kernel
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for nC, nS in shapes:
+        MHt = rng.standard_normal((nS + 64, 2 * nC))
+        cols = np.sort(rng.choice(nS + 64, nS, replace=False))
+        MS = np.ascontiguousarray(MHt[cols])  # BLAS gets the columns contiguous: its best case
+        d = rng.standard_normal(nS) * 1e-6
+        FC = rng.standard_normal(2 * nC)
+
+        def blas():
+            FC[:] += d @ MS
+
+        variants = (("kernel.add_columns (exact, the kernel's)", lambda: kernel.add_columns(FC, MHt, cols, d, nS)),
+                    ("BLAS dgemv on the same columns (sums reordered: a ceiling)", blas),
+                    ("one read of every entry (np.add.reduce)", lambda: MS.sum()))
+        for _, f in variants:
+            f()
+        n = max(7, int(3e8 / (nC * nS)))
+        ts = {name: [] for name, _ in variants}
+        for _ in range(n):  # interleaved: the three see the same load
+            for name, f in variants:
+                t = time.perf_counter()
+                f()
+                ts[name].append(time.perf_counter() - t)
+        for name, _ in variants:
+            t = float(np.median(ts[name]))
+            rows.append(dict(part="ceiling", variant=name, candidates=nC, broken=nS, repeats=n, us_per_step=1e6 * t,
+                             entries_per_s=2 * nC * nS / t, gb_per_s=16 * nC * nS / t / 1e9))
+        print(rows[-3:], flush=True)
+    return rows
+
+
+def part_roofline(tmp: Path, L: int, theta_end: float) -> list:
+    r = run(dict(scene=dict(PAPER, L=L, mu=0.1), theta_end=theta_end, method="fast", kernel="numba",
+                 label=f"fig4 numba, counting (theta 0-{theta_end:g})", save=str(tmp / "roofline.npz")), str(ROOT))
+    s = r["summary"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    p = subprocess.run([sys.executable, __file__, "--roofline-worker"], capture_output=True, text=True, env=env,
+                       cwd=ROOT, check=True)
+    ceil = json.loads(p.stdout.strip().splitlines()[-1])
+    W, Wb = s["fast_column_entries"], s["fast_column_entries_broken_rows"]
+    rows = [dict(part="run", variant="Fig. 4's scene, kernel numba", L=L, mu=0.1, theta_range=f"0-{theta_end:g}",
+                 seconds=r["seconds"], steps_computed=s["steps_computed"], column_entries=W,
+                 column_entries_broken_rows=Wb, frozen_rows_gain_bound=W / Wb if Wb else None,
+                 entries_per_s=W / r["seconds"], fast_candidates_max=s["fast_candidates_max"],
+                 fast_response_columns=s["fast_response_columns"])]
+    big = max(c["candidates"] for c in ceil)
+    for c in ceil:
+        rows.append(c)
+        if c["candidates"] == big:
+            rows.append(dict(part="floor", variant=c["variant"], candidates=c["candidates"], broken=c["broken"],
+                             column_entries=W, seconds=W / c["entries_per_s"]))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worker")
     ap.add_argument("--micro-worker", action="store_true")
+    ap.add_argument("--roofline-worker", action="store_true")
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--parts", default="scenes,big,micro")
     ap.add_argument("--repeats", type=int, default=3)
@@ -264,6 +332,9 @@ def main():
         return
     if a.micro_worker:
         print(json.dumps(part_micro(), default=float))
+        return
+    if a.roofline_worker:
+        print(json.dumps(part_roofline_micro(), default=float))
         return
     cmd = "OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_kernel.py " + " ".join(sys.argv[1:])
     out = Path(a.out)
@@ -299,6 +370,10 @@ def main():
             rows += part_scenes(tmp, a.big_repeats or a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))],
                                 a.direct_window, big=True, numpy_once=[f"L{a.big_L}"], only=only)
             write_csv(out / f"{a.name}.csv", rows, cmd + note())
+        if "roofline" in parts:
+            write_csv(out / "bench_kernel_roofline.csv", part_roofline(tmp, a.L, a.theta_end),
+                      cmd + f"   (load average at start {load0}, now {load_average()}; floor = the run's column "
+                      "entries at that variant's rate at the largest size, the run's last interval's)")
         if "micro" in parts:  # in a process of its own too: this checkout's linmodel, not an installed one
             env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
             p = subprocess.run([sys.executable, __file__, "--micro-worker"], capture_output=True, text=True, env=env,

@@ -144,6 +144,18 @@ MODEL_START_ABOVE_L = 40
 # The elastic lag grows with the system (its slowest mode), so the wall slows with L above this
 # (docs/dem_protocol.md)
 RATE_FULL_UP_TO_L = 50
+# The settling stops at a relative unbalanced force while the soft modes of the normal-spring
+# lattice still relax, and what is left of them grows with L: at the default settle_tol YADE's
+# pre-onset T is 0.2-0.3% off the model at L = 30 and 0.81% at L = 100, 0.33% at 3e-6
+# (benchmarks/results/dem_settle_ladder_L100.csv, docs/dem_protocol.md)
+SETTLE_TOL_FULL_UP_TO_L = 30
+
+
+def settle_tol_for(L: int, settle_tol: float = Protocol.settle_tol) -> float:
+    """``settle_tol`` tightened as ``30 / L`` above L = 30 (3e-6 at L = 100 from the default
+    1e-5): the settled state's remainder then stays near L = 30's. Three digits, so that the
+    value (part of every run's cache key) reads as written."""
+    return float(f"{float(settle_tol) * min(1.0, SETTLE_TOL_FULL_UP_TO_L / float(L)):.3g}")
 
 
 def default_protocol(scene=None, **overrides) -> Protocol:

@@ -316,7 +316,8 @@ def _simulate(scene, theta_end, dtheta, snapshots, method, solver, folder, progr
     if stepper is not None:
         summary.update(fast_syncs=stepper.n_syncs, fast_rollbacks=stepper.n_rollbacks,
                        fast_max_drift=stepper.max_drift, fast_response_columns=stepper.cache.n,
-                       fast_candidates_max=stepper.candidates_max)
+                       fast_candidates_max=stepper.candidates_max, fast_column_entries=stepper.column_entries,
+                       fast_column_entries_broken_rows=stepper.column_entries_broken_rows)
     if method == "graded":
         summary.update(grading=grading, dtheta_min=dtheta_min)
     if psi0_perturbation or direction_perturbation:

@@ -195,6 +195,11 @@ class FastStepper:
         self.n_syncs = 0
         self.max_drift = 0.0  # incremental against exact forces at syncs (relative)
         self.candidates_max = 0
+        # the candidate loop's work (benchmarks/bench_kernel.py --parts roofline): response-column
+        # entries added (broken contacts x candidate rows, per step), and the part of it on the
+        # rows of candidates that broke in their interval (what freezing the others could save)
+        self.column_entries = 0
+        self.column_entries_broken_rows = 0
 
     def _margin(self, N, T):
         """``max(-mu N, 0) - k_t |T|``: eq. (14) fails where this is negative."""
@@ -313,6 +318,8 @@ class FastStepper:
             else:
                 log.grow(n)
         self.log_guess = log.used() + 64
+        self.column_entries += log.used() * rows.size
+        self.column_entries_broken_rows += log.used() * 2 * int(np.count_nonzero(absslip))
         return FC, absslip, log, block
 
     def _slip_bound(self, R, cand, block, s, ps, a):

@@ -79,3 +79,19 @@ def test_a_stiffness_other_than_the_default_reaches_both_engines_with_its_own_ra
     assert units.theta_per_t0(c.omega) == pytest.approx(RATE_T0, rel=1e-2)
     assert c.dt / units.t0 == pytest.approx(c9.dt / ref.units.t0, rel=1e-12)
     assert f"{kn:g}" in deck_text(sc, p)
+
+
+def test_yade_settles_to_a_tolerance_tightened_with_L_above_30():
+    """YADE's comparison protocol settles to 1e-5 x 30 / L above L = 30 (3e-6 at L = 100, the
+    settle_tol ladder's value that brings the pre-onset T within 0.5%), the default at and
+    below L = 30; its uncertainty variants and its script inherit it; LIGGGHTS keeps the
+    default (its own check already lands below 3e-6)."""
+    yade, lig = dem_reference.get_engine("yade"), dem_reference.get_engine("liggghts")
+    default = Protocol().settle_tol
+    for L, want in ((10, default), (30, default), (60, 5e-6), (100, 3e-6)):
+        p = engine_protocols(Scene(L=L), [yade, lig], 20.0, snapshot_thetas(20.0), None)
+        assert p["yade"].settle_tol == want, L
+        assert p["liggghts"].settle_tol == default
+        for _, q, opts in yade.uncertainty_variants(p["yade"], yade.Options()):
+            assert q.settle_tol == want
+        assert script_params(Scene(L=L), p["yade"], yade.Options())["settle_tol"] == want

@@ -13,7 +13,7 @@ from linmodel.outdir import file_digest
 
 from ..engine import Engine
 from ..geometry import Geometry
-from ..protocol import RATE_FULL_UP_TO_L
+from ..protocol import RATE_FULL_UP_TO_L, settle_tol_for
 from . import collect as collect_module
 from .script import CHECKPOINT_FORMAT, SCRIPT, YadeOptions, check, script_text, time_steps
 
@@ -46,6 +46,11 @@ class YadeEngine(Engine):
         # fingers (up to RATE_FULL_UP_TO_L; above it the default rate is already slowed with L).
         # Until the first contact nears its limit the state is elastic and the default is free.
         # The rate ladders behind this: docs/dem_protocol.md.
+        # YADE's settling stops at its own unbalanced force, which leaves the soft modes less
+        # settled than LIGGGHTS' check does (LIGGGHTS at the default lands below 3e-6 and gives
+        # the same bits at 3e-6): above L = 30 it settles to settle_tol_for(L).
+        if scene is not None:
+            base = base.replace(settle_tol=settle_tol_for(scene.L, base.settle_tol))
         if rate_factor is None:
             rate_factor = SMALL_SCENE_SLIDING_FACTOR if scene is None or scene.L <= RATE_FULL_UP_TO_L else 1.0
         if rate_factor == 1.0:
