@@ -796,3 +796,29 @@ def test_settle_tol_ladder_at_fig4s_onset():
             -onset(d, "liggghts", "fine_rel", 1e-6), -onset(kn, "liggghts", "fine_rel"),
             -onset(d, "liggghts", "robust_rel", 1e-6)], "settle ladder at Fig. 4's onset")
     assert abs(onset(d, "yade", "fine_rel", 3e-6)) < 1 and abs(onset(d, "yade", "robust_rel", 3e-6)) < 1
+
+
+def test_what_bounds_fig4s_kernel():
+    """README: the roofline of Fig. 4's candidate loop (bench_kernel_roofline.csv): the run's column
+    entries and time, the kernel's add rate at the late size and its floor, the fastest rate at any
+    size and its floor, BLAS's rate at the late size, and the bound on freezing rows."""
+    d = _csv("bench_kernel_roofline.csv")
+    run = d[d.part == "run"].iloc[0]
+    ceil = d[d.part == "ceiling"]
+    kern = ceil[ceil.variant.str.startswith("kernel.add_columns")]
+    late = kern[kern.candidates == kern.candidates.max()].iloc[0]
+    blas = ceil[ceil.variant.str.startswith("BLAS") & (ceil.candidates == kern.candidates.max())].iloc[0]
+    best = ceil.entries_per_s.max()
+    W = run.column_entries
+    _check(_doc("README.md"), rf"candidate loop adds ({NUMBER}) entries of response columns \(up to ({NUMBER}) "
+           rf"candidates, ({NUMBER}) columns\) and the run took ({NUMBER}) s. The kernel's own add, timed beside it at "
+           rf"Fig. 4's late size \(({NUMBER}) candidates, ({NUMBER}) sliding\), does ({NUMBER}) entries per second, so "
+           rf"the adds alone take ({NUMBER}) s of it; at the fastest rate it reached at any size \(({NUMBER}) per "
+           rf"second, in cache\) they would still take ({NUMBER}) s, over the 60 s target. BLAS's dgemv on the same "
+           rf"columns is no ceiling above it \(({NUMBER}) per second at the late size\). The rows of candidates that did "
+           rf"not break in their interval carry the rest: leaving them out would gain at most ({NUMBER}) times",
+           [W, run.fast_candidates_max, run.fast_response_columns, run.seconds, late.candidates, late.broken,
+            late.entries_per_s, W / late.entries_per_s, best, W / best, blas.entries_per_s,
+            run.frozen_rows_gain_bound], "roofline")
+    assert W / best > 60 and blas.entries_per_s < late.entries_per_s
+    assert best == kern.entries_per_s.max()  # the fastest rate is the kernel's own
