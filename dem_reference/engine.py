@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -226,6 +227,43 @@ def finish(engine: Engine, work: Path, scene: Scene, protocol: Protocol, options
     return meta
 
 
+# seconds between looks at another process's run of the same request
+TWIN_POLL_SECONDS = 5.0
+
+
+def _wait_for_twin(engine: Engine, final: Path, protocol: Protocol, progress: bool) -> bool:
+    """While another live process (or another thread of this one) runs this very request, wait
+    for it instead of running it a second time beside it: True when its complete result is there,
+    False when no live run is left (the caller then takes over a dead one's checkpoint or starts).
+    ``stop_running`` while waiting raises RunStopped (nothing of this process's is running)."""
+    from .process import stops
+
+    stops0, said = stops()[0], False
+    while True:
+        live = [w for w in sorted(final.parent.glob(final.name + ".running-*")) if workdir.owner_alive(w)]
+        if final.exists():
+            try:
+                check_complete(final, protocol)
+                if said:
+                    _say(progress, engine, f"the other run finished: {final}")
+                return True
+            except ff.ResultError:
+                pass
+        if not live:
+            return False
+        if not said:
+            pid = workdir.owner_pid(live[0])
+            _say(progress, engine, f"waiting: another run of the same request is under way in {live[0]} "
+                                   f"(pid {pid}); its result is taken when it is done")
+            said = True
+        count, reason = stops()
+        if count != stops0:
+            raise RunStopped(f"{engine.title} run stopped while waiting for another run of the same request "
+                             f"({live[0]}): {reason}. Nothing of this run was started; that run goes on",
+                             work=None, theta=None, reason=reason)
+        time.sleep(TWIN_POLL_SECONDS)
+
+
 def _say(progress, engine, msg):
     if progress:
         print(f"[{engine.name}] {msg}", file=sys.stderr, flush=True)
@@ -259,6 +297,8 @@ def run(engine: Engine, scene: Scene, protocol: Protocol | None = None, options=
             return final
         except ff.ResultError as e:
             _say(True, engine, f"cached result damaged, rebuilding: {e}")
+    if not force and _wait_for_twin(engine, final, protocol, progress):
+        return final
     with workdir.claim(engine, final, fresh=force) as (work, checkpoint):
         if checkpoint is None:
             engine.write_inputs(scene, protocol, options, work)

@@ -26,6 +26,9 @@ TERM_SECONDS = 10.0
 # in threads): ``stop_running`` and ``kill_running`` reach exactly these.
 _RUNNING: dict = {}
 _RUNNING_LOCK = threading.Lock()
+# how many times ``stop_running`` was called, and why last: a run that waits for another
+# process's run of the same request has no engine of its own to stop, so it watches this
+_STOPS = {"count": 0, "reason": ""}
 
 
 class DEMError(RuntimeError):
@@ -84,9 +87,18 @@ def stop_running(reason: str = "asked to stop") -> list:
     it, and raises ``Interrupted``); the labels of those asked. Does not wait."""
     with _RUNNING_LOCK:
         runs = list(_RUNNING.values())
+        _STOPS["count"] += 1
+        _STOPS["reason"] = reason
     for r in runs:
         r.stop_reason = r.stop_reason or reason
     return [r.label for r in runs]
+
+
+def stops() -> tuple:
+    """(how many times ``stop_running`` was called, the last reason): a waiting run compares the
+    count with the one it started at."""
+    with _RUNNING_LOCK:
+        return _STOPS["count"], _STOPS["reason"]
 
 
 class _Run:

@@ -72,6 +72,71 @@ def test_the_stall_limit_stops_a_silent_engine_and_keeps_its_folder(tmp_path):
     assert eng.resumed == [(work, {"theta": 1.25})]
 
 
+def _live_twin(tmp_path, eng, scene, prot, theta):
+    """Another process's run of the same request, under way: its work folder with a checkpoint at
+    ``theta`` and a live process working in it (as an engine does); (folder, process)."""
+    final = dem_reference.result_dir(eng, scene, prot, cache_dir=tmp_path)
+    twin = final.with_name(f"{final.name}.running-999999999")
+    eng.write_inputs(scene, prot, eng.Options(), twin)
+    (twin / "checkpoint").mkdir(parents=True)
+    (twin / "checkpoint" / "theta").write_text(str(theta))
+    return twin, subprocess.Popen(["sleep", "120"], cwd=twin)
+
+
+def _run_in_thread(eng, scene, prot, tmp_path, limits):
+    import threading
+    out = {}
+
+    def go():
+        try:
+            out["path"] = dem_reference.run(eng, scene, prot, cache_dir=tmp_path, progress=False, limits=limits)
+        except Exception as e:  # the test looks at it
+            out["error"] = e
+    th = threading.Thread(target=go)
+    th.start()
+    return th, out
+
+
+def test_a_request_waits_for_a_live_run_of_the_same_request_and_then_takes_over_its_checkpoint(tmp_path,
+                                                                                               monkeypatch):
+    """Two commands sharing a cache ask for the same run: the second waits while the first is alive
+    (it starts no engine beside it), and when the first dies it resumes from the first's checkpoint."""
+    monkeypatch.setattr(dem_reference.engine, "TWIN_POLL_SECONDS", 0.05)
+    eng, scene, prot = SilentEngine(), Scene(L=6), Protocol(theta_end=1.0, snapshots=())
+    twin, proc = _live_twin(tmp_path, eng, scene, prot, 0.5)
+    th, out = _run_in_thread(eng, scene, prot, tmp_path, RunLimits(stall_minutes=0.02, checkpoint_minutes=10.0))
+    try:
+        time.sleep(1.5)
+        assert th.is_alive() and not eng.resumed and not dem_reference.process._RUNNING
+        assert sorted(p.name for p in tmp_path.iterdir()) == [twin.name]  # no second work folder
+    finally:
+        proc.kill()
+        proc.wait()
+    th.join(60)
+    assert not th.is_alive()
+    assert isinstance(out.get("error"), RunStopped) and "--stall-minutes" in str(out["error"])
+    assert [ck for _, ck in eng.resumed] == [{"theta": 0.5}]
+
+
+def test_a_stop_while_waiting_for_another_run_stops_the_wait_and_leaves_that_run_alone(tmp_path, monkeypatch):
+    monkeypatch.setattr(dem_reference.engine, "TWIN_POLL_SECONDS", 0.05)
+    eng, scene, prot = SilentEngine(), Scene(L=6), Protocol(theta_end=1.0, snapshots=())
+    twin, proc = _live_twin(tmp_path, eng, scene, prot, 0.5)
+    try:
+        th, out = _run_in_thread(eng, scene, prot, tmp_path, RunLimits())
+        time.sleep(0.5)
+        dem_reference.process.stop_running("a test asked")
+        th.join(30)
+        assert not th.is_alive()
+        e = out.get("error")
+        assert isinstance(e, RunStopped) and e.work is None and e.theta is None, out
+        assert "while waiting for another run of the same request" in str(e) and "a test asked" in str(e), e
+        assert proc.poll() is None and (twin / "checkpoint" / "theta").read_text() == "0.5" and not eng.resumed
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 def _keys(root: Path) -> dict:
     """Each registered engine's result folder name for one request, computed by the code in ``root``."""
     code = ("import json, dem_reference as d; from linmodel import Scene; "

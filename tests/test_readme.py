@@ -42,10 +42,13 @@ def _failing_measures(summary):
     return {r["measure"] for c in summary["comparisons"] for r in c["rows"] if r["ok"] is False}
 
 
-def _vv20_rows(status):
-    """(mu, pair, measure, row) of every row with ``status`` in the committed V&V 20 reports."""
+def _vv20_rows(status, L=(10, 30)):
+    """(mu, pair, measure, row) of every row with ``status`` in the committed V&V 20 reports of the
+    sizes ``L`` (the paper's L = 100 scenes have findings of their own)."""
     out = []
     for s in _committed_summaries().values():
+        if s["scene"]["L"] not in L:
+            continue
         for c in s["comparisons"]:
             if "undetermined" in c:
                 out += [(s["scene"]["mu"], f"{c['a']} vs {c['b']}", r["measure"], r) for r in c["rows"]
