@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -91,12 +92,20 @@ def kill_and_resume(engine, cache: Path, reference: Path, request=REQUEST, check
     ``reference`` bit for bit."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     command = cli(engine, cache, request, checkpoint_minutes)
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    work, first = wait_for_checkpoint(engine, cache, proc, timeout)
-    delay = random.uniform(0.0, max_delay)
-    time.sleep(delay)
-    assert proc.poll() is None, f"{engine.title} finished before the kill ({delay:.2f} s after theta {first['theta']})"
-    victims = [proc.pid, *children(proc.pid)]
+    for attempt in range(3):
+        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        work, first = wait_for_checkpoint(engine, cache, proc, timeout)
+        delay = random.uniform(0.0, max_delay / 2 ** attempt)
+        time.sleep(delay)
+        assert proc.poll() is None, f"{engine.title} finished before the kill ({delay:.2f} s after theta {first['theta']})"
+        victims = [proc.pid, *children(proc.pid)]
+        if len(victims) > 1 or attempt == 2:
+            break
+        # the engine ended within the delay (a loaded machine) and the command is reading its
+        # output: no crash to test; start again from nothing, with a shorter delay
+        proc.kill()
+        proc.communicate()
+        shutil.rmtree(cache)
     for pid in victims:  # the command and its engine, as a crash would
         os.kill(pid, signal.SIGKILL)
     proc.communicate()
