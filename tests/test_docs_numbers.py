@@ -578,9 +578,8 @@ def test_stepper_and_solver_timings():
            "response columns at L = 300")
 
 
-def test_dem_rate_and_ensemble_numbers():
-    """docs/dem_protocol.md and the README: halving YADE's rate at L = 100 (yade_rate_L100.csv), and
-    the model's zone-angle spread on Fig. 4's scene (docs/results/compare_L100_mu0.1/summary.json)."""
+def test_dem_rate_numbers():
+    """docs/dem_protocol.md and the README: halving YADE's rate at L = 100 (yade_rate_L100.csv)."""
     r = _csv("yade_rate_L100.csv")
     moved = r[~r.quasi_static]
     window = moved[moved.measure == "zone angle to eta, window (12, 14]"]
@@ -591,9 +590,28 @@ def test_dem_rate_and_ensemble_numbers():
     header = (RESULTS / "yade_rate_L100.csv").read_text().splitlines()
     end = float(re.search(r"compared up to theta = (" + NUMBER + ")", " ".join(header)).group(1))
     _check(_doc("README.md"), rf"halving it \(a run to theta = ({NUMBER})\)", [end], "half-rate run")
+
+
+def test_fig4s_verdict_numbers():
+    """README "The paper's scenes": Fig. 4's onsets and the model's zone-angle spread, from the rows
+    of docs/results/compare_L100_mu0.1/summary.json (E, 2u and each side's u)."""
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
-    _check(_doc("README.md"), rf"the spread came out at ({NUMBER}) degrees", [s["ensemble"]["zone_angle_mean"]],
-           "zone-angle spread")
+    rows = {(c["a"], c["b"], r["measure"]): r for c in s["comparisons"] for r in c["rows"]}
+    onset, robust = "onset theta", "robust onset theta (a tenth of the first slip's row)"
+    zone = "mean zone angle over windows ending 14-20"
+    y, yr = rows[("model, rigid walls", "YADE", onset)], rows[("model, rigid walls", "YADE", robust)]
+    lo, lr = rows[("model, rigid walls", "LIGGGHTS", onset)], rows[("model, rigid walls", "LIGGGHTS", robust)]
+    _check(_doc("README.md"), rf"YADE's first contact reaches its limit ({NUMBER})% before the model's, inside the "
+           rf"bound its own variants set \(2u = ({NUMBER})%: half the rate and the other damping move it\), and its "
+           rf"robust onset comes ({NUMBER})% before the model's. LIGGGHTS' two onsets are not determined: its "
+           rf"half-rate run moves them \(u = ({NUMBER})% and ({NUMBER})%, against the 1% target\). The late zone angle "
+           rf"now has a spread of the model's own that reaches the chaos \(the walls, the halved step, contacts turned "
+           rf"by 1e-6 xi\): u = ({NUMBER}) degrees",
+           [-100 * y["diff"], 200 * y["u"], -100 * yr["diff"], 100 * lo["u_b"], 100 * lr["u_b"],
+            rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 verdict")
+    assert y["status"] == yr["status"] == "pass" and y["diff"] < 0 and yr["diff"] < 0
+    assert lo["status"] == lr["status"] == "not determined" and lo["u_b"] > lo["target"] and lr["u_b"] > lr["target"]
+    assert s["variants"]["LIGGGHTS"] == ["LIGGGHTS, half the rate"]
 
 
 def test_yade_damping_lead():

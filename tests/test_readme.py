@@ -107,17 +107,39 @@ def test_readme_lists_every_kind_of_not_determined_row():
     assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if "zone angle" in m} == {"YADE vs LIGGGHTS"}
 
 
-def test_readme_summary_of_the_fixed_tolerance_reports_is_the_committed_reports():
-    """Fig. 3's scene passes everything by the fixed tolerances; on Fig. 4's only the onset and
-    the late zone angles fail; the default scene passes everything under V&V 20."""
+def test_readme_summary_of_the_fixed_tolerance_report_is_the_committed_report():
+    """Fig. 3's scene, the one report still decided by the fixed tolerances (YADE settled to the
+    earlier 1e-5), passes everything by them; Fig. 4's is decided by V&V 20 on every pair; the
+    default scene passes everything under V&V 20."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
+    fig3 = json.loads((results / "compare_L100_mu0.5" / "summary.json").read_text())
+    assert not any("undetermined" in c for c in fig3["comparisons"])
     assert "every asserted measure passes on every pair on Fig. 3's scene (mu = 0.5)" in text
-    assert "Fig. 4's scene (mu = 0.1) fails its onset and late zone angles" in text
-    assert not _failing_measures(json.loads((results / "compare_L100_mu0.5" / "summary.json").read_text()))
-    fails = _failing_measures(json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text()))
-    assert "onset theta" in fails and any("zone angle" in m for m in fails)
-    assert all(m == "onset theta" or "zone angle" in m for m in fails), fails
+    assert not _failing_measures(fig3)
+    assert fig3["protocols"]["yade"]["settle_tol"] == 1e-5 and "whose YADE runs settled to the earlier 1e-5" in text
+    fig4 = json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text())
+    assert all("undetermined" in c for c in fig4["comparisons"]) and fig4["variants"]["YADE"]
+    assert fig4["protocols"]["yade"]["settle_tol"] == 3e-6
     default = json.loads((results / "compare_L30" / "summary.json").read_text())
     assert all(c["passed"] == c["asserted"] and "undetermined" in c for c in default["comparisons"])
     assert "The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every" in text
+
+
+def test_readme_says_fig4s_verdict_as_its_report_has_it():
+    """The first lines on Fig. 4's scene (L = 100, mu = 0.1): no pair fails, the model agrees with
+    YADE on every asserted measure on both wall variants, and what is not determined is LIGGGHTS'
+    two onsets, on every pair with LIGGGHTS."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
+    by_pair = {(c["a"], c["b"]): c for c in s["comparisons"]}
+    assert all(c["failed"] == 0 for c in by_pair.values())
+    yade = [by_pair[(m, "YADE")] for m in ("model, rigid walls", "model, k_w = 100")]
+    assert all(c["passed"] == c["asserted"] for c in yade)
+    n = {c["asserted"] for c in yade}
+    assert len(n) == 1 and f"on the paper's Fig. 4 scene (L = 100, mu = 0.1: {n.pop()} of" in text
+    nd = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "not determined"}
+    onsets = {"onset theta", "robust onset theta (a tenth of the first slip's row)"}
+    assert nd == {(a, b, m) for (a, b) in by_pair if b == "LIGGGHTS" for m in onsets}, nd
+    assert ("where no pair fails and LIGGGHTS' first contact's onset and robust onset are not determined (its own "
+            "half-rate run moves them by more than the 1% target)") in text
