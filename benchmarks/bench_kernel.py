@@ -284,16 +284,18 @@ def part_roofline_micro(shapes=((2200, 1300), (1000, 440), (300, 160))):
     return rows
 
 
-def part_roofline(tmp: Path, L: int, theta_end: float) -> list:
-    r = run(dict(scene=dict(PAPER, L=L, mu=0.1), theta_end=theta_end, method="fast", kernel="numba",
-                 label=f"fig4 numba, counting (theta 0-{theta_end:g})", save=str(tmp / "roofline.npz")), str(ROOT))
+def part_roofline(tmp: Path, L: int, theta_end: float, mu: float = 0.1) -> list:
+    r = run(dict(scene=dict(PAPER, L=L, mu=mu), theta_end=theta_end, method="fast", kernel="numba",
+                 label=f"L = {L}, mu = {mu:g} numba, counting (theta 0-{theta_end:g})", save=str(tmp / "roofline.npz")),
+            str(ROOT))
     s = r["summary"]
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
     p = subprocess.run([sys.executable, __file__, "--roofline-worker"], capture_output=True, text=True, env=env,
                        cwd=ROOT, check=True)
     ceil = json.loads(p.stdout.strip().splitlines()[-1])
     W, Wb = s["fast_column_entries"], s["fast_column_entries_broken_rows"]
-    rows = [dict(part="run", variant="Fig. 4's scene, kernel numba", L=L, mu=0.1, theta_range=f"0-{theta_end:g}",
+    scene = "Fig. 4's scene" if (L, mu) == (100, 0.1) else f"L = {L}, mu = {mu:g}"
+    rows = [dict(part="run", variant=f"{scene}, kernel numba", L=L, mu=mu, theta_range=f"0-{theta_end:g}",
                  seconds=r["seconds"], steps_computed=s["steps_computed"], column_entries=W,
                  column_entries_broken_rows=Wb, frozen_rows_gain_bound=W / Wb if Wb else None,
                  entries_per_s=W / r["seconds"], fast_candidates_max=s["fast_candidates_max"],
@@ -324,6 +326,9 @@ def main():
     ap.add_argument("--scenes", default="paper,fig4")
     ap.add_argument("--L", type=int, default=100, help="L of the two paper scenes")
     ap.add_argument("--big-L", type=int, default=300)
+    ap.add_argument("--roofline-L", type=int, default=None, help="L of the roofline's run (default: --L)")
+    ap.add_argument("--roofline-mu", type=float, default=0.1, help="mu of the roofline's run (default: Fig. 4's)")
+    ap.add_argument("--roofline-name", default="bench_kernel_roofline", help="CSV name of the roofline part")
     ap.add_argument("--numpy-once", default="fig4", help="scenes whose NumPy path runs once, not --repeats times "
                                                          "(the L = 300 scene's always does)")
     a = ap.parse_args()
@@ -371,7 +376,7 @@ def main():
                                 a.direct_window, big=True, numpy_once=[f"L{a.big_L}"], only=only)
             write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "roofline" in parts:
-            write_csv(out / "bench_kernel_roofline.csv", part_roofline(tmp, a.L, a.theta_end),
+            write_csv(out / f"{a.roofline_name}.csv", part_roofline(tmp, a.roofline_L or a.L, a.theta_end, a.roofline_mu),
                       cmd + f"   (load average at start {load0}, now {load_average()}; floor = the run's column "
                       "entries at that variant's rate at the largest size, the run's last interval's)")
         if "micro" in parts:  # in a process of its own too: this checkout's linmodel, not an installed one

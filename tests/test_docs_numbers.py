@@ -671,6 +671,18 @@ def test_speed_of_the_model_at_L300():
     row = _csv("bench_kernel_L300.csv").set_index("variant").loc["numba"]
     _check(_doc("README.md"), rf"At L = 300 \(mu = 0.5, theta 0-20\) the kernel took ({NUMBER}) s with a peak memory "
            rf"of ({NUMBER}) MB", [row["seconds_median"], row["peak_mb_max"]], "L = 300")
+    assert row["repeats"] == 3 and row["peak_mb_max"] < 4096
+    _check(_doc("README.md"), rf"under the 4 GB target, ({NUMBER}) times the 120 s one", [row["seconds_median"] / 120],
+           "L = 300 against its target")
+    d = _csv("bench_kernel_roofline_L300.csv")
+    run = d[d.part == "run"].iloc[0]
+    kern = d[(d.part == "ceiling") & d.variant.str.startswith("kernel.add_columns")]
+    late = kern[kern.candidates == kern.candidates.max()].iloc[0]
+    assert run.L == 300 and run.mu == 0.5 and run.steps_computed == row["steps_computed"]
+    _check(_doc("README.md"), rf"Its candidate loop adds ({NUMBER}) column entries .{{0,120}}?\): ({NUMBER}) s at the "
+           rf"kernel's late-size rate measured beside it, ({NUMBER}) s at its fastest",
+           [run.column_entries, run.column_entries / late.entries_per_s,
+            run.column_entries / d[d.part == "ceiling"].entries_per_s.max()], "L = 300 roofline")
 
 
 def test_speed_of_the_model_over_fig4s_whole_range():
