@@ -852,3 +852,25 @@ def test_what_bounds_fig4s_kernel():
             run.frozen_rows_gain_bound], "roofline")
     assert W / best > 60 and blas.entries_per_s < late.entries_per_s
     assert best == kern.entries_per_s.max()  # the fastest rate is the kernel's own
+
+
+def test_the_paper_scene_on_an_idle_machine():
+    """README: the paper scene's kernel alone (bench_kernel_paper_numba.csv): median, least, and how
+    far the median is from the 8 s target."""
+    row = _csv("bench_kernel_paper_numba.csv").set_index("variant").loc["numba"]
+    secs = [float(x) for x in row["seconds"].split(";")]
+    assert row["repeats"] == 3 == len(secs) and row["seconds_median"] > 8  # "missed"
+    _check(_doc("README.md"), rf"the paper scene's kernel took a median of ({NUMBER}) s of three runs \(({NUMBER}) s "
+           rf"least; `benchmarks/results/bench_kernel_paper_numba.csv`\): the 8 s target missed by ({NUMBER})%",
+           [row["seconds_median"], min(secs), 100 * (row["seconds_median"] / 8 - 1)], "paper scene alone")
+
+
+def test_fig4s_scene_on_an_idle_machine():
+    """README: Fig. 4's whole range with nothing beside it (bench_kernel_fig4_idle.csv): median,
+    least, and the ratio to the 60 s target."""
+    row = _csv("bench_kernel_fig4_idle.csv").set_index("variant").loc["numba"]
+    secs = [float(x) for x in row["seconds"].split(";")]
+    assert row["repeats"] == 3 == len(secs) and row["theta_range"] == "0-20"
+    _check(_doc("README.md"), rf"the median was ({NUMBER}) s \(({NUMBER}) s least; "
+           rf"`benchmarks/results/bench_kernel_fig4_idle.csv`\), ({NUMBER}) times the target",
+           [row["seconds_median"], min(secs), row["seconds_median"] / 60], "Fig. 4 alone")
