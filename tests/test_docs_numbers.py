@@ -683,6 +683,10 @@ def test_speed_of_the_model_at_L300():
            rf"kernel's late-size rate measured beside it, ({NUMBER}) s at its fastest",
            [run.column_entries, run.column_entries / late.entries_per_s,
             run.column_entries / d[d.part == "ceiling"].entries_per_s.max()], "L = 300 roofline")
+    share = _csv("profile_L300_numba.csv").set_index("function")["share_of_total"]
+    _check(_doc("README.md"), rf"gives the response columns' sparse solves \(SuperLU\) ({NUMBER})% of the time and the "
+           rf"compiled candidate loop ({NUMBER})%", [100 * share["~:0(<method 'solve' of 'SuperLU' objects>)"],
+                                                    100 * share["kernel.py:49(candidate_steps)"]], "L = 300 profile")
 
 
 def test_speed_of_the_model_over_fig4s_whole_range():
