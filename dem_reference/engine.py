@@ -239,22 +239,13 @@ def _wait_for_twin(engine: Engine, final: Path, protocol: Protocol, progress: bo
     from .process import stops
 
     stops0, said = stops()[0], False
-    while True:
+    while True:  # the caller has just found no complete result: look for a live run first
         live = [w for w in sorted(final.parent.glob(final.name + ".running-*")) if workdir.owner_alive(w)]
-        if final.exists():
-            try:
-                check_complete(final, protocol)
-                if said:
-                    _say(progress, engine, f"the other run finished: {final}")
-                return True
-            except ff.ResultError:
-                pass
         if not live:
             return False
         if not said:
-            pid = workdir.owner_pid(live[0])
             _say(progress, engine, f"waiting: another run of the same request is under way in {live[0]} "
-                                   f"(pid {pid}); its result is taken when it is done")
+                                   f"(pid {workdir.owner_pid(live[0])}); its result is taken when it is done")
             said = True
         count, reason = stops()
         if count != stops0:
@@ -262,6 +253,13 @@ def _wait_for_twin(engine: Engine, final: Path, protocol: Protocol, progress: bo
                              f"({live[0]}): {reason}. Nothing of this run was started; that run goes on",
                              work=None, theta=None, reason=reason)
         time.sleep(TWIN_POLL_SECONDS)
+        if final.exists():
+            try:
+                check_complete(final, protocol)
+                _say(progress, engine, f"the other run finished: {final}")
+                return True
+            except ff.ResultError:
+                pass
 
 
 def _say(progress, engine, msg):

@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -84,7 +85,6 @@ def _live_twin(tmp_path, eng, scene, prot, theta):
 
 
 def _run_in_thread(eng, scene, prot, tmp_path, limits):
-    import threading
     out = {}
 
     def go():

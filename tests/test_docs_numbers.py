@@ -666,6 +666,15 @@ def test_speed_of_the_model_table():
                                         100 * share["fig4"][loop], 100 * share["fig4"][solve]], "profile shares")
 
 
+def _roofline(name: str):
+    """(the run's row, the kernel's add at the largest size, the fastest rate at any size) of a
+    bench_kernel roofline CSV."""
+    d = _csv(name)
+    kern = d[(d.part == "ceiling") & d.variant.str.startswith("kernel.add_columns")]
+    late = kern[kern.candidates == kern.candidates.max()].iloc[0]
+    return d[d.part == "run"].iloc[0], late, d[d.part == "ceiling"].entries_per_s.max(), d
+
+
 def test_speed_of_the_model_at_L300():
     """README: the L = 300 run's time and peak memory from bench_kernel_L300.csv."""
     row = _csv("bench_kernel_L300.csv").set_index("variant").loc["numba"]
@@ -674,15 +683,12 @@ def test_speed_of_the_model_at_L300():
     assert row["repeats"] == 3 and row["peak_mb_max"] < 4096
     _check(_doc("README.md"), rf"under the 4 GB target, ({NUMBER}) times the 120 s one", [row["seconds_median"] / 120],
            "L = 300 against its target")
-    d = _csv("bench_kernel_roofline_L300.csv")
-    run = d[d.part == "run"].iloc[0]
-    kern = d[(d.part == "ceiling") & d.variant.str.startswith("kernel.add_columns")]
-    late = kern[kern.candidates == kern.candidates.max()].iloc[0]
+    run, late, best, _ = _roofline("bench_kernel_roofline_L300.csv")
     assert run.L == 300 and run.mu == 0.5 and run.steps_computed == row["steps_computed"]
     _check(_doc("README.md"), rf"Its candidate loop adds ({NUMBER}) column entries .{{0,120}}?\): ({NUMBER}) s at the "
            rf"kernel's late-size rate measured beside it, ({NUMBER}) s at its fastest",
            [run.column_entries, run.column_entries / late.entries_per_s,
-            run.column_entries / d[d.part == "ceiling"].entries_per_s.max()], "L = 300 roofline")
+            run.column_entries / best], "L = 300 roofline")
     share = _csv("profile_L300_numba.csv").set_index("function")["share_of_total"]
     _check(_doc("README.md"), rf"gives the response columns' sparse solves \(SuperLU\) ({NUMBER})% of the time and the "
            rf"compiled candidate loop ({NUMBER})%", [100 * share["~:0(<method 'solve' of 'SuperLU' objects>)"],
@@ -836,13 +842,9 @@ def test_what_bounds_fig4s_kernel():
     """README: the roofline of Fig. 4's candidate loop (bench_kernel_roofline.csv): the run's column
     entries and time, the kernel's add rate at the late size and its floor, the fastest rate at any
     size and its floor, BLAS's rate at the late size, and the bound on freezing rows."""
-    d = _csv("bench_kernel_roofline.csv")
-    run = d[d.part == "run"].iloc[0]
+    run, late, best, d = _roofline("bench_kernel_roofline.csv")
     ceil = d[d.part == "ceiling"]
-    kern = ceil[ceil.variant.str.startswith("kernel.add_columns")]
-    late = kern[kern.candidates == kern.candidates.max()].iloc[0]
-    blas = ceil[ceil.variant.str.startswith("BLAS") & (ceil.candidates == kern.candidates.max())].iloc[0]
-    best = ceil.entries_per_s.max()
+    blas = ceil[ceil.variant.str.startswith("BLAS") & (ceil.candidates == late.candidates)].iloc[0]
     W = run.column_entries
     _check(_doc("README.md"), rf"candidate loop adds ({NUMBER}) entries of response columns \(up to ({NUMBER}) "
            rf"candidates, ({NUMBER}) columns\) and the run took ({NUMBER}) s. The kernel's own add, timed beside it at "
@@ -855,7 +857,7 @@ def test_what_bounds_fig4s_kernel():
             late.entries_per_s, W / late.entries_per_s, best, W / best, blas.entries_per_s,
             run.frozen_rows_gain_bound], "roofline")
     assert W / best > 60 and blas.entries_per_s < late.entries_per_s
-    assert best == kern.entries_per_s.max()  # the fastest rate is the kernel's own
+    assert best == ceil[ceil.variant.str.startswith("kernel.add_columns")].entries_per_s.max()  # the kernel's own
 
 
 def test_the_paper_scene_on_an_idle_machine():
