@@ -45,7 +45,7 @@ setup: $(STAMP)
 # optional: CHOLMOD for solver='cholmod' (Debian's SuiteSparse headers, then scikit-sparse 0.4)
 setup-cholmod: $(STAMP)
 	@dpkg -s libsuitesparse-dev >/dev/null 2>&1 || { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y libsuitesparse-dev; }
-	$(VPY) -m pip install --quiet -e '.[test,cholmod]'
+	$(VPY) -m pip install --quiet -c $(LOCK) --build-constraint $(LOCK) -e '.[$(EXTRAS),cholmod]'
 
 # The DEM engines' Debian packages (each engine names its own in dem_reference), installed
 # with apt-get only when missing (the machine runs as root). ENGINE=yade, liggghts or all.

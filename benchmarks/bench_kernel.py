@@ -55,12 +55,14 @@ def worker(cfg: dict) -> dict:
               stress=False)
     if "kernel" in cfg:
         kw["kernel"] = cfg["kernel"]
+    if "solver" in cfg:
+        kw["solver"] = cfg["solver"]
     t = time.perf_counter()
     r = simulate(Scene(**cfg["scene"]), **kw)
     sec = time.perf_counter() - t
     s = r.state(cfg["theta_end"])
     np.savez(cfg["save"], Psi=s.Psi, N=s.N, T=s.T, slipped=s.slipped, ever=s.Psi != r.Psi0)
-    keep = ("stepper", "kernel", "solves", "steps_computed", "onset_theta", "onset_contact", "n_slipped_total",
+    keep = ("stepper", "kernel", "solver", "solves", "steps_computed", "onset_theta", "onset_contact", "n_slipped_total",
             "fast_rollbacks", "fast_syncs", "fast_response_columns", "fast_candidates_max", "fast_column_entries",
             "fast_column_entries_broken_rows")
     return dict(seconds=sec, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -92,19 +94,23 @@ def load_average() -> str:
 
 
 def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, big: bool, numpy_once=(),
-                theta_end: float = 20.0, only=None):
+                theta_end: float = 20.0, only=None, solvers=("splu",)):
     rows = []
     here = str(ROOT)
     for name, scene in scenes:
         full = dict(scene=scene, theta_end=theta_end, method="fast")
         variants = [("numba", dict(full, kernel="numba"), here), ("numpy", dict(full, kernel="numpy"), here)]
+        # another solver's kernel run (and NumPy path, once): the same scheme with other factors
+        for sv in solvers[1:]:
+            variants += [(f"numba+{sv}", dict(full, kernel="numba", solver=sv), here),
+                         (f"numpy+{sv}", dict(full, kernel="numpy", solver=sv), here)]
         if not big:
             variants.append(("direct", dict(scene=scene, theta_end=None, method="direct"), here))
-        variants = [v for v in variants if only is None or v[0] in only]
+        variants = [v for v in variants if only is None or v[0].split("+")[0] in only]
         results = {v[0]: [] for v in variants}
         for rep in range(repeats):
             for label, cfg, path in variants:
-                if label == "numpy" and rep > 0 and name in numpy_once:
+                if label.startswith("numpy") and rep > 0 and name in numpy_once:
                     continue  # one NumPy-path run (it takes most of an hour here) gives the comparison
                 cfg = dict(cfg, label=f"{name} {label} #{rep + 1}", save=str(tmp / f"{name}_{label}_{rep}.npz"))
                 if label == "direct":
@@ -120,6 +126,7 @@ def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, 
             s = rs[0]["summary"]
             secs = [r["seconds"] for r in rs]
             row = dict(scene=name, L=scene["L"], mu=scene["mu"], variant=label, kernel=s.get("kernel"),
+                       solver=s.get("solver"),
                        theta_range=f"0-{theta_end:g}" if label != "direct" else f"{s['onset_theta']}..{rs[0]['theta_end']}",
                        repeats=len(rs), seconds=";".join(f"{t:.2f}" for t in secs), seconds_median=med[label],
                        steps_computed=s["steps_computed"], us_per_step=1e6 * med[label] / s["steps_computed"],
@@ -139,23 +146,32 @@ def part_scenes(tmp: Path, repeats: int, base_path: str, scenes, window: float, 
             row["speedup_of_numba"] = t / med["numba"]
             if t_direct:
                 row["vs_direct"] = t_direct / t
-        if "numpy" not in results:
-            print(rows[-len(results):], flush=True)
-            continue
-        a, b = results["numba"][0], results["numpy"][0]
-        same = compare(tmp / f"{name}_numba_0.npz", tmp / f"{name}_numpy_0.npz")
-        same.update(onset_identical=a["summary"]["onset_theta"] == b["summary"]["onset_theta"]
-                    and a["summary"]["onset_contact"] == b["summary"]["onset_contact"],
-                    n_slipped_identical=a["summary"]["n_slipped_total"] == b["summary"]["n_slipped_total"],
-                    rollbacks_identical=a["summary"]["fast_rollbacks"] == b["summary"]["fast_rollbacks"])
-        for rep in range(1, len(results["numba"])):  # the kernel's own repeats: the same bits
-            same[f"numba_repeat_{rep + 1}_identical"] = compare(tmp / f"{name}_numba_{rep}.npz",
-                                                                tmp / f"{name}_numba_0.npz")["max_rel_diff_Psi"] == 0
-        for row in rows:
-            if row["scene"] == name and row["variant"] == "numba":
-                row.update(same)
+        for sv in solvers:  # each solver's kernel against its own NumPy path (and another solver's against splu's)
+            k, n = ("numba", "numpy") if sv == "splu" else (f"numba+{sv}", f"numpy+{sv}")
+            if k not in results:
+                continue
+            same = identity(tmp, name, results, k, n) if n in results else {}
+            if sv == "splu":
+                for rep in range(1, len(results[k])):  # the kernel's own repeats: the same bits
+                    same[f"numba_repeat_{rep + 1}_identical"] = compare(tmp / f"{name}_numba_{rep}.npz",
+                                                                        tmp / f"{name}_numba_0.npz")["max_rel_diff_Psi"] == 0
+            elif "numba" in results:  # other factors round differently: how far that moves the state
+                same.update({f"splu_{f}": v for f, v in identity(tmp, name, results, k, "numba").items()})
+            for row in rows:
+                if row["scene"] == name and row["variant"] == k:
+                    row.update(same)
         print(rows[-len(results):], flush=True)
     return rows
+
+
+def identity(tmp: Path, name: str, results: dict, a: str, b: str) -> dict:
+    """Run ``a``'s first repeat against ``b``'s at theta_end: state differences, same onset and sets."""
+    x, y = results[a][0]["summary"], results[b][0]["summary"]
+    same = compare(tmp / f"{name}_{a}_0.npz", tmp / f"{name}_{b}_0.npz")
+    same.update(onset_identical=(x["onset_theta"], x["onset_contact"]) == (y["onset_theta"], y["onset_contact"]),
+                n_slipped_identical=x["n_slipped_total"] == y["n_slipped_total"],
+                rollbacks_identical=x["fast_rollbacks"] == y["fast_rollbacks"])
+    return same
 
 
 def timed(f, n=7):
@@ -329,6 +345,8 @@ def main():
     ap.add_argument("--roofline-L", type=int, default=None, help="L of the roofline's run (default: --L)")
     ap.add_argument("--roofline-mu", type=float, default=0.1, help="mu of the roofline's run (default: Fig. 4's)")
     ap.add_argument("--roofline-name", default="bench_kernel_roofline", help="CSV name of the roofline part")
+    ap.add_argument("--solvers", default="splu", help="solvers of the kernel runs, the default first (e.g. "
+                                                      "splu,cholmod: the kernel and NumPy path with CHOLMOD beside them)")
     ap.add_argument("--numpy-once", default="fig4", help="scenes whose NumPy path runs once, not --repeats times "
                                                          "(the L = 300 scene's always does)")
     a = ap.parse_args()
@@ -369,11 +387,13 @@ def main():
         # written after every scene: an interrupted benchmark keeps the scenes it finished
         for scene in scenes if "scenes" in parts else []:
             rows += part_scenes(tmp, a.repeats, base, [scene], a.direct_window, big=False,
-                                numpy_once=a.numpy_once.split(","), theta_end=a.theta_end, only=only)
+                                numpy_once=a.numpy_once.split(","), theta_end=a.theta_end, only=only,
+                                solvers=a.solvers.split(","))
             write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "big" in parts:
             rows += part_scenes(tmp, a.big_repeats or a.repeats, "", [(f"L{a.big_L}", dict(PAPER, L=a.big_L))],
-                                a.direct_window, big=True, numpy_once=[f"L{a.big_L}"], only=only)
+                                a.direct_window, big=True, numpy_once=[f"L{a.big_L}"], only=only,
+                                solvers=a.solvers.split(","))
             write_csv(out / f"{a.name}.csv", rows, cmd + note())
         if "roofline" in parts:
             write_csv(out / f"{a.roofline_name}.csv", part_roofline(tmp, a.roofline_L or a.L, a.theta_end, a.roofline_mu),

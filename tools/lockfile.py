@@ -12,6 +12,9 @@ import sys
 from pathlib import Path
 
 HEADER_RE = re.compile(r"^#")
+# pins of the optional extra (make setup-cholmod) and its build: the newest-versions environment
+# does not install them (it needs Debian's SuiteSparse headers), so a new lock keeps the old pins
+OPTIONAL = ("cython", "scikit-sparse")
 
 
 def parse(text: str) -> dict:
@@ -38,15 +41,18 @@ def main(argv=None) -> int:
     lock_text, env_text = a.lock.read_text(), a.freeze.read_text()
     lock, env = parse(lock_text), parse(env_text)
     tools = {k: lock[k] for k in ("pip", "setuptools") if k in lock}  # the installer's own, not frozen
-    rows = [r for r in moved(lock, {**tools, **env}) if r[0] not in tools or r[2] is not None]
+    rows = [r for r in moved(lock, {**tools, **env}) if (r[0] not in tools and r[0] not in OPTIONAL) or r[2] is not None]
     if a.action == "diff":
         print("the newest versions against the lock:" if rows else "the newest versions are the lock's")
         for name, old, new in rows:
             print(f"  {name}: {old or '(not in the lock)'} -> {new or '(gone)'}")
         return 0
     header = [ln for ln in lock_text.splitlines() if HEADER_RE.match(ln)]
-    body = [f"{k}=={v}" for k, v in tools.items()] + sorted((ln.strip() for ln in env_text.splitlines()
-                                                            if "==" in ln and not ln.startswith("#")), key=str.lower)
+    kept = [ln.strip() for ln in lock_text.splitlines()
+            if "==" in ln and not ln.startswith("#") and next(iter(parse(ln)), None) in set(OPTIONAL) - set(env)]
+    body = [f"{k}=={v}" for k, v in tools.items()] + sorted([ln.strip() for ln in env_text.splitlines()
+                                                             if "==" in ln and not ln.startswith("#")] + kept,
+                                                            key=str.lower)
     a.lock.write_text("\n".join(header + body) + "\n")
     print(f"wrote {a.lock}: {len(rows)} versions moved")
     return 0
