@@ -229,12 +229,32 @@ def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.th
         except BaseException:
             stop_engines(futures, "the model side failed")
             raise
+        t_model = time.perf_counter() - t0
         models = [s for s, r in zip(all_models, runs) if r.compared]
         V.attach_variants(models, [s for s, r in zip(all_models, runs) if not r.compared])
         dem = dem_sides(engines, futures, models[0].ops)
+        # the split a user waits for: the model side's wall time against the engines' (issue 24)
+        extra = dict(engines_side_by_side=bool(parallel and len(engines) > 1), model_side_seconds=t_model,
+                     engines_seconds=_engines_seconds(dem, parallel), each_run_seconds=_each_run_seconds(all_models, dem))
         summary, _ = compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0,
-                                       dict(engines_side_by_side=bool(parallel and len(engines) > 1)))
+                                       extra)
     return summary
+
+
+def _engines_seconds(dem, parallel=True) -> float | None:
+    """This request's wall time for the DEM side: each engine's runs one after another, the engines
+    side by side (or one after another); a cached run counts its few seconds of loading."""
+    chains = [sum(r.info.get("waited_seconds") or 0.0 for r in [d] + list(d.variants)) for d in dem]
+    return (max(chains) if parallel else sum(chains)) if chains else None
+
+
+def _each_run_seconds(models, dem) -> list:
+    """``[{side, run, seconds}]``: every run the verdict used, variants included, with the time it
+    took when it ran (a cached run keeps its own)."""
+    out = [dict(side="model", run=m.name, seconds=m.seconds) for m in models]
+    for d in dem:
+        out += [dict(side=d.info["engine"], run=r.name, seconds=r.seconds) for r in [d] + list(d.variants)]
+    return out
 
 
 def _summary(scene, protocols, options, dtheta, theta_end, models, dem, results, figs, seconds):

@@ -250,13 +250,21 @@ def closing_sections(summary, figs) -> list:
     lines = ["## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
     waited = summary.get("dem_waited_seconds", {})
     lines += ["", "## Run times and versions", "", "| run | seconds (when it ran) | this request waited |", "|---|---|---|"]
-    for k, v in summary["run_seconds"].items():
-        w = waited.get(k)
-        lines.append(f"| {k} | {v:.1f} | {'-' if w is None else f'{w:.1f}'} |")
+    if summary.get("each_run_seconds"):  # every run the verdict used, variants included
+        lines[-2:] = ["| side | run | seconds (when it ran) |", "|---|---|---|"]
+        lines += [f"| {r['side']} | {r['run']} | {r['seconds']:.1f} |" for r in summary["each_run_seconds"]]
+    else:
+        for k, v in summary["run_seconds"].items():
+            w = waited.get(k)
+            lines.append(f"| {k} | {v:.1f} | {'-' if w is None else f'{w:.1f}'} |")
     side = ("the engines ran side by side, one process each" if summary.get("engines_side_by_side")
             else "one engine" if len(waited) <= 1 else "the engines ran one after another")
+    split = ""
+    if summary.get("model_side_seconds") is not None and summary.get("engines_seconds") is not None:
+        split = (f" The model side (every model run) took {summary['model_side_seconds']:.1f} s "
+                 f"of it, the DEM side {summary['engines_seconds']:.1f} s (this request's wait for every engine run).")
     lines += ["", f"Whole comparison: {summary.get('total_seconds', 0.0):.1f} s of wall time ({side}; the model "
-              "runs while the engines do). DEM runs are cached by a key of the scene, protocol, options, input files "
+              "runs while the engines do)." + split + " DEM runs are cached by a key of the scene, protocol, options, input files "
               "and post-processing code; a cached run shows the time it took when it ran, and this request's wait "
               "is then a few seconds.", ""]
     lines += [f"- {k}: {v}" for k, v in summary["engines"].items()]

@@ -120,6 +120,13 @@ def test_three_way_small_scene(tmp_path):
     head = md.split("## Headline measures")[1].split("\n| measure | target | ")[1].splitlines()[0]
     assert head.count(" vs ") == 5  # every pair side by side in the headline table
     assert "the engines ran side by side" in (tmp_path / "cmp" / "report.md").read_text()
+    # the split a user waits for: every run with its time, the model side against the DEM side
+    runs = s["each_run_seconds"]
+    assert {r["side"] for r in runs} == {"model", "yade", "liggghts"} and all(r["seconds"] > 0 for r in runs)
+    dem_runs = [r["seconds"] for r in runs if r["side"] != "model"]
+    assert max(dem_runs) <= s["engines_seconds"] <= s["total_seconds"]
+    assert 0 < s["model_side_seconds"] <= s["total_seconds"]
+    assert f"The model side (every model run) took {s['model_side_seconds']:.1f} s" in md
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]
         assert not failed, (comp["a"], comp["b"], failed)
