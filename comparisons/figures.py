@@ -15,6 +15,7 @@ from . import measures as M  # noqa: E402
 from .compare import TOL  # noqa: E402
 
 ONSET_ZOOM = 2.5  # the onset panel of the histories spans this many times the latest onset
+DPI = 120  # the contact maps: a marker per contact needs the pixels at L = 100
 
 
 def contact_map(ax, lat, alpha0_rad, values, mask, norm, cmap):
@@ -87,8 +88,11 @@ def _grid(sides, thetas, path, field, mask, label, cmap, symmetric, suptitle, di
             fig.colorbar(sc, ax=axes[len(sides):, c].tolist(), fraction=0.04, pad=0.02).set_label(
                 "difference, " + label, fontsize=7)
     fig.suptitle(suptitle, fontsize=10)
+    # a right margin of its own: with the maps' fixed aspect, constrained layout let the last
+    # colorbar's label (beside tick labels such as -0.75) leave the canvas by 6 px at L = 10
+    fig.get_layout_engine().set(rect=(0, 0, 0.99, 1))
     fit_markers(fig, maps)
-    infra.save_figure(fig, path, dpi=120)
+    infra.save_figure(fig, path, dpi=DPI)
     plt.close(fig)
 
 

@@ -278,3 +278,30 @@ def test_the_insensitivity_figure_has_no_layout_defects(tmp_path, saved, monkeyp
     bench.figure(rows, tmp_path / "insensitivity.png")
     capsys.readouterr()
     assert _names(saved) == ["insensitivity.png"]
+
+
+def test_the_slip_maps_of_three_sides_keep_the_last_colorbar_label_clear_of_the_edge(tmp_path, saved):
+    """ENGINE=all at L = 10: three sides, two difference rows, six columns, tick labels such as
+    -0.75 and 0.0004. Constrained layout alone left the last colorbar's label 5 px inside the
+    canvas on these stand-ins and 6 px outside it on the real engines' fields (``make compare
+    L=10 ENGINE=all`` stopped on it); the maps keep a right margin of their own (1% of the width)."""
+    import dataclasses
+
+    a = model_side(_run(10, theta_end=20), "model, rigid walls")
+    rng = np.random.default_rng(1)
+    scale = {2.0: 4e-4, 4.0: 0.015, 8.0: 0.05, 12.0: 0.15, 16.0: 0.25, 20.0: 0.75}
+
+    def shifted(name):  # a stand-in engine whose slip differs from the model's by up to scale[theta]
+        noise = {t: scale.get(t, 0.0) * rng.uniform(-1, 1, a.at(0.0)["dPsi"].size) for t in a.thetas}
+        return dataclasses.replace(a, name=name, _cache={},
+                                   fields=lambda th: dict(a.at(th), dPsi=a.at(th)["dPsi"] + noise[th]))
+
+    F.slip_maps([a, shifted("YADE"), shifted("LIGGGHTS")], sorted(scale), tmp_path / "slip_maps.png")
+    fig = _figure(saved, "slip_maps.png")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig.set_dpi(F.DPI)  # as it was saved (it is closed: a canvas of its own to draw it again)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    right = fig.axes[-1].yaxis.label.get_window_extent(canvas.get_renderer()).x1
+    assert fig.bbox.width - right >= 10.0, (right, fig.bbox.width)
