@@ -72,7 +72,7 @@ compare: $(STAMP) engines
 	$(VPY) -m comparisons run $(call opt,--engine,$(ENGINE)) $(call opt,--L,$(L)) $(call opt,--mu,$(MU)) \
 	  $(call opt,--kt,$(KT)) $(call opt,--alpha0,$(ALPHA0)) $(call opt,--phig,$(PHIG)) \
 	  $(call opt,--theta-end,$(THETA_END)) $(call opt,--rate-factor,$(RATE_FACTOR)) \
-	  $(call opt,--perturbed,$(PERTURBED)) $(call opt,--time-limit,$(TIME_LIMIT)) $(call opt,--out,$(OUT)) \
+	  $(call opt,--perturbed,$(PERTURBED)) $(call opt,--time-limit,$(TIME_LIMIT)) $(call opt,--dem-jobs,$(DEM_JOBS)) $(call opt,--out,$(OUT)) \
 	  --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
 
 # The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, into

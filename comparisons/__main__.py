@@ -173,6 +173,9 @@ def main(argv=None) -> int:
                         "decide")
     r.add_argument("--serial", action="store_true",
                    help="run the engines one after another (default: side by side, one process each)")
+    r.add_argument("--dem-jobs", type=int, default=None,
+                   help="DEM processes at once over every engine's runs and variants (default: one per engine, "
+                        "its runs one after another); more needs as many free cores")
     r.add_argument("--dry-run", action="store_true", help="check the request and print what would run, run nothing")
     add_option_args(r, dem_reference.ENGINES)
     add_limit_args(r)
@@ -216,6 +219,8 @@ def main(argv=None) -> int:
                              f"{a.scheduler!r}")
         options = options_from_args(a, dem_reference.ENGINES, engines)
         limits = limits_from_args(a)
+        if a.dem_jobs is not None and a.dem_jobs < 1:
+            raise SceneError(f"--dem-jobs must be a whole number >= 1, got {a.dem_jobs}")
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))
@@ -236,7 +241,7 @@ def main(argv=None) -> int:
         s = run_compare(scene, engines=engines, theta_end=a.theta_end, dtheta=a.dtheta, out=a.out, cache=a.cache,
                         progress=not a.quiet, options=options, rate_factor=a.rate_factor, overwrite=a.overwrite,
                         parallel=not a.serial, variants=not a.no_variants, perturbed=a.perturbed, client=client,
-                        limits=limits)
+                        limits=limits, dem_jobs=a.dem_jobs)
     except SceneError as e:  # a protocol, an engine's option, the output folder (taken by another run)
         return cliargs.bad_input(PROG, e)
     except dem_reference.DEMError as e:

@@ -10,6 +10,7 @@ import concurrent.futures
 import functools
 import itertools
 import platform
+import threading
 import time
 from pathlib import Path
 
@@ -63,24 +64,33 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
 
 
 def start_engines(scene, engines, protocols, options, cache, progress, parallel=True, variants=True,
-                  limits=None):
+                  limits=None, jobs=None, ended=None):
     """Start every engine's runs (or find them cached): a dict name -> future of
     ``[(label, protocol, path, seconds)]``, the engine's run first, then its uncertainty variants.
 
     Side by side, one thread per engine around ``dem_reference.run`` (each engine is its own
     subprocess on one core, its runs one after another), so ``ENGINE=all`` costs the slowest
-    engine, not the sum; the model runs meanwhile. ``parallel=False`` runs the engines one after
-    another (for timing an engine alone on a shared machine), none after a failure. When one
-    fails, the others are asked to checkpoint and stop at once (their work is kept for a rerun)."""
+    engine, not the sum; the model runs meanwhile. ``jobs`` (``--dem-jobs``) above the number of
+    engines runs that many DEM processes at once over all the runs (every engine's reference first,
+    then the variants, the slowest wall rate first), for a machine with the cores.
+    ``parallel=False`` runs the engines one after another (for timing an engine alone on a shared
+    machine), none after a failure. When one fails, the others are asked to checkpoint and stop at
+    once (their work is kept for a rerun). ``ended``: a dict that gets each engine's time
+    (``time.perf_counter``) at the end of its last run."""
+    plans = {eng.name: V.engine_runs(eng, protocols[eng.name], options.get(eng.name), variants) for eng in engines}
+
+    def one_run(eng, label, prot, opts):
+        if progress:
+            print(f"[compare] {label}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
+        t0 = time.perf_counter()
+        path = dem_reference.run(eng, scene, prot, opts, cache, progress=progress, limits=limits)
+        t1 = time.perf_counter()
+        if ended is not None:  # before the future is done: whoever waits on it reads this
+            ended[eng.name] = max(ended.get(eng.name, t1), t1)
+        return label, prot, path, t1 - t0
+
     def one(eng):
-        out = []
-        for label, prot, opts in V.engine_runs(eng, protocols[eng.name], options.get(eng.name), variants):
-            if progress:
-                print(f"[compare] {label}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
-            t0 = time.perf_counter()
-            path = dem_reference.run(eng, scene, prot, opts, cache, progress=progress, limits=limits)
-            out.append((label, prot, path, time.perf_counter() - t0))
-        return out
+        return [one_run(eng, *r) for r in plans[eng.name]]
 
     if not parallel:
         out, failed = {}, False
@@ -96,17 +106,67 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
                     failed = True
             out[eng.name] = f
         return out
-    pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
-    futures = {eng.name: pool.submit(one, eng) for eng in engines}
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ValueError(f"dem jobs must be a whole number >= 1, got {jobs!r}")
+    if jobs is None or jobs <= len(engines):
+        pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
+        futures = {eng.name: pool.submit(one, eng) for eng in engines}
+    else:
+        pool = concurrent.futures.ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="dem")
+        order = sorted(((k, eng, r) for eng in engines for k, r in enumerate(plans[eng.name])),
+                       key=lambda t: (t[0] > 0, t[2][1].rate))
+        runs = {eng.name: [None] * len(plans[eng.name]) for eng in engines}
+        for k, eng, r in order:
+            runs[eng.name][k] = pool.submit(one_run, eng, *r)
+        every = [f for fs in runs.values() for f in fs]
+        for eng in engines:  # a failed run stops the running ones and cancels those not started
+            for f in runs[eng.name]:
+                f.add_done_callback(functools.partial(_stop_the_others, eng, queued=every))
+        futures = {eng.name: _all_of(runs[eng.name], eng) for eng in engines}
+        pool.shutdown(wait=False)
+        return futures
     for eng in engines:
         futures[eng.name].add_done_callback(functools.partial(_stop_the_others, eng))
     pool.shutdown(wait=False)
     return futures
 
 
-def _stop_the_others(eng, future):
+def _all_of(futures, eng) -> concurrent.futures.Future:
+    """One future of the list of ``futures``' results, in their order, once every one is done; its
+    exception is the first failure in that order (a stop asked of the others comes after it; a run
+    cancelled before it started counts as stopped)."""
+    out = concurrent.futures.Future()
+    left, lock = [len(futures)], threading.Lock()
+
+    def error(f):
+        if f.cancelled():
+            return RunStopped(f"{eng.title} run not started: a DEM run beside it failed")
+        return f.exception()
+
+    def done(_):
+        with lock:
+            left[0] -= 1
+            if left[0]:
+                return
+        errors = [e for e in map(error, futures) if e is not None]
+        failed = [e for e in errors if not isinstance(e, RunStopped)]
+        if errors:
+            out.set_exception((failed or errors)[0])
+        else:
+            out.set_result([f.result() for f in futures])
+
+    for f in futures:
+        f.add_done_callback(done)
+    return out
+
+
+def _stop_the_others(eng, future, queued=()):
+    if future.cancelled():
+        return
     e = future.exception()
     if e is not None and not isinstance(e, RunStopped):
+        for f in queued:
+            f.cancel()  # only those not started yet
         stop_running(f"{eng.title} failed beside it")
 
 
@@ -209,20 +269,22 @@ def compare_and_write(folder, scene, protocols, options, dtheta, theta_end, mode
 def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.theta_end, dtheta=RUN.dtheta,
                 out="reports/compare", cache=None, progress=True, protocol=None, options=None,
                 rate_factor=SLIDING_RATE_FACTOR, overwrite=False, parallel=True, variants=True, perturbed=2,
-                client=None, limits=None):
+                client=None, limits=None, dem_jobs=None):
     """Run everything, write ``out/report.md``, ``out/summary.json``, ``out/rows.csv``,
     ``out/claims.csv`` and the figures. ``engines``: names in ``dem_reference.ENGINES``;
     ``options``: engine name -> its options; ``variants``: also run each side's uncertainty
     variants (``comparisons.variants``; ``perturbed`` runs of the model with perturbed radii);
     ``client``: a Dask client for the model runs (default: one after another); ``limits``: each
-    engine's ``dem_reference.RunLimits`` (stall, time limit, checkpoints)."""
+    engine's ``dem_reference.RunLimits`` (stall, time limit, checkpoints); ``dem_jobs``: DEM
+    processes at once when more than one per engine (``start_engines``)."""
     t0 = time.perf_counter()
     cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
     engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)
     # checked (a user's file where an output goes is refused) and locked before any run
     with OutputFolder(out, "comparisons run", overwrite=overwrite, outputs=REPORT_OUTPUTS) as folder:
+        ended = {}  # engine -> when its last run ended: the DEM side's wall time is the latest
         futures = start_engines(scene, engines, protocols, options, cache, progress, parallel, variants,
-                                limits)
+                                limits, dem_jobs, ended)
         try:
             runs = V.model_runs(scene, kw, dtheta, perturbed, variants)
             all_models = V.model_sides(runs, theta_end, snaps, cache, progress, client)
@@ -235,17 +297,11 @@ def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.th
         dem = dem_sides(engines, futures, models[0].ops)
         # the split a user waits for: the model side's wall time against the engines' (issue 24)
         extra = dict(engines_side_by_side=bool(parallel and len(engines) > 1), model_side_seconds=t_model,
-                     engines_seconds=_engines_seconds(dem, parallel), each_run_seconds=_each_run_seconds(all_models, dem))
+                     engines_seconds=max(ended.values()) - t0 if dem and ended else None,
+                     each_run_seconds=_each_run_seconds(all_models, dem), dem_jobs=dem_jobs)
         summary, _ = compare_and_write(folder, scene, protocols, options, dtheta, theta_end, models, dem, snaps, t0,
                                        extra)
     return summary
-
-
-def _engines_seconds(dem, parallel=True) -> float | None:
-    """This request's wall time for the DEM side: each engine's runs one after another, the engines
-    side by side (or one after another); a cached run counts its few seconds of loading."""
-    chains = [sum(r.info.get("waited_seconds") or 0.0 for r in [d] + list(d.variants)) for d in dem]
-    return (max(chains) if parallel else sum(chains)) if chains else None
 
 
 def _each_run_seconds(models, dem) -> list:
