@@ -204,8 +204,11 @@ def test_the_coarse_step_moves_the_depths_and_the_first_tension():
     rows = pd.read_csv(ROOT / "docs" / "results" / "compare_L100_mu0.5" / "rows.csv")
     tens = rows[rows.measure.str.startswith("first theta with tension") & (rows.side_a == "model, rigid walls")]
     t4 = float(tens.value_a.iloc[0])
-    _check(text, rf"in tension comes at theta = ({NUMBER})-({NUMBER}) with dtheta = 1e-3 .{{0,80}}?only at "
-           rf"theta = ({NUMBER}) with 1e-4", [t3.min(), t3.max(), t4], "first tension, insensitivity.md")
+    # the snapshot before the first with tension had none: the first tension lies in (t4 - 1, t4]
+    _check(text, rf"in tension comes at theta = ({NUMBER})-({NUMBER}) with dtheta = 1e-3 .{{0,80}}?and after "
+           rf"theta = ({NUMBER}), by theta = ({NUMBER}) with 1e-4", [t3.min(), t3.max(), t4 - 1, t4],
+           "first tension, insensitivity.md")
+    assert t4 - 1 <= t3.max() + 1  # "within one snapshot of each other"
     text = _doc("docs/reduced_model.md")
     big = mr[(mr.mu >= 0.5) & (mr.dtheta == 1e-3)].first_tension
     at_1e4 = mr[(mr.mu == 1) & (mr.dtheta == 1e-4)].first_tension
@@ -213,8 +216,8 @@ def test_the_coarse_step_moves_the_depths_and_the_first_tension():
     _check(text, rf"Contacts go into tension from theta = ({NUMBER})-({NUMBER}) on for mu >= 0.5 with dtheta = 1e-3 "
            rf"\(({NUMBER}) at mu = 1 with 1e-4; never for mu <= 0.3",
            [big.min(), big.max(), float(at_1e4.iloc[0])], "first tension, reduced_model.md")
-    _check(text, rf"has its first tension only at theta = ({NUMBER}) .{{0,120}}?against ({NUMBER})-({NUMBER}) with 1e-3",
-           [t4, t3.min(), t3.max()], "first tension at mu = 0.5, reduced_model.md")
+    _check(text, rf"has its first tension after theta = ({NUMBER}), by theta = ({NUMBER}) .{{0,120}}?against "
+           rf"({NUMBER})-({NUMBER}) with 1e-3", [t4 - 1, t4, t3.min(), t3.max()], "first tension at mu = 0.5, reduced_model.md")
 
 
 # ---- other headline numbers --------------------------------------------------------------------

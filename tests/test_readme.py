@@ -107,23 +107,50 @@ def test_readme_lists_every_kind_of_not_determined_row():
     assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if "zone angle" in m} == {"YADE vs LIGGGHTS"}
 
 
-def test_readme_summary_of_the_fixed_tolerance_report_is_the_committed_report():
-    """Fig. 3's scene, the one report still decided by the fixed tolerances (YADE settled to the
-    earlier 1e-5), passes everything by them; Fig. 4's is decided by V&V 20 on every pair; the
-    default scene passes everything under V&V 20."""
+def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes():
+    """Every committed report, the paper's two scenes among them, is decided by V&V 20 with each
+    side's variants, YADE settled to settle_tol_for(L = 100); the default scene passes
+    everything."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
-    fig3 = json.loads((results / "compare_L100_mu0.5" / "summary.json").read_text())
-    assert not any("undetermined" in c for c in fig3["comparisons"])
-    assert "every asserted measure passes on every pair on Fig. 3's scene (mu = 0.5)" in text
-    assert not _failing_measures(fig3)
-    assert fig3["protocols"]["yade"]["settle_tol"] == 1e-5 and "whose YADE runs settled to the earlier 1e-5" in text
-    fig4 = json.loads((results / "compare_L100_mu0.1" / "summary.json").read_text())
-    assert all("undetermined" in c for c in fig4["comparisons"]) and fig4["variants"]["YADE"]
-    assert fig4["protocols"]["yade"]["settle_tol"] == 3e-6
+    for name in ("compare_L100_mu0.5", "compare_L100_mu0.1"):
+        s = json.loads((results / name / "summary.json").read_text())
+        assert all("undetermined" in c for c in s["comparisons"]) and s["variants"]["YADE"], name
+        assert s["variants"]["LIGGGHTS"] and s["protocols"]["yade"]["settle_tol"] == 3e-6, name
+    assert "fixed tolerances" not in text.split("<!-- verdicts")[1].split("<!-- /verdicts -->")[0]
     default = json.loads((results / "compare_L30" / "summary.json").read_text())
     assert all(c["passed"] == c["asserted"] and "undetermined" in c for c in default["comparisons"])
     assert "The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every" in text
+
+
+def test_readme_says_fig3s_verdict_as_its_report_has_it():
+    """The first lines on Fig. 3's scene (L = 100, mu = 0.5): the model agrees with YADE on every
+    asserted measure on both wall variants; the one failing row of every pair with LIGGGHTS is
+    the robust onset, by the sizes quoted; the first contact's onset passes there; the one row
+    not determined is the slipped set at theta = 14 between the engines."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.5" / "summary.json").read_text())
+    by_pair = {(c["a"], c["b"]): c for c in s["comparisons"]}
+    yade = [by_pair[(m, "YADE")] for m in ("model, rigid walls", "model, k_w = 100")]
+    assert all(c["passed"] == c["asserted"] for c in yade)
+    n = {c["asserted"] for c in yade}
+    assert len(n) == 1 and f"on the paper's Fig. 3 scene (L = 100, mu = 0.5: {n.pop()} of" in text
+    robust = "robust onset theta (a tenth of the first slip's row)"
+    fails = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "fail"}
+    assert fails == {(a, b, robust) for (a, b) in by_pair if b == "LIGGGHTS"}, fails
+    row = {(a, b): r for (a, b), c in by_pair.items() for r in c["rows"] if r["measure"] == robust}
+    late_model = 100 * row[("model, rigid walls", "LIGGGHTS")]["diff"]
+    late_yade = 100 * row[("YADE", "LIGGGHTS")]["diff"]
+    assert (f"LIGGGHTS' first-slip row reaches a tenth of its limit {late_model:.1f}% later than the model's, "
+            f"{late_yade:.1f}% later than YADE's, against a {100 * row[('YADE', 'LIGGGHTS')]['target']:g}% target; "
+            "its first contact's onset agrees with both") in text
+    first = [r for c in by_pair.values() for r in c["rows"] if r["measure"] == "onset theta"]
+    assert len(first) == len(by_pair) and all(r["status"] == "pass" for r in first)
+    nd = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "not determined"}
+    (jac,) = [r for r in by_pair[("YADE", "LIGGGHTS")]["rows"] if r["status"] == "not determined"]
+    assert nd == {("YADE", "LIGGGHTS", "slipped set Jaccard distance, theta=14")}
+    assert (f"At Fig. 3's scene the one row not determined is the slipped set at theta = 14 between the engines "
+            f"(their own variants spread it by more than its {jac['target']:g} target)") in text
 
 
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
