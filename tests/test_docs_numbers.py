@@ -883,3 +883,31 @@ def test_fig4s_scene_on_an_idle_machine():
     _check(_doc("README.md"), rf"the median was ({NUMBER}) s \(({NUMBER}) s least; "
            rf"`benchmarks/results/bench_kernel_fig4_idle.csv`\), ({NUMBER}) times the target",
            [row["seconds_median"], min(secs), row["seconds_median"] / 60], "Fig. 4 alone")
+
+
+def test_speed_with_cholmod_side_by_side_with_superlu():
+    """README: the kernel with CHOLMOD against SuperLU's, side by side (bench_kernel_L300_cholmod.csv,
+    bench_kernel_paper_cholmod.csv): medians, ratios, peak memory, the targets, the bits against the
+    NumPy path with CHOLMOD and how far the late state is from SuperLU's."""
+    big = _csv("bench_kernel_L300_cholmod.csv").set_index("variant")
+    sp, ch = big.loc["numba"], big.loc["numba+cholmod"]
+    assert sp["solver"] == "splu" and ch["solver"] == "cholmod" and sp["repeats"] == ch["repeats"] == 3
+    text = _doc("README.md")
+    _check(text, rf"at L = 300 the kernel took a median of ({NUMBER}) s of three against SuperLU's ({NUMBER}) s "
+           rf"\(({NUMBER}) times; peak ({NUMBER}) MB against ({NUMBER}) MB",
+           [ch["seconds_median"], sp["seconds_median"], ch["seconds_median"] / sp["seconds_median"], ch["peak_mb_max"],
+            sp["peak_mb_max"]], "L = 300 with CHOLMOD")
+    assert ch["seconds_median"] <= 120 and ch["peak_mb_max"] < 4096  # "under both the 120 s and the 4 GB targets"
+    paper = _csv("bench_kernel_paper_cholmod.csv").set_index("variant")
+    sp, ch = paper.loc["numba"], paper.loc["numba+cholmod"]
+    _check(text, rf"At the paper scene it took a median of ({NUMBER}) s against SuperLU's ({NUMBER}) s \(({NUMBER}) "
+           rf"times\)", [ch["seconds_median"], sp["seconds_median"], ch["seconds_median"] / sp["seconds_median"]],
+           "paper scene with CHOLMOD")
+    assert ch["seconds_median"] <= 8  # "under the 8 s target"
+    same = ["max_rel_diff_Psi", "max_rel_diff_N", "max_rel_diff_T"]
+    assert (ch[same] == 0).all() and ch[["onset_identical", "n_slipped_identical", "rollbacks_identical",
+                                         "ever_slipped_identical"]].all()
+    assert ch["splu_onset_identical"] and ch["onset_theta"] == sp["onset_theta"]
+    _check(text, rf"at theta = 20 the paper scene has ({NUMBER}) contacts slipped against ({NUMBER}) and T differs "
+           rf"by up to ({NUMBER})% of its largest value", [ch["n_slipped_total"], sp["n_slipped_total"],
+                                                          100 * ch["splu_max_rel_diff_T"]], "CHOLMOD against SuperLU")
