@@ -9,6 +9,7 @@ from __future__ import annotations
 import concurrent.futures
 import functools
 import itertools
+import math
 import platform
 import threading
 import time
@@ -113,8 +114,11 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
         futures = {eng.name: pool.submit(one, eng) for eng in engines}
     else:
         pool = concurrent.futures.ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="dem")
-        order = sorted(((k, eng, r) for eng in engines for k, r in enumerate(plans[eng.name])),
-                       key=lambda t: (t[0] > 0, t[2][1].rate))
+        def slowest_first(t):  # (its index, engine, (label, protocol, options)); rate None: the default's
+            rate = t[2][1].rate
+            return t[0] > 0, math.inf if rate is None else rate
+
+        order = sorted(((k, eng, r) for eng in engines for k, r in enumerate(plans[eng.name])), key=slowest_first)
         runs = {eng.name: [None] * len(plans[eng.name]) for eng in engines}
         for k, eng, r in order:
             runs[eng.name][k] = pool.submit(one_run, eng, *r)
