@@ -19,7 +19,7 @@ from linmodel.scene import SceneError
 from linmodel.simulate import check_run
 from linmodel.solver import SolverError
 
-from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, run_compare
+from .driver import REPORT_OUTPUTS, SLIDING_RATE_FACTOR, check_dem_jobs, run_compare
 from .figures import verdict_figure
 from .report import README_BEGIN, README_END, folder_label, readme_block, replace_readme_block
 from .sweep import check_rows, local_client, read_table, sweep
@@ -219,8 +219,7 @@ def main(argv=None) -> int:
                              f"{a.scheduler!r}")
         options = options_from_args(a, dem_reference.ENGINES, engines)
         limits = limits_from_args(a)
-        if a.dem_jobs is not None and a.dem_jobs < 1:
-            raise SceneError(f"--dem-jobs must be a whole number >= 1, got {a.dem_jobs}")
+        check_dem_jobs(a.dem_jobs)
         missing = [dem_reference.get_engine(n).missing() for n in engines if not dem_reference.get_engine(n).available()]
         if missing:
             raise SceneError("; ".join(missing))

@@ -24,7 +24,7 @@ from dem_reference.process import RunStopped, kill_running, stop_running
 from linmodel import infra
 from linmodel.outdir import OutputFolder
 from linmodel.provenance import environment
-from linmodel.scene import RUN
+from linmodel.scene import RUN, SceneError
 
 from . import figures as F
 from . import variants as V
@@ -107,11 +107,12 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
                     failed = True
             out[eng.name] = f
         return out
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise ValueError(f"dem jobs must be a whole number >= 1, got {jobs!r}")
+    check_dem_jobs(jobs)
     if jobs is None or jobs <= len(engines):
         pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
         futures = {eng.name: pool.submit(one, eng) for eng in engines}
+        for eng in engines:
+            futures[eng.name].add_done_callback(functools.partial(_stop_the_others, eng))
     else:
         pool = concurrent.futures.ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="dem")
         def slowest_first(t):  # (its index, engine, (label, protocol, options)); rate None: the default's
@@ -127,12 +128,14 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
             for f in runs[eng.name]:
                 f.add_done_callback(functools.partial(_stop_the_others, eng, queued=every))
         futures = {eng.name: _all_of(runs[eng.name], eng) for eng in engines}
-        pool.shutdown(wait=False)
-        return futures
-    for eng in engines:
-        futures[eng.name].add_done_callback(functools.partial(_stop_the_others, eng))
     pool.shutdown(wait=False)
     return futures
+
+
+def check_dem_jobs(jobs):
+    """``--dem-jobs``: None (one DEM process per engine) or a whole number >= 1."""
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise SceneError(f"--dem-jobs must be a whole number >= 1, got {jobs!r}")
 
 
 def _all_of(futures, eng) -> concurrent.futures.Future:

@@ -249,11 +249,12 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
 def closing_sections(summary, figs) -> list:
     lines = ["## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
     waited = summary.get("dem_waited_seconds", {})
-    lines += ["", "## Run times and versions", "", "| run | seconds (when it ran) | this request waited |", "|---|---|---|"]
+    lines += ["", "## Run times and versions", ""]
     if summary.get("each_run_seconds"):  # every run the verdict used, variants included
-        lines[-2:] = ["| side | run | seconds (when it ran) |", "|---|---|---|"]
+        lines += ["| side | run | seconds (when it ran) |", "|---|---|---|"]
         lines += [f"| {r['side']} | {r['run']} | {r['seconds']:.1f} |" for r in summary["each_run_seconds"]]
-    else:
+    else:  # a summary from before the variants' times were kept
+        lines += ["| run | seconds (when it ran) | this request waited |", "|---|---|---|"]
         for k, v in summary["run_seconds"].items():
             w = waited.get(k)
             lines.append(f"| {k} | {v:.1f} | {'-' if w is None else f'{w:.1f}'} |")

@@ -11,6 +11,7 @@ import dem_reference
 from comparisons.driver import start_engines
 from dem_reference.process import RunStopped
 from linmodel import Scene
+from linmodel.scene import SceneError
 
 SLEEP = 0.4
 
@@ -109,7 +110,7 @@ def test_a_failed_run_cancels_the_runs_not_started_and_fails_its_engine(record):
 
 
 def test_dem_jobs_must_be_a_whole_number():
-    with pytest.raises(ValueError, match="whole number"):
+    with pytest.raises(SceneError, match="--dem-jobs must be a whole number >= 1, got 0"):
         _start([Fake("a")], 0)
 
 

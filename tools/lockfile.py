@@ -48,8 +48,8 @@ def main(argv=None) -> int:
             print(f"  {name}: {old or '(not in the lock)'} -> {new or '(gone)'}")
         return 0
     header = [ln for ln in lock_text.splitlines() if HEADER_RE.match(ln)]
-    kept = [ln.strip() for ln in lock_text.splitlines()
-            if "==" in ln and not ln.startswith("#") and next(iter(parse(ln)), None) in set(OPTIONAL) - set(env)]
+    absent = set(OPTIONAL) - set(env)
+    kept = [ln.strip() for ln in lock_text.splitlines() if not ln.startswith("#") and set(parse(ln)) & absent]
     body = [f"{k}=={v}" for k, v in tools.items()] + sorted([ln.strip() for ln in env_text.splitlines()
                                                              if "==" in ln and not ln.startswith("#")] + kept,
                                                             key=str.lower)
