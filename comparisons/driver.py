@@ -312,11 +312,13 @@ def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.th
 
 
 def _each_run_seconds(models, dem) -> list:
-    """``[{side, run, seconds}]``: every run the verdict used, variants included, with the time it
-    took when it ran (a cached run keeps its own)."""
-    out = [dict(side="model", run=m.name, seconds=m.seconds) for m in models]
+    """``[{side, run, seconds, segments, untimed_segments}]``: every run the verdict used, variants
+    included, with the time it took when it ran (a cached run keeps its own; a resumed DEM run's
+    is summed over its segments, a lower bound if ``untimed_segments`` were killed outright)."""
+    out = [dict(side="model", run=m.name, seconds=m.seconds, segments=1, untimed_segments=0) for m in models]
     for d in dem:
-        out += [dict(side=d.info["engine"], run=r.name, seconds=r.seconds) for r in [d] + list(d.variants)]
+        out += [dict(side=d.info["engine"], run=r.name, seconds=r.seconds, segments=r.info.get("segments", 1),
+                     untimed_segments=r.info.get("untimed_segments", 0)) for r in [d] + list(d.variants)]
     return out
 
 

@@ -246,13 +246,23 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
     ]
 
 
+def run_time(row: dict) -> str:
+    """One run's seconds for the run-time table; a lower bound is said as one."""
+    if row.get("untimed_segments"):
+        return f"at least {row['seconds']:.1f}"
+    return f"{row['seconds']:.1f}"
+
+
 def closing_sections(summary, figs) -> list:
     lines = ["## Figures", ""] + [f"- {k}: ![{k}]({v})" for k, v in figs.items()]
     waited = summary.get("dem_waited_seconds", {})
     lines += ["", "## Run times and versions", ""]
     if summary.get("each_run_seconds"):  # every run the verdict used, variants included
-        lines += ["| side | run | seconds (when it ran) |", "|---|---|---|"]
-        lines += [f"| {r['side']} | {r['run']} | {r['seconds']:.1f} |" for r in summary["each_run_seconds"]]
+        lines += ["| side | run | seconds (when it ran) | segments |", "|---|---|---|---|"]
+        lines += [f"| {r['side']} | {r['run']} | {run_time(r)} | {r.get('segments', 1)} |"
+                  for r in summary["each_run_seconds"]]
+        lines += ["", "A run stopped and resumed from its checkpoint has more than one segment; its time is that "
+                  "of all of them (\"at least\": a segment killed outright could not note its own)."]
     else:  # a summary from before the variants' times were kept
         lines += ["| run | seconds (when it ran) | this request waited |", "|---|---|---|"]
         for k, v in summary["run_seconds"].items():

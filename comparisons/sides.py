@@ -58,4 +58,6 @@ def dem_side(run, ops, name: str, engine: str) -> Side:
                 thetas=[t for t in run.thetas], fields=lambda th: dem_fields(run, th, ops, bodies0=b0),
                 history=hist, onset=run.onset(), seconds=float(run.meta.get("wall_seconds") or np.nan),
                 robust_onset=run.robust_onset(),
-                info=dict(engine=engine, path=str(run.path), version=run.meta.get("engine_version", "")))
+                info=dict(engine=engine, path=str(run.path), version=run.meta.get("engine_version", ""),
+                          segments=1 + len(run.meta.get("resumed_from_theta") or []),
+                          untimed_segments=int(run.meta.get("wall_seconds_untimed_segments", 0))))

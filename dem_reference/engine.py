@@ -215,7 +215,10 @@ def finish(engine: Engine, work: Path, scene: Scene, protocol: Protocol, options
     try:
         meta = engine.collect(Path(work), scene, protocol, options, info)
         meta.setdefault("run_id", uuid.uuid4().hex)
-        meta.update(status="done", engine=engine.name, wall_seconds=info.get("seconds"),
+        seconds, untimed = workdir.timed_seconds(work)
+        if untimed:  # a segment killed outright: the sum is what is known, a lower bound
+            meta["wall_seconds_untimed_segments"] = untimed
+        meta.update(status="done", engine=engine.name, wall_seconds=info.get("seconds") if seconds is None else seconds,
                     options=options.to_dict(), engine_version=engine.version(), environment=environment(),
                     resumed_from_theta=workdir.resumed_from(work))
         ff.write_json(Path(work) / ff.META, meta)
@@ -307,11 +310,15 @@ def run(engine: Engine, scene: Scene, protocol: Protocol | None = None, options=
             engine.prepare_resume(work, checkpoint)
             _say(progress, engine, f"resuming {work.name} from its checkpoint at theta = {checkpoint['theta']:.6g}")
         workdir.add_segment(work, checkpoint)
+        t_segment = time.monotonic()
         try:
-            info = execute(engine.command(work, options, checkpoint), work, label=engine.name, limits=limits,
-                           env=engine.env(options), progress=progress, progress_prefixes=engine.progress_prefixes,
-                           error_prefixes=engine.error_prefixes, markers=engine.markers,
-                           request_checkpoint=lambda stop: engine.request_checkpoint(work, stop))
+            try:
+                info = execute(engine.command(work, options, checkpoint), work, label=engine.name, limits=limits,
+                               env=engine.env(options), progress=progress, progress_prefixes=engine.progress_prefixes,
+                               error_prefixes=engine.error_prefixes, markers=engine.markers,
+                               request_checkpoint=lambda stop: engine.request_checkpoint(work, stop))
+            finally:  # a resumed run's time is that of all its segments
+                workdir.end_segment(work, time.monotonic() - t_segment)
         except Interrupted as e:
             ck = engine.checkpoint(work)
             raise RunStopped(_kept(engine, e.reason, work, ck, limits) + ".\n--- last output ---\n" + e.tail,

@@ -2,7 +2,9 @@
 owner is gone and which holds a checkpoint is taken over by the next request for the same
 result (the same cache key), so a killed, stopped or crashed run goes on from its checkpoint;
 one without a checkpoint is deleted. ``owner.json`` (pid and start time) tells a dead owner from
-a live one even when its pid has been reused; ``segments.json`` lists the resumes."""
+a live one even when its pid has been reused; ``segments.json`` lists the run's segments (the
+first start and each resume) with the wall seconds each took, so that a resumed run's time is its
+whole time, not its last segment's."""
 from __future__ import annotations
 
 import contextlib
@@ -125,6 +127,26 @@ def add_segment(work: Path, checkpoint: dict | None):
     segs = segments(work)
     segs.append({"resumed_from_theta": None if checkpoint is None else checkpoint["theta"]})
     infra.write_json(work / SEGMENTS, segs)
+
+
+def end_segment(work: Path, seconds: float):
+    """The wall seconds the latest segment took, however it ended (finished, stopped, crashed). A
+    segment killed outright (SIGKILL, a lost machine) cannot say, and stays without them."""
+    segs = segments(work)
+    if segs:
+        segs[-1]["seconds"] = float(seconds)
+        infra.write_json(work / SEGMENTS, segs)
+
+
+def timed_seconds(work: Path) -> tuple[float | None, int]:
+    """The run's wall seconds summed over its segments, and how many segments have none (killed
+    outright, or run before segments were timed): the sum is then a lower bound. (None, 0)
+    without segments (a run not started by ``dem_reference.run``)."""
+    segs = segments(work)
+    if not segs:
+        return None, 0
+    timed = [s["seconds"] for s in segs if isinstance(s.get("seconds"), (int, float))]
+    return float(sum(timed)), len(segs) - len(timed)
 
 
 def segments(work: Path) -> list:

@@ -117,13 +117,18 @@ def kill_and_resume(engine, cache: Path, reference: Path, request=REQUEST, check
     theta_end = float(request[request.index("--theta-end") + 1])
     assert kept is not None and kept["theta"] < theta_end, kept
 
+    t_again = time.monotonic()
     again = subprocess.run(command, capture_output=True, text=True, timeout=3 * 3600, env=env)
+    t_again = time.monotonic() - t_again
     assert again.returncode == 0, again.stderr[-3000:]
     assert "resuming" in again.stderr, again.stderr[-2000:]
     resumed = Path(json.loads(again.stdout)["path"])
     assert resumed.name == reference.name  # the same request: the same cache key
     meta = load(resumed).meta
     assert meta["resumed_from_theta"] and meta["resumed_from_theta"][0] >= first["theta"], meta["resumed_from_theta"]
+    # the killed segment could not note its time: the run's time is the resume's, said to be a lower bound
+    assert meta["wall_seconds_untimed_segments"] == 1, meta
+    assert 0 < meta["wall_seconds"] <= t_again, (meta["wall_seconds"], t_again)
     assert not list(cache.glob("*.running-*")), "the taken-over work folder was published, none is left"
     assert not list(resumed.rglob("checkpoint")), "checkpoints are no part of the result"
     assert_same_result(reference, resumed)
@@ -132,16 +137,31 @@ def kill_and_resume(engine, cache: Path, reference: Path, request=REQUEST, check
 def terminate_gracefully(engine, cache: Path):
     """SIGTERM to the command once the engine has checkpointed: the command asks the engine to
     checkpoint and stop, exits 130 (as Ctrl-C) saying where the work is kept and how to resume, and leaves no
-    engine process behind; the kept checkpoint is at least as far as the one seen."""
-    proc = subprocess.Popen(cli(engine, cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+    engine process behind; the kept checkpoint is at least as far as the one seen. The same command then
+    finishes the run, whose time is that of both segments, each within what this test's clock saw."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    t0 = time.monotonic()
+    proc = subprocess.Popen(cli(engine, cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     work, first = wait_for_checkpoint(engine, cache, proc)
+    t_seen = time.monotonic()
     engines = children(proc.pid)
+    t_signal = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
+    t_first = time.monotonic() - t0
     lines = [ln for ln in err.splitlines() if not ln.startswith("[")]
     assert proc.returncode == 130, err[-3000:]
     assert "it was interrupted" in lines[0] and "rerun the same command" in lines[0], lines[0]
     assert all(gone(pid) for pid in engines), "the engine outlived its command"
     kept = engine.checkpoint(work)
     assert kept is not None and kept["theta"] >= first["theta"] and f"theta = {kept['theta']:.6g}" in lines[0]
+    (stopped,) = json.loads((work / "segments.json").read_text())
+    # it ran from before the checkpoint seen until the signal, and within the command's life
+    assert t_signal - t_seen <= stopped["seconds"] <= t_first, (stopped, t_signal - t_seen, t_first)
+    t1 = time.monotonic()
+    again = subprocess.run(cli(engine, cache), capture_output=True, text=True, timeout=3600, env=env)
+    t_second = time.monotonic() - t1
+    assert again.returncode == 0 and "resuming" in again.stderr, again.stderr[-3000:]
+    meta = load(Path(json.loads(again.stdout)["path"])).meta
+    assert "wall_seconds_untimed_segments" not in meta and len(meta["resumed_from_theta"]) == 1, meta
+    assert stopped["seconds"] < meta["wall_seconds"] <= stopped["seconds"] + t_second, (meta["wall_seconds"], t_second)
