@@ -317,8 +317,17 @@ def _each_run_seconds(models, dem) -> list:
     is summed over its segments, a lower bound if ``untimed_segments`` were killed outright)."""
     out = [dict(side="model", run=m.name, seconds=m.seconds, segments=1, untimed_segments=0) for m in models]
     for d in dem:
+        runs = [d] + list(d.variants)
         out += [dict(side=d.info["engine"], run=r.name, seconds=r.seconds, segments=r.info.get("segments", 1),
-                     untimed_segments=r.info.get("untimed_segments", 0)) for r in [d] + list(d.variants)]
+                     untimed_segments=r.info.get("untimed_segments", 0)) for r in runs]
+        # a settling shared by runs (YADE's, dem_reference.yade.settled) is in none of their times
+        shared = {}
+        for r in runs:
+            if r.info.get("settled_from"):
+                shared.setdefault(r.info["settled_from"], []).append(r.info.get("settle_seconds") or 0.0)
+        out += [dict(side=d.info["engine"], run=f"{d.name}, its settling (shared by {len(v)} run{'s' * (len(v) > 1)})",
+                     seconds=v[0],
+                     segments=1, untimed_segments=0) for v in shared.values()]
     return out
 
 

@@ -60,4 +60,5 @@ def dem_side(run, ops, name: str, engine: str) -> Side:
                 robust_onset=run.robust_onset(),
                 info=dict(engine=engine, path=str(run.path), version=run.meta.get("engine_version", ""),
                           segments=1 + len(run.meta.get("resumed_from_theta") or []),
-                          untimed_segments=int(run.meta.get("wall_seconds_untimed_segments", 0))))
+                          untimed_segments=int(run.meta.get("wall_seconds_untimed_segments", 0)),
+                          settled_from=run.meta.get("settled_from"), settle_seconds=run.meta.get("settle_seconds")))

@@ -91,6 +91,12 @@ class Engine:
     def prepare_resume(self, work: Path, checkpoint: dict) -> None:
         """Make ``work`` what it was when ``checkpoint`` was written (later output goes)."""
 
+    def shared_start(self, scene: Scene, protocol: Protocol, options, cache_dir: Path, limits: RunLimits,
+                     progress: bool) -> list:
+        """Arguments for ``command`` that start a fresh run from a state it shares with other runs
+        (made first if it is missing, e.g. YADE's settled state); none by default."""
+        return []
+
     def discard_raw(self, work: Path) -> None:
         """Remove the raw output and the checkpoints from a run's folder once its result is
         written and checked (until then a failure can still resume)."""
@@ -310,10 +316,13 @@ def run(engine: Engine, scene: Scene, protocol: Protocol | None = None, options=
             engine.prepare_resume(work, checkpoint)
             _say(progress, engine, f"resuming {work.name} from its checkpoint at theta = {checkpoint['theta']:.6g}")
         workdir.add_segment(work, checkpoint)
-        t_segment = time.monotonic()
         try:
+            # before this run's own clock: a shared state made here is a run of its own, with its own time
+            shared = [] if checkpoint is not None else engine.shared_start(scene, protocol, options, final.parent,
+                                                                          limits, progress)
+            t_segment = time.monotonic()
             try:
-                info = execute(engine.command(work, options, checkpoint), work, label=engine.name, limits=limits,
+                info = execute(engine.command(work, options, checkpoint) + shared, work, label=engine.name, limits=limits,
                                env=engine.env(options), progress=progress, progress_prefixes=engine.progress_prefixes,
                                error_prefixes=engine.error_prefixes, markers=engine.markers,
                                request_checkpoint=lambda stop: engine.request_checkpoint(work, stop))

@@ -123,6 +123,9 @@ def test_three_way_small_scene(tmp_path):
     # the split a user waits for: every run with its time, the model side against the DEM side
     runs = s["each_run_seconds"]
     assert {r["side"] for r in runs} == {"model", "yade", "liggghts"} and all(r["seconds"] > 0 for r in runs)
+    # YADE's run loads the settling made once for its scene, whose time is a row of its own
+    (settling,) = [r for r in runs if "its settling" in r["run"]]
+    assert settling["side"] == "yade" and settling["run"] == "YADE, its settling (shared by 1 run)"
     dem_runs = [r["seconds"] for r in runs if r["side"] != "model"]
     assert max(dem_runs) <= s["engines_seconds"] <= s["total_seconds"]
     assert 0 < s["model_side_seconds"] <= s["total_seconds"]

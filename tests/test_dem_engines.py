@@ -185,7 +185,9 @@ def test_a_time_limit_stops_the_engine_and_keeps_its_work_folder(engine, tmp_pat
     with pytest.raises(RunStopped, match="time limit of 2 s") as e:
         run(engine, Scene(L=12), Protocol(theta_end=20.0, snapshots=()), tmp_path, limits=RunLimits(time_limit=2.0))
     assert e.value.work.is_dir() and ".running-" in e.value.work.name
-    assert not [p for p in tmp_path.iterdir() if ".running-" not in p.name], "nothing was published"
+    # YADE's shared settled state (dem_reference.yade.settled) may be made before the limit: no result
+    assert not [p for p in tmp_path.iterdir() if ".running-" not in p.name and "-settled-" not in p.name], \
+        "nothing was published"
     first, _, tail = str(e.value).partition("\n--- last output ---\n")
     assert str(e.value.work) in first and ("rerun the same command" in first or "starts afresh" in first)
     assert tail.strip(), "the engine's last output belongs in the message"

@@ -131,3 +131,42 @@ def test_yade_batch_table_drives_the_script(tmp_path):
         meta = json.loads((out / "engine.json").read_text())
         assert meta["params"]["mu"] == mu and meta["params"]["theta_end"] == theta_end
         assert abs(meta["theta_tracked"] - theta_end) < 1e-9
+
+
+def test_runs_that_differ_in_how_the_wall_turns_share_one_settling_and_give_the_bits_of_their_own(tmp_path,
+                                                                                                 monkeypatch):
+    """A comparison's YADE run and its two variants (half the rate, the other elastic-phase
+    damping) load one settled state, made once, and each result is bit for bit the run that
+    settled by itself (resume_helpers.assert_same_result: every snapshot array and the history)."""
+    from resume_helpers import assert_same_result
+
+    scene, base = Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0))
+    requests = [(base, YADE.Options())] + [(p, o) for _, p, o in YADE.uncertainty_variants(base, YADE.Options())]
+    assert len(requests) == 3
+    shared = [run(scene, p, tmp_path / "shared", options=o, progress=False) for p, o in requests]
+    settled = sorted((tmp_path / "shared").glob("yade-L10-settled-*[0-9a-f]"))
+    assert len(settled) == 1, settled
+    metas = [load(r).meta for r in shared]
+    assert all(m["settle_loaded"] and m["settled_from"] == settled[0].name for m in metas)
+    monkeypatch.setattr(type(YADE), "share_settling", False)
+    own = [run(scene, p, tmp_path / "own", options=o, progress=False) for p, o in requests]
+    assert not list((tmp_path / "own").glob("*settled*"))
+    for a, b in zip(shared, own):
+        assert not load(b).meta["settle_loaded"]
+        assert load(a).meta["settle_iterations"] == load(b).meta["settle_iterations"]
+        assert_same_result(b, a)
+
+
+def test_the_settled_state_is_keyed_by_the_settling_and_not_by_the_turning():
+    """The rate, the dampings after the settling and the history do not change where the shared
+    settled state is; the settling's tolerance, its damping and the friction do."""
+    from dem_reference.yade.settled import settled_dir
+
+    scene, p, o = Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0)), YADE.Options()
+    here = settled_dir(YADE, scene, p, o, "/c")
+    assert settled_dir(YADE, scene, p.replace(rate=0.5 * p.rate, theta_end=20.0, history_dtheta=0.002), o,
+                       "/c") == here
+    assert settled_dir(YADE, scene, p, o.replace(damping_elastic=0.3, damping=0.1), "/c") == here
+    assert settled_dir(YADE, scene, p.replace(settle_tol=3e-6), o, "/c") != here
+    assert settled_dir(YADE, scene, p, o.replace(settle_damping=0.5), "/c") != here
+    assert settled_dir(YADE, Scene(L=10, mu=0.1), p, o, "/c") != here

@@ -15,6 +15,7 @@ from ..engine import Engine
 from ..geometry import Geometry
 from ..protocol import RATE_FULL_UP_TO_L, settle_tol_for
 from . import collect as collect_module
+from . import settled
 from .script import CHECKPOINT_FORMAT, SCRIPT, YadeOptions, check, script_text, time_steps
 
 LAUNCHER = Path(__file__).with_name("launcher.py")
@@ -69,6 +70,15 @@ class YadeEngine(Engine):
 
     def inputs(self, scene, protocol, options):
         return {SCRIPT: script_text(scene, protocol, options)}
+
+    # the comparison's runs of a scene share one settling (dem_reference.yade.settled); False:
+    # each run settles itself (the same bits, as tests/test_dem_yade.py checks)
+    share_settling = True
+
+    def shared_start(self, scene, protocol, options, cache_dir, limits, progress):
+        if not self.share_settling or options.vtk_every:  # VTK of frame 0 needs the state a step computes
+            return []
+        return [f"settled={settled.ensure_settled(self, scene, protocol, options, cache_dir, limits, progress)}"]
 
     def command(self, work, options, resume=None):
         return [DEBIAN_PYTHON, str(LAUNCHER), str(work / SCRIPT), f"out={work}"] + (["resume=1"] if resume else [])

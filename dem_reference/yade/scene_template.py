@@ -5,6 +5,7 @@ import json
 import math
 import os
 import re
+import shutil
 import signal
 import sys
 import time
@@ -32,14 +33,22 @@ START = __START__
 # Script arguments as key=value (the stock launcher eats --options): out=DIR, and any key of P
 # (numbers); yade-batch tables are read through readParamsFromTable when present.
 # resume=1 continues from the last checkpoint in DIR/checkpoint (see "Checkpoints" below).
+# settled=SDIR: the settled state (see "Shared settling" below), loaded from SDIR when it is
+# there, else settled here and saved there; settle_only=1 stops once it is saved.
 OUT = "dem_out"
 RESUME = False
+SETTLED = None
+SETTLE_ONLY = False
 for _arg in sys.argv[1:]:
     _k, _, _v = _arg.partition("=")
     if _k == "out":
         OUT = _v
     elif _k == "resume":
         RESUME = _v not in ("", "0", "false", "no")
+    elif _k == "settled":
+        SETTLED = _v or None
+    elif _k == "settle_only":
+        SETTLE_ONLY = _v not in ("", "0", "false", "no")
     elif _k in P:
         try:
             P[_k] = json.loads(_v)   # numbers, true/false, null, [lists]
@@ -377,6 +386,58 @@ def settle():
     return O.iter, time.time() - t_start, ub
 
 
+# --- shared settling -------------------------------------------------------------------------
+# The frictionless settling depends on nothing of how the wall turns (its rate, the dampings
+# after it, the history): runs that differ only there reach the same settled state, bit for bit.
+# Saved right after settle() (O.save keeps every double exactly, as the checkpoints do), it is
+# loaded by the others instead of settling again: SDIR/settled.yade, the run's frame 0, then
+# SDIR/settled.json (its iterations, seconds, size and hash), written into SDIR.part-PID and
+# renamed to SDIR last.
+FRAME0 = "frame_00000.npz"
+
+
+def begin_settled(sdir):
+    """O.save of the settled state (before friction) into sdir.part-PID; the folder."""
+    part = "%s.part-%d" % (sdir, os.getpid())
+    os.makedirs(part, exist_ok=True)
+    sim = os.path.join(part, "settled.yade")
+    O.save(sim)
+    with open(sim, "rb+") as fh:
+        os.fsync(fh.fileno())
+    return part
+
+
+def finish_settled(part, sdir, frame0, iterations, seconds):
+    """Frame 0 beside the saved state, then settled.json (its size and hash), then the rename."""
+    shutil.copyfile(frame0, os.path.join(part, FRAME0))
+    sim = os.path.join(part, "settled.yade")
+    with open(os.path.join(part, "settled.json"), "w") as fh:
+        json.dump(dict(format=CHECKPOINT_FORMAT, iterations=iterations, seconds=seconds, size=os.path.getsize(sim),
+                       sha256=file_sha256(sim)), fh, indent=1, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    try:
+        os.rename(part, sdir)
+    except OSError:  # another run saved it first: the same bits
+        shutil.rmtree(part, ignore_errors=True)
+    log("SETTLED-SAVED %s" % sdir)
+
+
+def load_settled(sdir):
+    """(iterations, seconds) of the settled state in sdir, now loaded; None if sdir has none."""
+    meta = os.path.join(sdir, "settled.json")
+    if not os.path.exists(meta):
+        return None
+    with open(meta) as fh:
+        st = json.load(fh)
+    sim = os.path.join(sdir, "settled.yade")
+    if st.get("format") != CHECKPOINT_FORMAT or file_sha256(sim) != st["sha256"]:
+        raise RuntimeError("settled state %s is damaged or of another format" % sdir)
+    O.load(sim)
+    log("SETTLED it=%d (loaded from %s, settled in %.1f s)" % (O.iter, sdir, st["seconds"]))
+    return st["iterations"], st["seconds"]
+
+
 # --- 2. friction on, every shear force zero (the model's T = 0 at theta = 0) ---------------
 def friction_on():
     for I in O.interactions:
@@ -403,6 +464,7 @@ if RESUME:
     t_start = time.time() - ST["elapsed"]
     t_rot = time.time() - ST["rotation_elapsed"]
     RUN_ID, settle_iter, settle_seconds = ST["run_id"], ST["settle_iterations"], ST["settle_seconds"]
+    settle_loaded, settled_from = ST.get("settle_loaded", False), ST.get("settled_from")
     event0, n_frames, it_rot0, alpha = ST["event"], ST["n_frames"], ST["it_rot0"], ST["alpha"]
     ratio, near, w, ub_rate = ST["ratio"], ST["near"], ST["w"], ST["ub_rate"]
     iterations, theta_sliding_damping = ST["iterations"], ST["theta_sliding_damping"]
@@ -410,15 +472,35 @@ if RESUME:
     log("RESUMED theta=%.6f it=%d frames=%d" % (ST["theta"], O.iter, n_frames))
 else:
     RUN_ID = uuid.uuid4().hex
-    settle_iter, settle_seconds, _ = settle()
+    loaded = load_settled(SETTLED) if SETTLED else None
+    settle_loaded = loaded is not None
+    settled_from = os.path.basename(SETTLED) if settle_loaded else None
+    if settle_loaded:
+        settle_iter, settle_seconds = loaded
+    else:
+        settle_iter, settle_seconds, _ = settle()
+        part = begin_settled(SETTLED) if SETTLED else None
     friction_on()
     n_frames = 0
-    raw_frame(0.0, 0.0, 0.0, n_frames)
+    frame0 = os.path.join(FRAMES, "frame_%05d.npz" % n_frames)
+    if settle_loaded:
+        # written by the run that settled: a loaded state lacks what only a step computes (the
+        # wall overlaps), and frame 0 reads nothing of the turning
+        shutil.copyfile(os.path.join(SETTLED, FRAME0), frame0)
+    else:
+        raw_frame(0.0, 0.0, 0.0, n_frames)
+        if part:
+            finish_settled(part, SETTLED, frame0, settle_iter, settle_seconds)
     n_frames += 1
+    if SETTLE_ONLY:
+        log("DONE settling only (the wall does not turn)")
+        sys.exit(0)
     if P["vtk_every"]:
         native_vtk(0)
     event0, it_rot0, alpha, t_rot = 0, O.iter, 0.0, time.time()
-    ratio, near, ub_rate = 0.0, 0, (unbalanced() if NEED_UB else 0.0)
+    # a loaded state has no forces until its first step: frame 0 holds the settled one's
+    ub0 = float(np.load(frame0)["unbalanced_engine"]) if settle_loaded else (unbalanced() if NEED_UB else 0.0)
+    ratio, near, ub_rate = 0.0, 0, (ub0 if NEED_UB else 0.0)
     w = None
     iterations = {"elastic": 0, "slow": 0, "fast": 0}   # at each kind of rate (the rest: held)
     theta_sliding_damping = None
@@ -488,7 +570,8 @@ def loop_state(next_event):
     return dict(theta=alpha / RAD_PER_THETA, event=next_event, alpha=alpha, ratio=ratio, near=near, w=w,
                 ub_rate=ub_rate, iterations=iterations, theta_sliding_damping=theta_sliding_damping,
                 n_frames=n_frames, it_rot0=it_rot0, run_id=RUN_ID, settle_iterations=settle_iter,
-                settle_seconds=settle_seconds, elapsed=time.time() - t_start,
+                settle_seconds=settle_seconds, settle_loaded=settle_loaded, settled_from=settled_from,
+                elapsed=time.time() - t_start,
                 rotation_elapsed=time.time() - t_rot, iteration=O.iter, resumed=resumed)
 
 
@@ -559,6 +642,7 @@ import yade.config
 meta = dict(
     status="frames", run_id=RUN_ID, params=P, dt_settle=P["dt_settle"], dt=P["dt_turn"],
     dt_over_t0=P["dt_turn"] / T0, settle_iterations=settle_iter, settle_seconds=settle_seconds,
+    settle_loaded=settle_loaded, settled_from=settled_from,
     rotation_iterations=O.iter - it_rot0, rotation_seconds=time.time() - t_rot,
     iterations_elastic_rate=iterations["elastic"], iterations_slow_rate=iterations["slow"],
     iterations_fast_rate=iterations["fast"], iterations_held=O.iter - it_rot0 - sum(iterations.values()),

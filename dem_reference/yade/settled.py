@@ -1,0 +1,92 @@
+"""YADE's settled state, shared by the runs of a scene that differ only in how the wall turns.
+
+The frictionless settling (``scene_template.py``: "1. settle", "Shared settling") reads nothing of
+the wall's rate, the dampings after it or the history: the comparison's YADE runs and their
+variants (half the rate, the other elastic-phase damping) settle to the same state, bit for
+bit, and at L = 100 that settling is about a third of each run. It is made once, by the
+settling alone of the *settle request* (the run's request with every turning field at its
+default), kept in the cache beside the results under that request's key, and loaded by every
+run that shares it. Under a file lock, so that runs started together wait for the one that
+settles instead of settling beside it.
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+from ..process import DEMError, execute
+from ..protocol import Protocol
+from .script import YadeOptions
+
+# the fields that act only once the wall turns (scene_template.py reads them after settle())
+TURNING_PROTOCOL = ("rate", "rate_elastic", "rate_fast", "elastic_ratio", "near_limit", "event_unbalanced",
+                    "control_t0", "relax_unbalanced", "relax_max_t0", "theta_end", "snapshots", "history_dtheta",
+                    "max_unbalanced")
+TURNING_OPTIONS = ("damping", "damping_elastic", "vtk_every")
+STATE = "settled.json"
+
+
+def settle_request(protocol: Protocol, options: YadeOptions) -> tuple[Protocol, YadeOptions]:
+    """The request whose settling every run of ``(protocol, options)`` shares: the turning fields
+    at their defaults, everything else (the settling's tolerance, damping and time step, the
+    start, the units, the walls) as given."""
+    p0, o0 = Protocol(), YadeOptions()
+    # rate None: the default in the protocol's own units
+    p = protocol.replace(**{k: getattr(p0, k) for k in TURNING_PROTOCOL if k != "rate"}, rate=None)
+    return p, options.replace(**{k: getattr(o0, k) for k in TURNING_OPTIONS})
+
+
+def settled_dir(engine, scene, protocol, options, cache_dir: Path) -> Path:
+    """Where the settled state shared by ``(scene, protocol, options)`` is kept."""
+    from ..engine import run_key
+
+    p, o = settle_request(protocol, options)
+    return Path(cache_dir) / f"{engine.name}-L{scene.L}-settled-{run_key(engine, scene, p, o, engine.inputs(scene, p, o))}"
+
+
+def settled_seconds(sdir: Path) -> float | None:
+    """The wall seconds the shared settling took (None: not made yet)."""
+    try:
+        return float(json.loads((Path(sdir) / STATE).read_text())["seconds"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def ensure_settled(engine, scene, protocol, options, cache_dir: Path, limits, progress: bool) -> Path:
+    """The settled state's folder, made first by the settle request's settling alone if it is
+    missing (other runs that need it wait on the lock meanwhile; a stop or a limit while it
+    settles stops the run that asked for it, with nothing kept, as a run's own settling would)."""
+    sdir = settled_dir(engine, scene, protocol, options, cache_dir)
+    if settled_seconds(sdir) is not None:
+        return sdir
+    sdir.parent.mkdir(parents=True, exist_ok=True)
+    lock_path = Path(f"{sdir}.lock")
+    with open(lock_path, "w") as lock:
+        if progress:
+            print(f"[{engine.name}] settled state: {sdir.name} (waiting for the run that settles it, if any)",
+                  file=sys.stderr, flush=True)
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if settled_seconds(sdir) is not None:
+            return sdir
+        shutil.rmtree(sdir, ignore_errors=True)  # a damaged one: made again
+        p, o = settle_request(protocol, options)
+        work = Path(f"{sdir}.settling-{os.getpid()}")
+        shutil.rmtree(work, ignore_errors=True)
+        work.mkdir()
+        try:
+            engine.write_inputs(scene, p, o, work)
+            execute(engine.command(work, o) + [f"settled={sdir}", "settle_only=1"], work,
+                    label=f"{engine.name} settling", limits=limits, env=engine.env(o), progress=progress,
+                    progress_prefixes=engine.progress_prefixes, error_prefixes=engine.error_prefixes)
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+            # the lock only spares work: a run that opened it before this unlink still finds the
+            # state (or settles again, to the same bits, and the first rename wins)
+            lock_path.unlink(missing_ok=True)
+        if settled_seconds(sdir) is None:
+            raise DEMError(f"{engine.title}'s settling ended without the settled state in {sdir}")
+    return sdir
