@@ -3,7 +3,7 @@
 The frictionless settling (``scene_template.py``: "1. settle", "Shared settling") reads nothing of
 the wall's rate, the dampings after it or the history: the comparison's YADE runs and their
 variants (half the rate, the other elastic-phase damping) settle to the same state, bit for
-bit, and at L = 100 that settling is about a third of each run. It is made once, by the
+bit, and at L = 100 (settle_tol 3e-6) that settling is a large part of each run. It is made once, by the
 settling alone of the *settle request* (the run's request with every turning field at its
 default), kept in the cache beside the results under that request's key, and loaded by every
 run that shares it. Under a file lock, so that runs started together wait for the one that
