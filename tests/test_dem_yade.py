@@ -170,3 +170,39 @@ def test_the_settled_state_is_keyed_by_the_settling_and_not_by_the_turning():
     assert settled_dir(YADE, scene, p.replace(settle_tol=3e-6), o, "/c") != here
     assert settled_dir(YADE, scene, p, o.replace(settle_damping=0.5), "/c") != here
     assert settled_dir(YADE, Scene(L=10, mu=0.1), p, o, "/c") != here
+
+
+def test_runs_started_together_wait_for_one_settling(tmp_path, monkeypatch):
+    """Two of a scene's runs started at once (as --dem-jobs does): one settles, the other waits on
+    the lock and loads what it made; the settling ran once."""
+    import threading
+
+    from dem_reference.yade import settled as S
+
+    calls = []
+    real = S.execute
+
+    def counted(cmd, *a, **kw):
+        calls.append(cmd)
+        return real(cmd, *a, **kw)
+
+    monkeypatch.setattr(S, "execute", counted)
+    scene, base = Scene(L=8), Protocol(theta_end=1.0, snapshots=(1.0,))
+    (_, half, opts), _ = YADE.uncertainty_variants(base, YADE.Options())
+    out, errors = {}, []
+
+    def go(name, p, o):
+        try:
+            out[name] = run(scene, p, tmp_path, options=o, progress=False)
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=go, args=a) for a in (("base", base, YADE.Options()), ("half", half, opts))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert len([c for c in calls if "settle_only=1" in c]) == 1, calls
+    froms = {load(p).meta["settled_from"] for p in out.values()}
+    assert len(froms) == 1 and None not in froms
