@@ -28,7 +28,7 @@ OVERWRITE ?=
 # --NAME VALUE for each variable that is set
 opt = $(if $(2),$(1) $(2))
 
-.PHONY: setup setup-cholmod test test-without-numba test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-kernel bench-dem-cost engines engines-all clean
+.PHONY: setup setup-cholmod test test-without-numba test-latest upgrade validate validate-paper compare paper-results figures verdicts sweep bench bench-kernel bench-compare bench-dem-cost engines engines-all clean
 
 # Every install takes the exact versions of the lock (pip's constraints, build backend included);
 # only `make upgrade` moves them.
@@ -110,6 +110,15 @@ bench: $(STAMP) engines-all
 # (paper scenes at L = 100, L = 300): bench_kernel.csv and bench_kernel_micro.csv, over an hour on 2 cores
 bench-kernel: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 $(VPY) benchmarks/bench_kernel.py --parts scenes,big,micro --repeats 3
+
+# the whole comparison from an empty cache with the model/DEM split (Fig. 4's scene by default, over
+# two hours on 2 cores); BENCH_WORK keeps its cache, so that `make bench-compare RESUME=1` goes on
+# with one stopped before its end
+BENCH_L    = $(or $(L),100)
+BENCH_MU   = $(or $(MU),0.1)
+BENCH_WORK ?= .bench-compare-L$(BENCH_L)-mu$(BENCH_MU)
+bench-compare: $(STAMP) engines-all
+	OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 $(VPY) benchmarks/bench_compare.py --L $(BENCH_L) --mu $(BENCH_MU) --work $(BENCH_WORK) $(if $(RESUME),--resume,)
 
 # the engines' cost per unit theta against L (10, 30, 100), one at a time: CSV in benchmarks/results
 bench-dem-cost: $(STAMP) engines-all
