@@ -75,11 +75,12 @@ compare: $(STAMP) engines
 	  $(call opt,--perturbed,$(PERTURBED)) $(call opt,--time-limit,$(TIME_LIMIT)) $(call opt,--dem-jobs,$(DEM_JOBS)) $(call opt,--out,$(OUT)) \
 	  --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
 
-# The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, into
-# docs/results/, each side with its uncertainty variants (comparisons.variants)
+# The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, and L = 100
+# at mu = 0.3 against YADE, into docs/results/, each side with its uncertainty variants (comparisons.variants)
 paper-results: $(STAMP) engines-all
 	$(MAKE) compare L=100 MU=0.5 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
 	$(MAKE) compare L=100 MU=0.1 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
+	$(MAKE) compare L=100 MU=0.3 ENGINE=yade OUT=docs/results/compare_L100_mu0.3 OVERWRITE=1
 
 # by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts that every
 # row of every pair is decided and every failing one is a named finding (pytest marker `paper`)

@@ -153,6 +153,20 @@ def test_readme_says_fig3s_verdict_as_its_report_has_it():
             f"(their own variants spread it by more than its {jac['target']:g} target)") in text
 
 
+def test_readme_says_the_L100_mu03_verdict_as_its_report_has_it():
+    """L = 100, mu = 0.3 (YADE, as issue 26 asks): every asserted measure passes on both wall
+    variants, by the counts its report has, and the README's first lines say so."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.3" / "summary.json").read_text())
+    assert s["scene"]["L"] == 100 and s["scene"]["mu"] == 0.3 and s["variants"]["YADE"]
+    assert s["protocols"]["yade"]["settle_tol"] == 3e-6
+    pairs = {(c["a"], c["b"]): c for c in s["comparisons"]}
+    assert set(pairs) == {("model, rigid walls", "YADE"), ("model, k_w = 100", "YADE")}
+    assert all("undetermined" in c and c["passed"] == c["asserted"] for c in pairs.values())
+    (n,) = {c["asserted"] for c in pairs.values()}
+    assert f"at L = 100, mu = 0.3 (YADE only: {n} of {n} on both wall variants)" in text
+
+
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
     """The first lines on Fig. 4's scene (L = 100, mu = 0.1): no pair fails, the model agrees with
     YADE on every asserted measure on both wall variants, and what is not determined is LIGGGHTS'

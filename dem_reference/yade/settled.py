@@ -73,6 +73,9 @@ def ensure_settled(engine, scene, protocol, options, cache_dir: Path, limits, pr
         if settled_seconds(sdir) is not None:
             return sdir
         shutil.rmtree(sdir, ignore_errors=True)  # a damaged one: made again
+        for stale in sdir.parent.glob(f"{sdir.name}.settling-*"):  # of a settling killed outright
+            if not Path(f"/proc/{stale.name.rsplit('-', 1)[-1]}").exists():
+                shutil.rmtree(stale, ignore_errors=True)
         p, o = settle_request(protocol, options)
         work = Path(f"{sdir}.settling-{os.getpid()}")
         shutil.rmtree(work, ignore_errors=True)
