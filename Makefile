@@ -76,11 +76,12 @@ compare: $(STAMP) engines
 	  --cache $(CACHE) $(if $(OVERWRITE),--overwrite)
 
 # The paper's own scenes (Figs. 3 and 4: L = 100, mu = 0.5 and 0.1) against the engines, and L = 100
-# at mu = 0.3 against YADE, into docs/results/, each side with its uncertainty variants (comparisons.variants)
+# at mu = 0.3 and 1.0 against YADE, into docs/results/, each side with its uncertainty variants (comparisons.variants)
 paper-results: $(STAMP) engines-all
 	$(MAKE) compare L=100 MU=0.5 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.5 OVERWRITE=1
 	$(MAKE) compare L=100 MU=0.1 ENGINE=$(or $(ENGINE),all) OUT=docs/results/compare_L100_mu0.1 OVERWRITE=1
 	$(MAKE) compare L=100 MU=0.3 ENGINE=yade OUT=docs/results/compare_L100_mu0.3 OVERWRITE=1
+	$(MAKE) compare L=100 MU=1.0 ENGINE=yade OUT=docs/results/compare_L100_mu1.0 OVERWRITE=1
 
 # by hand, not in CI: reruns the paper scenes (cached DEM runs are reused) and asserts that every
 # row of every pair is decided and every failing one is a named finding (pytest marker `paper`)

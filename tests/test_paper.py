@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.paper, pytest.mark.dem]
 ROOT = Path(__file__).resolve().parent.parent
 # folder: (mu, engines)
 SCENES = {"compare_L100_mu0.5": (0.5, ("yade", "liggghts")), "compare_L100_mu0.1": (0.1, ("yade", "liggghts")),
-          "compare_L100_mu0.3": (0.3, ("yade",))}
+          "compare_L100_mu0.3": (0.3, ("yade",)), "compare_L100_mu1.0": (1.0, ("yade",))}
 TITLES = {"yade": "YADE", "liggghts": "LIGGGHTS"}
 STATUSES = {"pass", "fail", "not determined"}
 

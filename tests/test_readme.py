@@ -167,6 +167,27 @@ def test_readme_says_the_L100_mu03_verdict_as_its_report_has_it():
     assert f"at L = 100, mu = 0.3 (YADE only: {n} of {n} on both wall variants)" in text
 
 
+
+def test_readme_says_the_L100_mu1_verdict_as_its_report_has_it():
+    """L = 100, mu = 1 (YADE, as issue 26 asks): no row fails on either wall variant, and the one
+    row not determined is the total slip at theta = 16, by the spread its report has."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu1.0" / "summary.json").read_text())
+    assert s["scene"]["L"] == 100 and s["scene"]["mu"] == 1.0 and s["variants"]["YADE"]
+    assert s["protocols"]["yade"]["settle_tol"] == 3e-6
+    pairs = {(c["a"], c["b"]): c for c in s["comparisons"]}
+    assert set(pairs) == {("model, rigid walls", "YADE"), ("model, k_w = 100", "YADE")}
+    assert all("undetermined" in c and c["failed"] == 0 for c in pairs.values())
+    (counts,) = {(c["passed"], c["asserted"]) for c in pairs.values()}
+    nd = [r for c in pairs.values() for r in c["rows"] if r["status"] == "not determined"]
+    assert {r["measure"] for r in nd} == {"total slip, theta=16"} and len(nd) == 2
+    spread = {f"{100 * 2 * r['u']:.0f}%" for r in nd}
+    assert len(spread) == 1 and {r["target"] for r in nd} == {0.05}
+    assert (f"At L = 100, mu = 1 (YADE only) no row fails on either wall variant: {counts[0]} of {counts[1]} "
+            f"pass and the total slip at theta = 16 is not determined (YADE's own variants spread it by "
+            f"{spread.pop()}, against a 5% target)") in text
+
+
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
     """The first lines on Fig. 4's scene (L = 100, mu = 0.1): no pair fails, the model agrees with
     YADE on every asserted measure on both wall variants, and what is not determined is LIGGGHTS'
