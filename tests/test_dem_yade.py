@@ -206,3 +206,34 @@ def test_runs_started_together_wait_for_one_settling(tmp_path, monkeypatch):
     assert len([c for c in calls if "settle_only=1" in c]) == 1, calls
     froms = {load(p).meta["settled_from"] for p in out.values()}
     assert len(froms) == 1 and None not in froms
+
+
+def test_a_run_waiting_for_the_settling_stops_when_the_runs_are_stopped(tmp_path):
+    """A run that waits on the settling's lock (another run settles) ends its wait when the runs
+    are asked to stop (Ctrl-C, a failing engine beside it), instead of waiting for the lock."""
+    import fcntl
+    import threading
+    import time
+
+    from dem_reference.process import Interrupted, stop_running
+    from dem_reference.yade import settled as S
+
+    scene, p, o = Scene(L=8), Protocol(theta_end=1.0, snapshots=(1.0,)), YADE.Options()
+    sdir = S.settled_dir(YADE, scene, p, o, tmp_path)
+    raised = []
+    with open(f"{sdir}.lock", "w") as held:  # the run that settles
+        fcntl.flock(held, fcntl.LOCK_EX)
+
+        def waiting():
+            try:
+                S.ensure_settled(YADE, scene, p, o, tmp_path, None, False)
+            except Interrupted as e:
+                raised.append(e)
+
+        t = threading.Thread(target=waiting)
+        t.start()
+        time.sleep(1.0)
+        assert t.is_alive() and not raised, "it waits while the lock is held"
+        stop_running("the test stops the runs")
+        t.join(10)
+    assert not t.is_alive() and raised and "the test stops the runs" in str(raised[0])

@@ -16,9 +16,10 @@ import json
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
-from ..process import DEMError, execute
+from ..process import DEMError, Interrupted, execute, stops
 from ..protocol import Protocol
 from .script import YadeOptions
 
@@ -56,6 +57,21 @@ def settled_seconds(sdir: Path) -> float | None:
         return None
 
 
+def _wait_for(lock, poll: float = 0.5):
+    """The lock, waited for as a run waits for its engine: a stop (``stop_running``: Ctrl-C, a
+    failing engine beside it) ends the wait with ``Interrupted``, as it would end the run."""
+    n0 = stops()[0]
+    while True:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            count, reason = stops()
+            if count != n0:
+                raise Interrupted(reason or "asked to stop", "", True) from None
+            time.sleep(poll)
+
+
 def ensure_settled(engine, scene, protocol, options, cache_dir: Path, limits, progress: bool) -> Path:
     """The settled state's folder, made first by the settle request's settling alone if it is
     missing (other runs that need it wait on the lock meanwhile; a stop or a limit while it
@@ -69,7 +85,7 @@ def ensure_settled(engine, scene, protocol, options, cache_dir: Path, limits, pr
         if progress:
             print(f"[{engine.name}] settled state: {sdir.name} (waiting for the run that settles it, if any)",
                   file=sys.stderr, flush=True)
-        fcntl.flock(lock, fcntl.LOCK_EX)
+        _wait_for(lock)
         if settled_seconds(sdir) is not None:
             return sdir
         shutil.rmtree(sdir, ignore_errors=True)  # a damaged one: made again
