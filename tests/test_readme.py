@@ -153,31 +153,33 @@ def test_readme_says_fig3s_verdict_as_its_report_has_it():
             f"(their own variants spread it by more than its {jac['target']:g} target)") in text
 
 
-def test_readme_says_the_L100_mu03_verdict_as_its_report_has_it():
-    """L = 100, mu = 0.3 (YADE, as issue 26 asks): every asserted measure passes on both wall
-    variants, by the counts its report has, and the README's first lines say so."""
+def _yade_scene_at_L100(folder, mu):
+    """(README text, {pair: comparison}) of a committed L = 100 scene against YADE alone, checked to
+    be that scene, decided by V&V 20 with YADE's variants and settled as the paper scenes are."""
     text = " ".join((ROOT / "README.md").read_text().split())
-    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.3" / "summary.json").read_text())
-    assert s["scene"]["L"] == 100 and s["scene"]["mu"] == 0.3 and s["variants"]["YADE"]
+    s = json.loads((ROOT / "docs" / "results" / folder / "summary.json").read_text())
+    assert s["scene"]["L"] == 100 and s["scene"]["mu"] == mu and s["variants"]["YADE"]
     assert s["protocols"]["yade"]["settle_tol"] == 3e-6
     pairs = {(c["a"], c["b"]): c for c in s["comparisons"]}
     assert set(pairs) == {("model, rigid walls", "YADE"), ("model, k_w = 100", "YADE")}
-    assert all("undetermined" in c and c["passed"] == c["asserted"] for c in pairs.values())
+    assert all("undetermined" in c for c in pairs.values())
+    return text, pairs
+
+
+def test_readme_says_the_L100_mu03_verdict_as_its_report_has_it():
+    """L = 100, mu = 0.3 (YADE, as issue 26 asks): every asserted measure passes on both wall
+    variants, by the counts its report has, and the README's first lines say so."""
+    text, pairs = _yade_scene_at_L100("compare_L100_mu0.3", 0.3)
+    assert all(c["passed"] == c["asserted"] for c in pairs.values())
     (n,) = {c["asserted"] for c in pairs.values()}
     assert f"at L = 100, mu = 0.3 (YADE only: {n} of {n} on both wall variants)" in text
-
 
 
 def test_readme_says_the_L100_mu1_verdict_as_its_report_has_it():
     """L = 100, mu = 1 (YADE, as issue 26 asks): no row fails on either wall variant, and the one
     row not determined is the total slip at theta = 16, by the spread its report has."""
-    text = " ".join((ROOT / "README.md").read_text().split())
-    s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu1.0" / "summary.json").read_text())
-    assert s["scene"]["L"] == 100 and s["scene"]["mu"] == 1.0 and s["variants"]["YADE"]
-    assert s["protocols"]["yade"]["settle_tol"] == 3e-6
-    pairs = {(c["a"], c["b"]): c for c in s["comparisons"]}
-    assert set(pairs) == {("model, rigid walls", "YADE"), ("model, k_w = 100", "YADE")}
-    assert all("undetermined" in c and c["failed"] == 0 for c in pairs.values())
+    text, pairs = _yade_scene_at_L100("compare_L100_mu1.0", 1.0)
+    assert all(c["failed"] == 0 for c in pairs.values())
     (counts,) = {(c["passed"], c["asserted"]) for c in pairs.values()}
     nd = [r for c in pairs.values() for r in c["rows"] if r["status"] == "not determined"]
     assert {r["measure"] for r in nd} == {"total slip, theta=16"} and len(nd) == 2
