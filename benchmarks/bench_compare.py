@@ -108,14 +108,28 @@ def main(argv=None) -> int:
         ap.error("--resume needs the --work folder of the stopped benchmark")
     from comparisons.__main__ import engines_from
     from comparisons.driver import run_compare
+    from dem_reference.process import DEMError, RunStopped, interrupt_on_sigterm
     from linmodel import Scene
+    from linmodel.cliargs import EXIT_FAILED, EXIT_INTERRUPTED
 
     engines = engines_from(a.engine)  # 'all' or names joined by commas, as comparisons run takes them
+    # SIGTERM (a time limit, kill) is what Ctrl-C is: the engines checkpoint and stop instead of
+    # running on without the benchmark that waits for them
+    interrupt_on_sigterm()
     with tempfile.TemporaryDirectory() as td:
         work = Path(a.work) if a.work else Path(td) / "bench"
         rec = start_session(work, dict(L=a.L, mu=a.mu, engines=list(engines)), a.resume)
-        summary = run_compare(Scene(L=a.L, mu=a.mu), engines=engines, out=work / "report", cache=work / "cache",
-                              overwrite=True)
+        try:
+            summary = run_compare(Scene(L=a.L, mu=a.mu), engines=engines, out=work / "report", cache=work / "cache",
+                                  overwrite=True)
+        except (KeyboardInterrupt, RunStopped):
+            kept = (f"its checkpoints and finished runs are kept in {work}: the same command with --resume goes on"
+                    if a.work else "it ran in a temporary folder, now gone (--work DIR keeps it for a --resume)")
+            print(f"bench_compare: interrupted; {kept}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except DEMError as e:
+            print(f"bench_compare: a DEM run failed: {e}", file=sys.stderr)
+            return EXIT_FAILED
     load1 = " ".join(f"{v:.2f}" for v in os.getloadavg())
     sessions = rec["sessions"]
     cmd = ("OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_compare.py " + " ".join(sys.argv[1:] if

@@ -58,3 +58,47 @@ def test_the_run_time_table_gives_each_runs_segments_and_says_a_lower_bound():
     lines = R.closing_sections(dict(SUMMARY, engines={}, dem_waited_seconds={}), {})
     assert "| yade | YADE | 1000.0 | 2 |" in lines
     assert "| yade | YADE, elastic-phase damping 0.3 | at least 900.0 | 3 |" in lines
+
+
+@pytest.mark.dem
+def test_sigterm_stops_the_benchmark_and_its_engine_and_keeps_what_a_resume_needs(tmp_path):
+    """A time limit or ``kill`` ends the benchmark as Ctrl-C does: the engine checkpoints and stops
+    with it (no engine left running without the benchmark that waits for it), the command says how
+    to go on (one line, exit 130), and the record and the engine's work folder stay for --resume."""
+    import json
+    import signal
+    import subprocess
+    import time
+
+    from resume_helpers import children, gone
+
+    from dem_reference.yade import ENGINE as YADE
+    if not YADE.available():
+        pytest.skip("YADE not installed (Debian package 'yade')")
+    work = tmp_path / "bench"
+    proc = subprocess.Popen([sys.executable, str(Path(B.__file__)), "--L", "10", "--mu", "0.5", "--engine", "yade",
+                             "--work", str(work), "--out", str(tmp_path / "out")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(__import__("os").environ, OPENBLAS_NUM_THREADS="1"))
+    try:
+        engine = []
+        for _ in range(1200):  # until YADE runs (a process of the benchmark's, in its own session)
+            engine = [p for p in children(proc.pid) if not gone(p)]
+            if engine and list((work / "cache").glob("yade-*.running-*")):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and engine, "the benchmark ended before YADE started: no test"
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    lines = [ln for ln in err.splitlines() if ln.startswith("bench_compare")]
+    assert proc.returncode == 130 and len(lines) == 1, err[-3000:]
+    assert "--resume" in lines[0] and str(work) in lines[0], lines[0]
+    assert all(gone(p) for p in engine), "YADE outlived the benchmark"
+    assert json.loads((work / B.MARK).read_text())["request"]["engines"] == ["yade"]
+    assert list((work / "cache").glob("yade-*.running-*")), "the engine's work folder is gone: nothing to resume"
+    assert not (tmp_path / "out").exists()  # no CSV of a benchmark that did not finish
