@@ -20,7 +20,9 @@ import numpy as np
 import dem_reference
 import linmodel
 from dem_reference.engine import check_request
+from dem_reference.geometry import Geometry
 from dem_reference.process import RunStopped, kill_running, stop_running
+from dem_reference.protocol import history_fine_around
 from linmodel import infra
 from linmodel.outdir import OutputFolder
 from linmodel.provenance import environment
@@ -61,6 +63,9 @@ def engine_protocols(scene, engines, theta_end, snaps, rate_factor, protocol=Non
     if protocol is not None:
         return {e.name: protocol for e in engines}
     base = dem_reference.default_protocol(scene, theta_end=theta_end, snapshots=tuple(snaps))
+    # the onsets are read off the history: rows closer together where the first contacts reach
+    # their limit (the model's elastic onset with the DEM's walls)
+    base = base.replace(history_fine=history_fine_around(Geometry(scene, base).model_onset, base))
     return {e.name: e.comparison_protocol(base, rate_factor, scene) for e in engines}
 
 

@@ -54,6 +54,9 @@ def _protocol_args(p):
                    help="faster wall rate while every contact is far from its Coulomb limit (engines with a "
                         "state-driven wall)")
     p.add_argument("--history-dtheta", type=float, default=d.history_dtheta, help="theta between history rows")
+    p.add_argument("--history-fine", type=cliargs.float_list, default=None, metavar="FROM,TO,PER",
+                   help="between the multiples FROM and TO of --history-dtheta a history row every "
+                        "history-dtheta / PER (where a contact's onset is to be read off closely)")
     p.add_argument("--include-diagonal", action="store_true", help="keep the (i+1,j)-(i,j+1) contacts")
 
 
@@ -137,6 +140,8 @@ def _request(a):
     for name in ("rate", "rate_elastic"):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
+    if a.history_fine is not None:
+        kw["history_fine"] = tuple(a.history_fine)
     engine = get_engine(a.engine)
     options = options_from_args(a, ENGINES, [engine.name])[engine.name]
     check_memory(scene)  # every engine's run starts from the model's frictionless state

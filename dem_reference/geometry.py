@@ -124,14 +124,23 @@ class Geometry:
         return ops, st, wall_reactions(ops, st.N0, st.T0, st.q0, 0.0)
 
     @functools.cached_property
+    def _onsets(self) -> np.ndarray:
+        ops, st, _ = self._model_start
+        q1 = linear_response(ops, LinearSolver(ops.K).solve)
+        return onset_per_contact(st.N0, ops.BN @ q1, ops.BT @ q1, self.scene.mu, self.scene.kt, loadable=ops.loadable)
+
+    @functools.cached_property
     def first_slip_row(self) -> np.ndarray:
         """The lattice contacts of the model's first slip's row (``linmodel.coulomb.first_slip_row``:
         the first contact's direction and depth), from the model with the DEM's walls: what the
         robust onset counts on both sides."""
-        ops, st, _ = self._model_start
-        q1 = linear_response(ops, LinearSolver(ops.K).solve)
-        th = onset_per_contact(st.N0, ops.BN @ q1, ops.BT @ q1, self.scene.mu, self.scene.kt, loadable=ops.loadable)
-        return first_slip_row(ops.lat, int(np.argmin(th)))
+        return first_slip_row(self._model_start[0].lat, int(np.argmin(self._onsets)))
+
+    @property
+    def model_onset(self) -> float:
+        """The theta at which the model with the DEM's walls has its first contact at the
+        Coulomb limit (its elastic response, eq. 14; inf: none)."""
+        return float(np.min(self._onsets)) if self._onsets.size else float("inf")
 
     def start_displacements(self) -> np.ndarray:
         """Cartesian displacements (DEM lengths, shape (n, 2)) of the model's frictionless

@@ -55,6 +55,10 @@ class Protocol:
     theta_end       last theta of the rotation
     snapshots       theta values with a full snapshot (theta = 0, the settled state, is always written)
     history_dtheta  theta spacing of the history
+    history_fine    ``(theta_from, theta_to, per)``: between these two multiples of
+                    ``history_dtheta`` a history row every ``history_dtheta / per`` (the onsets
+                    are read off the history, and a contact reaches its limit between two rows);
+                    ``()``: none
     dt_safety       time step as a fraction of a Gershgorin bound of the critical step
     max_unbalanced  fail if ``unbalancedForce()`` exceeds this while the wall turns (stable
                     runs at L = 30 and 100 stay below 3.3e-3, median 3e-4 to 8e-4)
@@ -81,6 +85,7 @@ class Protocol:
     theta_end: float = 20.0
     snapshots: tuple = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0)
     history_dtheta: float = 0.02
+    history_fine: tuple = ()
     dt_safety: float = 0.8
     max_unbalanced: float = 0.05
     max_kinetic: float = 1e-3
@@ -122,6 +127,38 @@ class Protocol:
         bad = [t for t in snaps if not (math.isfinite(t) and 0 <= t <= self.theta_end)]
         if bad:
             raise ProtocolError(f"snapshots {bad} outside [0, theta_end = {self.theta_end}]")
+        object.__setattr__(self, "history_fine", self._checked_fine())
+
+    def _checked_fine(self) -> tuple:
+        fine = self.history_fine
+        if fine is None or len(fine) == 0:
+            return ()
+        try:
+            a, b, per = fine
+            a, b = float(a), float(b)
+        except (TypeError, ValueError):
+            raise ProtocolError(f"history_fine must be (theta_from, theta_to, per), got {fine!r}") from None
+        if not (is_real(per) and float(per) == int(per) and int(per) >= 2):
+            raise ProtocolError(f"history_fine's per must be a whole number >= 2, got {per!r}")
+        h = self.history_dtheta
+        off = [t for t in (a, b) if not (math.isfinite(t) and abs(t / h - round(t / h)) <= 1e-9)]
+        if off:
+            raise ProtocolError(f"history_fine's ends {off} are not multiples of history_dtheta = {h}")
+        if not (0 <= a < b <= self.theta_end + 1e-12):
+            raise ProtocolError(f"history_fine needs 0 <= theta_from < theta_to <= theta_end = {self.theta_end}, "
+                                f"got {a:g}, {b:g}")
+        return (round(a, 12), round(b, 12), int(per))
+
+    def history_thetas(self) -> tuple:
+        """Every theta > 0 with a history row: each multiple of ``history_dtheta`` up to
+        ``theta_end``, and the finer rows of ``history_fine`` (snapshots and ``theta_end`` are
+        rows too, the engines add them)."""
+        h = self.history_dtheta
+        ts = {round(k * h, 12) for k in range(1, int(math.floor(self.theta_end / h + 1e-9)) + 1)}
+        if self.history_fine:
+            a, b, per = self.history_fine
+            ts |= {round(j * h / per, 12) for j in range(round(a / h * per) + 1, round(b / h * per))}
+        return tuple(sorted(t for t in ts if 0 < t <= self.theta_end + 1e-12))
 
     def kw_for(self, scene) -> float:
         """Wall stiffness in units of ``k_n`` for ``scene`` (its own, or the rigid-wall proxy)."""
@@ -134,6 +171,7 @@ class Protocol:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["snapshots"] = list(self.snapshots)
+        d["history_fine"] = list(self.history_fine)
         return d
 
     def replace(self, **kw) -> "Protocol":
@@ -156,6 +194,25 @@ def settle_tol_for(L: int, settle_tol: float = Protocol.settle_tol) -> float:
     1e-5): the settled state's remainder then stays near L = 30's. Three digits, so that the
     value (part of every run's cache key) reads as written."""
     return float(f"{float(settle_tol) * min(1.0, SETTLE_TOL_FULL_UP_TO_L / float(L)):.3g}")
+
+
+# The comparison's history is finer around the model's first onset, this share of it either
+# side, with this many rows per history_dtheta: between rows 0.02 apart a first contact's onset
+# is known to a row (4% of Fig. 4's onset; docs/dem_protocol.md)
+ONSET_WINDOW = 0.1
+ONSET_ROWS_PER = 10
+
+
+def history_fine_around(onset, protocol: Protocol, share: float = ONSET_WINDOW, per: int = ONSET_ROWS_PER) -> tuple:
+    """``history_fine`` with a row every ``history_dtheta / per`` from ``1 - share`` to
+    ``1 + share`` of ``onset`` (rounded out to multiples of ``history_dtheta``, within
+    ``[0, theta_end]``); ``()`` without an onset before ``theta_end``."""
+    h, end = protocol.history_dtheta, protocol.theta_end
+    if onset is None or not math.isfinite(onset) or not 0 < onset < end:
+        return ()
+    a = max(0.0, math.floor((1 - share) * onset / h + 1e-9) * h)
+    b = min(math.floor(end / h + 1e-9) * h, math.ceil((1 + share) * onset / h - 1e-9) * h)
+    return (round(a, 12), round(b, 12), int(per)) if b > a else ()
 
 
 def default_protocol(scene=None, **overrides) -> Protocol:

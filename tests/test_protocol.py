@@ -95,3 +95,68 @@ def test_yade_settles_to_a_tolerance_tightened_with_L_above_30():
         for _, q, opts in yade.uncertainty_variants(p["yade"], yade.Options()):
             assert q.settle_tol == want
         assert script_params(Scene(L=L), p["yade"], yade.Options())["settle_tol"] == want
+
+
+# --- history_fine: rows closer together where the onsets are read off --------------------------
+@pytest.mark.parametrize("fine,needle", [((0.41, 0.6, 10), "multiples"), ((0.6, 0.4, 10), "theta_from < theta_to"),
+                                         ((0.4, 0.6, 1), ">= 2"), ((0.4, 0.6, 2.5), ">= 2"),
+                                         ((0.4, 30.0, 10), "theta_end"), ((0.4, 0.6), "(theta_from, theta_to, per)")])
+def test_a_fine_history_window_is_checked(fine, needle):
+    with pytest.raises(ProtocolError, match=needle if needle[0] != "(" else r"\(theta_from"):
+        Protocol(history_fine=fine)
+
+
+def test_the_history_thetas_are_the_coarse_rows_and_the_window_at_its_spacing():
+    # the closed form: 0.02 apart to theta_end = 1, 0.002 apart strictly inside (0.4, 0.6)
+    p = Protocol(theta_end=1.0, snapshots=(1.0,), history_fine=(0.4, 0.6, 10))
+    coarse = [round(0.02 * k, 12) for k in range(1, 51)]
+    fine = [round(0.4 + 0.002 * j, 12) for j in range(1, 100)]
+    assert list(p.history_thetas()) == sorted(set(coarse) | set(fine))
+    assert Protocol(theta_end=1.0, snapshots=(1.0,)).history_thetas() == tuple(coarse)
+    assert Protocol(history_fine=[0.4, 0.6, 10]).to_dict()["history_fine"] == [0.4, 0.6, 10]  # a request's JSON
+
+
+def test_the_comparisons_fine_window_spans_a_tenth_either_side_of_the_models_elastic_onset():
+    from dem_reference.protocol import history_fine_around
+    p = Protocol()
+    assert history_fine_around(0.5351, p) == (0.48, 0.6, 10)  # 0.4816 down, 0.5886 up, to 0.02
+    assert history_fine_around(2.1964, p) == (1.96, 2.42, 10)
+    assert history_fine_around(None, p) == () and history_fine_around(float("inf"), p) == ()
+    assert history_fine_around(19.5, p) == (17.54, 20.0, 10)  # cut at theta_end
+    # the driver's: around the onset of the model with the DEM's walls, for every engine alike
+    for L, mu, onset in ((10, 0.5, 2.41796), (30, 0.1, None)):
+        prot = engine_protocols(Scene(L=L, mu=mu), [dem_reference.get_engine(e) for e in ("yade", "liggghts")],
+                                20.0, snapshot_thetas(20.0), None)
+        fines = {q.history_fine for q in prot.values()}
+        assert len(fines) == 1
+        (a, b, per), = fines
+        assert per == 10 and b - a >= 0.2 * (onset or 0)
+        if onset:
+            assert a <= 0.9 * onset <= a + 0.02 and b - 0.02 <= 1.1 * onset <= b
+
+
+def test_a_deck_without_fine_rows_is_the_deck_written_before_them():
+    # a protocol without fine rows runs what the committed results ran: the deck's text is unchanged
+    text = deck_text(Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0)))
+    assert "dump_modify     d_atoms every" not in text and "n_hf" not in text and "if \"${k} >=" not in text
+    fine = deck_text(Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0), history_fine=(2.1, 2.7, 10)))
+    assert fine.count("dump_modify d_atoms every ${n_hf}") == 1 and "n_hf equal ${n_h}/10" in fine
+
+
+def test_fine_rows_in_the_turns_last_part_chunk_dump_there_too():
+    # theta_end 3.1: 15 whole chunks of 10 rows and 5 rows after them; a window into those rows
+    # sets the fine cadence for them, and the deck plans a frame for every fine row
+    from dem_reference.geometry import Geometry
+    from dem_reference.liggghts.layout import DeckGeometry
+    from dem_reference.liggghts.options import LiggghtsOptions
+
+    p = Protocol(theta_end=3.1, snapshots=(1.0, 3.1), history_fine=(2.9, 3.1, 10))
+    text = deck_text(Scene(L=10), p)
+    rest = text[text.index("n_rest equal"):]
+    assert "dump_modify     d_atoms every ${n_hf}" in rest.split("run ")[0]
+    dg = DeckGeometry(Geometry(Scene(L=10), p), LiggghtsOptions())
+    assert dg.fine_chunks() == (15, 16)
+    planned = dg.frame_steps()
+    assert set(p.history_thetas()) <= {round(t, 12) for t in planned.values()}
+    n_h = dg.turning_plan()[0]
+    assert n_h % 10 == 0 and len(planned) == 156 + 9 * 15  # chunk 15 and the rest: 15 rows, 10 frames each

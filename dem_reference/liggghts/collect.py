@@ -66,7 +66,8 @@ def collect(work: Path, scene, protocol, options, info: dict) -> dict:
     n_h, omega, n_int, _ = dg.turning_plan()
     dt = dg.dt()
     steps = dump_steps(work)
-    expected = [k * n_h for k in range(n_int + 1)]
+    planned = dg.frame_steps()
+    expected = list(planned)
     if steps != expected:
         missing = sorted(set(expected) - set(steps))
         raise FrameError(f"LIGGGHTS dumps incomplete in {work / DUMP_DIR}: missing steps {missing[:5]}"
@@ -76,6 +77,9 @@ def collect(work: Path, scene, protocol, options, info: dict) -> dict:
     dd = work / DUMP_DIR
     atoms = walls = setup = None
     m = g.units.m
+    # the fine chunks dump every n_h / per steps; the history is the protocol's rows
+    rows = {round(t, 12) for t in (0.0, protocol.theta_end, *protocol.history_thetas(), *protocol.snapshot_thetas())}
+    steps = [s for s in steps if round(planned[s], 12) in rows]
     for k, step in enumerate(steps):
         atoms = read_dump(dd / f"atoms.{step}.txt", 12)
         if setup is None:
@@ -87,8 +91,7 @@ def collect(work: Path, scene, protocol, options, info: dict) -> dict:
         if len(ids) != g.scene.n_sites or not np.array_equal(ids, np.arange(1, g.scene.n_sites + 1)):
             raise FrameError(f"atom dump has {len(ids)} atoms, expected {g.scene.n_sites} (lost atoms?)")
         frames.add(RawFrame(
-            theta=k * protocol.history_dtheta if k < n_int else protocol.theta_end,
-            alpha=step * omega * dt, iteration=settle_it + step, time=step * dt,
+            theta=planned[step], alpha=step * omega * dt, iteration=settle_it + step, time=step * dt,
             rate=0.0 if k == 0 else omega,
             pos=fr.to_model(atoms[:, 2:4]), vel=fr.vec_to_model(atoms[:, 4:6]), omega=atoms[:, 6],
             rot=atoms[:, 9], pairs=pairs[:, :2].astype(np.int64) - 1,

@@ -284,6 +284,9 @@ fix             acc all store/state 1 v_dxa v_dya
 """
 
 
+DUMPS = ("d_atoms", "d_pairs", "d_walls")  # the frame's dumps (_deck_turning)
+
+
 def _deck_turning(c: DeckContext) -> str:
     """Turn the wall: the dumps, and the loop of chunks with its stability check."""
     return f"""# --- 3. turn the wall: n_h steps per {c.protocol.history_dtheta:g} theta, {c.n_int} intervals -----------------
@@ -306,16 +309,37 @@ print           "# no checkpoint requested" file {REQUEST} screen no
 """
 
 
+def _dump_cadence(dg: DeckGeometry, when: str | None) -> str:
+    """The dumps every ``n_h / per`` steps in the fine chunks (``when``: the condition on ``k``,
+    None: the rest after the last chunk, decided here), every ``n_h`` elsewhere; nothing without
+    fine rows (such a deck is the one written before they existed)."""
+    chunks = dg.fine_chunks()
+    if chunks is None:
+        return ""
+    fine = " ".join(f'"dump_modify {d} every ${{n_hf}}"' for d in DUMPS)
+    coarse = " ".join(f'"dump_modify {d} every ${{n_h}}"' for d in DUMPS)
+    if when is None:
+        rest = dg.turning_plan()[2] // dg.options.check_every + 1
+        every = "${n_hf}" if chunks[0] <= rest <= chunks[1] else "${n_h}"
+        return "".join(f"dump_modify     {d} every {every}\n" for d in DUMPS)
+    return f'if "{when}" then {fine} else {coarse}\n'
+
+
 def deck_script(dg: DeckGeometry) -> str:
     """The input script: its sections in order."""
     c = deck_context(dg)
     L = [_deck_header(c), _deck_setup(c), _deck_settle(c), _deck_friction_switch(c), _deck_turning(c)]
+    chunks = dg.fine_chunks()
+    if chunks:
+        L.append(f"variable        n_hf equal ${{n_h}}/{c.protocol.history_fine[2]}   "
+                 f"# steps per fine history row (history_fine, chunks {chunks[0]} to {chunks[1]})\n")
     if c.n_chunks:
+        cadence = _dump_cadence(dg, f"${{k}} >= {chunks[0]} && ${{k}} <= {chunks[1]}") if chunks else ""
         L.append(f"""variable        k_first equal ${{resume_k}}+1
 if "${{k_first}} > {c.n_chunks}" then "jump SELF turned"
 variable        k loop ${{k_first}} {c.n_chunks}
 label           turning
-run             ${{n_check}}
+{cadence}run             ${{n_check}}
 if "${{keatom}} > {c.ke_bound:.6g}" then "print 'DEM_ERROR unstable (rotation): kinetic energy per particle ${{keatom}} > bound {c.ke_bound:.6g} m g 2a at theta ${{theta}}'" "quit"
 print           "DEM_PROGRESS theta=${{theta}} step=$(step) unbalanced=${{unbal}}"
 include         {REQUEST}
@@ -324,7 +348,7 @@ jump            SELF turning
 label           turned
 """)
     if c.rest:
-        L.append(f"variable        n_rest equal {c.rest}*${{n_h}}\nrun             ${{n_rest}}\n")
+        L.append(f"variable        n_rest equal {c.rest}*${{n_h}}\n{_dump_cadence(dg, None)}run             ${{n_rest}}\n")
     if c.n_int == 0:
         L.append("run             0\n")
     L.append('print           "DEM_DONE theta=${theta} step=$(step)"\n')

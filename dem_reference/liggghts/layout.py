@@ -75,9 +75,37 @@ class DeckGeometry:
             snaps[int(round(k))] = t
         dt = self.dt()
         dalpha = h * self.g.rad_per_theta
-        n_h = max(1, math.ceil(dalpha / (p.rate * dt) - 1e-9))
+        per = p.history_fine[2] if p.history_fine else 1  # the fine rows land on steps too
+        n_h = per * max(1, math.ceil(dalpha / (per * p.rate * dt) - 1e-9))
         omega = dalpha / (n_h * dt)
         return n_h, omega, n_int, snaps
+
+    def fine_chunks(self) -> tuple[int, int] | None:
+        """The turning loop's chunks (from 1; the intervals after the last whole chunk are chunk
+        ``n_int // check_every + 1``) that dump every ``n_h / per`` steps: those that hold a row
+        of ``history_fine``. None: no fine rows."""
+        p = self.g.protocol
+        if not p.history_fine:
+            return None
+        a, b, _ = p.history_fine
+        h, c = p.history_dtheta, self.options.check_every
+        ia, ib = round(a / h), round(b / h)  # the fine rows lie in the intervals ia .. ib - 1
+        return ia // c + 1, (ib - 1) // c + 1
+
+    def frame_steps(self) -> dict:
+        """Every step (counted from the friction switch) the deck dumps a frame at, and its
+        theta: one per history interval, and inside ``fine_chunks`` one per ``n_h / per`` steps
+        (of which the collector keeps the protocol's history rows)."""
+        n_h, _, n_int, _ = self.turning_plan()
+        p = self.g.protocol
+        h = p.history_dtheta
+        out = {k * n_h: (k * h if k < n_int else p.theta_end) for k in range(n_int + 1)}
+        chunks = self.fine_chunks()
+        if chunks:
+            per, c = p.history_fine[2], self.options.check_every
+            for j in range((chunks[0] - 1) * c * per + 1, min(chunks[1] * c, n_int) * per):
+                out.setdefault(j * (n_h // per), round(j * h / per, 12))
+        return dict(sorted(out.items()))
 
     def dither_sigma(self) -> float:
         """``dither`` ulps of the largest disk coordinate in the engine frame, as a force."""

@@ -450,8 +450,7 @@ def friction_on():
 
 
 theta_end = P["theta_end"]
-dh = P["history_dtheta"]
-events = sorted(set([round(k * dh, 12) for k in range(1, int(math.floor(theta_end / dh + 1e-9)) + 1)]
+events = sorted(set(P["history_thetas"]
                     + [t for t in P["snapshots"] if t > 0] + [theta_end]))
 events = [t for t in events if 0 < t <= theta_end + 1e-12]
 # the rate control reads the unbalanced force only when a rate depends on it

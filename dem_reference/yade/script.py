@@ -73,7 +73,8 @@ def script_params(scene: Scene, protocol: Protocol, options: YadeOptions) -> dic
         relax_unbalanced=protocol.relax_unbalanced,
         relax_max_iterations=max(1, int(round(protocol.relax_max_t0 * u.t0 / dt_turn))),
         theta_end=protocol.theta_end, snapshots=list(protocol.snapshots),
-        history_dtheta=protocol.history_dtheta, dt_settle=dt_settle, dt_turn=dt_turn,
+        history_dtheta=protocol.history_dtheta, history_thetas=list(protocol.history_thetas()),
+        dt_settle=dt_settle, dt_turn=dt_turn,
         max_unbalanced=protocol.max_unbalanced, max_kinetic=protocol.max_kinetic,
         settle_max_t0=protocol.settle_max_t0, settle_start=protocol.settle_start, vtk_every=int(options.vtk_every),
     )

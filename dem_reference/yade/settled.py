@@ -26,7 +26,7 @@ from .script import YadeOptions
 # the fields that act only once the wall turns (scene_template.py reads them after settle())
 TURNING_PROTOCOL = ("rate", "rate_elastic", "rate_fast", "elastic_ratio", "near_limit", "event_unbalanced",
                     "control_t0", "relax_unbalanced", "relax_max_t0", "theta_end", "snapshots", "history_dtheta",
-                    "max_unbalanced")
+                    "history_fine", "max_unbalanced")
 TURNING_OPTIONS = ("damping", "damping_elastic", "vtk_every")
 STATE = "settled.json"
 
