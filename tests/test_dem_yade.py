@@ -1,6 +1,8 @@
 """dem_reference against the real YADE engine (never mocked), on small scenes."""
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from engine_helpers import run_stock_yade
@@ -133,23 +135,27 @@ def test_yade_batch_table_drives_the_script(tmp_path):
         assert abs(meta["theta_tracked"] - theta_end) < 1e-9
 
 
-def test_runs_that_differ_in_how_the_wall_turns_share_one_settling_and_give_the_bits_of_their_own(tmp_path,
-                                                                                                 monkeypatch):
+def test_runs_that_differ_in_how_the_wall_turns_or_in_mu_share_one_settling_and_give_the_bits_of_their_own(
+        tmp_path, monkeypatch):
     """A comparison's YADE run and its two variants (half the rate, the other elastic-phase
-    damping) load one settled state, made once, and each result is bit for bit the run that
-    settled by itself (resume_helpers.assert_same_result: every snapshot array and the history)."""
+    damping), and the same scene at another friction (a sweep over mu), load one settled state,
+    made once, and each result is bit for bit the run that settled by itself
+    (resume_helpers.assert_same_result: every snapshot array and the history)."""
     from resume_helpers import assert_same_result
 
     scene, base = Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0))
-    requests = [(base, YADE.Options())] + [(p, o) for _, p, o in YADE.uncertainty_variants(base, YADE.Options())]
-    assert len(requests) == 3
-    shared = [run(scene, p, tmp_path / "shared", options=o, progress=False) for p, o in requests]
+    requests = [(scene, base, YADE.Options())] + [(scene, p, o) for _, p, o in
+                                                   YADE.uncertainty_variants(base, YADE.Options())]
+    requests.append((Scene(L=10, mu=0.2), base, YADE.Options()))  # its onset (near 1) is inside theta 3
+    assert len(requests) == 4
+    shared = [run(s, p, tmp_path / "shared", options=o, progress=False) for s, p, o in requests]
     settled = sorted((tmp_path / "shared").glob("yade-L10-settled-*[0-9a-f]"))
     assert len(settled) == 1, settled
     metas = [load(r).meta for r in shared]
     assert all(m["settle_loaded"] and m["settled_from"] == settled[0].name for m in metas)
+    assert metas[-1]["params"]["mu"] == 0.2 and load(shared[-1]).onset() < 0.8 * load(shared[0]).onset()
     monkeypatch.setattr(type(YADE), "share_settling", False)
-    own = [run(scene, p, tmp_path / "own", options=o, progress=False) for p, o in requests]
+    own = [run(s, p, tmp_path / "own", options=o, progress=False) for s, p, o in requests]
     assert not list((tmp_path / "own").glob("*settled*"))
     for a, b in zip(shared, own):
         assert not load(b).meta["settle_loaded"]
@@ -158,8 +164,8 @@ def test_runs_that_differ_in_how_the_wall_turns_share_one_settling_and_give_the_
 
 
 def test_the_settled_state_is_keyed_by_the_settling_and_not_by_the_turning():
-    """The rate, the dampings after the settling and the history do not change where the shared
-    settled state is; the settling's tolerance, its damping and the friction do."""
+    """The rate, the dampings after the settling, the history and the friction do not change
+    where the shared settled state is; the settling's tolerance, its damping and k_t do."""
     from dem_reference.yade.settled import settled_dir
 
     scene, p, o = Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0)), YADE.Options()
@@ -169,7 +175,9 @@ def test_the_settled_state_is_keyed_by_the_settling_and_not_by_the_turning():
     assert settled_dir(YADE, scene, p, o.replace(damping_elastic=0.3, damping=0.1), "/c") == here
     assert settled_dir(YADE, scene, p.replace(settle_tol=3e-6), o, "/c") != here
     assert settled_dir(YADE, scene, p, o.replace(settle_damping=0.5), "/c") != here
-    assert settled_dir(YADE, Scene(L=10, mu=0.1), p, o, "/c") != here
+    assert settled_dir(YADE, scene, p.replace(history_fine=(1.0, 2.0, 10)), o, "/c") == here
+    assert settled_dir(YADE, Scene(L=10, mu=0.1), p, o, "/c") == here
+    assert settled_dir(YADE, Scene(L=10, kt=0.2), p, o, "/c") != here
 
 
 def test_runs_started_together_wait_for_one_settling(tmp_path, monkeypatch):
@@ -237,3 +245,26 @@ def test_a_run_waiting_for_the_settling_stops_when_the_runs_are_stopped(tmp_path
         stop_running("the test stops the runs")
         t.join(10)
     assert not t.is_alive() and raised and "the test stops the runs" in str(raised[0])
+
+
+def test_a_damaged_settled_state_is_made_again_and_not_loaded(tmp_path):
+    """A settled state whose saved simulation is not the one its settled.json hashed (a disk that
+    filled, a copy cut short) is settled again, and the run is bit for bit the undamaged one's."""
+    from resume_helpers import assert_same_result
+
+    from dem_reference.yade import settled as S
+
+    scene, p, o = Scene(L=8), Protocol(theta_end=1.0, snapshots=(1.0,)), YADE.Options()
+    first = run(scene, p, tmp_path / "a", options=o, progress=False)
+    sdir = S.settled_dir(YADE, scene, p, o, tmp_path / "a")
+    assert S.settled_seconds(sdir) is not None
+    sim = sdir / S.SIM
+    data = bytearray(sim.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    sim.write_bytes(bytes(data))
+    assert S.settled_seconds(sdir) is None
+    shutil.rmtree(first)  # the run again, from the damaged cache
+    again = run(scene, p, tmp_path / "a", options=o, progress=False)
+    assert S.settled_seconds(sdir) is not None and load(again).meta["settle_loaded"]
+    ref = run(scene, p, tmp_path / "b", options=o, progress=False)
+    assert_same_result(ref, again)

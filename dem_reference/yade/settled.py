@@ -1,23 +1,28 @@
 """YADE's settled state, shared by the runs of a scene that differ only in how the wall turns.
 
 The frictionless settling (``scene_template.py``: "1. settle", "Shared settling") reads nothing of
-the wall's rate, the dampings after it or the history: the comparison's YADE runs and their
-variants (half the rate, the other elastic-phase damping) settle to the same state, bit for
-bit, and at L = 100 (settle_tol 3e-6) that settling is a large part of each run. It is made once, by the
-settling alone of the *settle request* (the run's request with every turning field at its
-default), kept in the cache beside the results under that request's key, and loaded by every
-run that shares it. Under a file lock, so that runs started together wait for the one that
-settles instead of settling beside it.
+the wall's rate, the dampings after it, the history or the friction (switched on after it): the
+comparison's YADE runs and their variants (half the rate, the other elastic-phase damping), and
+the scenes of a sweep over mu, settle to the same state, bit for bit, and at L = 100 (settle_tol
+3e-6) that settling is a large part of each run. It is made once, by the settling alone of the
+*settle request* (the run's request with mu and every turning field at its default), kept in the
+cache beside the results under that request's key, and loaded by every run that shares it.
+Under a file lock, so that runs started together wait for the one that settles instead of
+settling beside it.
 """
 from __future__ import annotations
 
+import dataclasses
 import fcntl
+import hashlib
 import json
 import os
 import shutil
 import sys
 import time
 from pathlib import Path
+
+from linmodel import Scene
 
 from ..process import DEMError, Interrupted, execute, stops
 from ..protocol import Protocol
@@ -29,6 +34,13 @@ TURNING_PROTOCOL = ("rate", "rate_elastic", "rate_fast", "elastic_ratio", "near_
                     "history_fine", "max_unbalanced")
 TURNING_OPTIONS = ("damping", "damping_elastic", "vtk_every")
 STATE = "settled.json"
+SIM, FRAME0 = "settled.yade", "frame_00000.npz"  # beside it (scene_template.py: finish_settled)
+
+
+def settle_scene(scene: Scene) -> Scene:
+    """The scene whose settling ``scene`` shares: its friction at the default (the settling is
+    frictionless; ``friction_on`` sets mu after it)."""
+    return dataclasses.replace(scene, mu=Scene.mu)
 
 
 def settle_request(protocol: Protocol, options: YadeOptions) -> tuple[Protocol, YadeOptions]:
@@ -46,13 +58,27 @@ def settled_dir(engine, scene, protocol, options, cache_dir: Path) -> Path:
     from ..engine import run_key
 
     p, o = settle_request(protocol, options)
-    return Path(cache_dir) / f"{engine.name}-L{scene.L}-settled-{run_key(engine, scene, p, o, engine.inputs(scene, p, o))}"
+    s = settle_scene(scene)
+    return Path(cache_dir) / f"{engine.name}-L{scene.L}-settled-{run_key(engine, s, p, o, engine.inputs(s, p, o))}"
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def settled_seconds(sdir: Path) -> float | None:
-    """The wall seconds the shared settling took (None: not made yet)."""
+    """The wall seconds the shared settling took; None: not made yet, or damaged (the saved
+    state not the one its settled.json hashed, or frame 0 missing), to be made again."""
     try:
-        return float(json.loads((Path(sdir) / STATE).read_text())["seconds"])
+        st = json.loads((Path(sdir) / STATE).read_text())
+        sim = Path(sdir) / SIM
+        if sim.stat().st_size != st["size"] or _sha256(sim) != st["sha256"] or not (Path(sdir) / FRAME0).is_file():
+            return None
+        return float(st["seconds"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
@@ -97,7 +123,7 @@ def ensure_settled(engine, scene, protocol, options, cache_dir: Path, limits, pr
         shutil.rmtree(work, ignore_errors=True)
         work.mkdir()
         try:
-            engine.write_inputs(scene, p, o, work)
+            engine.write_inputs(settle_scene(scene), p, o, work)
             execute(engine.command(work, o) + [f"settled={sdir}", "settle_only=1"], work,
                     label=f"{engine.name} settling", limits=limits, env=engine.env(o), progress=progress,
                     progress_prefixes=engine.progress_prefixes, error_prefixes=engine.error_prefixes)
