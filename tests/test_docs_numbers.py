@@ -911,3 +911,23 @@ def test_speed_with_cholmod_side_by_side_with_superlu():
     _check(text, rf"at theta = 20 the paper scene has ({NUMBER}) contacts slipped against ({NUMBER}) and T differs "
            rf"by up to ({NUMBER})% of its largest value", [ch["n_slipped_total"], sp["n_slipped_total"],
                                                           100 * ch["splu_max_rel_diff_T"]], "CHOLMOD against SuperLU")
+
+
+def test_the_fine_history_window_and_the_row_it_replaces():
+    """docs/dem_protocol.md's window on Fig. 4's scene is the one the comparison puts there, and
+    LIGGGHTS' onset in the committed report is a coarse row."""
+    import dem_reference
+    from dem_reference.geometry import Geometry
+    from dem_reference.protocol import history_fine_around
+    from linmodel import Scene
+
+    text = _doc("docs/dem_protocol.md")
+    m = _one(text, r"theta (\d\.\d+)-(\d\.\d+) on Fig\. 4's scene", "dem_protocol.md")
+    scene = Scene(L=100, mu=0.1)
+    p = dem_reference.default_protocol(scene)
+    a, b, per = history_fine_around(Geometry(scene, p).model_onset, p)
+    assert (float(m[1]), float(m[2])) == (a, b) and p.history_dtheta / per == 0.002
+    rows = pd.read_csv(ROOT / "docs/results/compare_L100_mu0.1/rows.csv")
+    lig = rows[(rows["pair"] == "YADE vs LIGGGHTS") & (rows["measure"] == "onset theta")]["value_b"].iloc[0]
+    row = float(_one(text, r"its onset in `docs/results/compare_L100_mu0\.1` is the row at (\d\.\d+)")[1])
+    assert float(lig) == row and abs(row / 0.02 - round(row / 0.02)) < 1e-9
