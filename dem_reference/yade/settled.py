@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import fcntl
-import hashlib
 import json
 import os
 import shutil
@@ -23,6 +22,7 @@ import time
 from pathlib import Path
 
 from linmodel import Scene
+from linmodel.outdir import file_digest
 
 from ..process import DEMError, Interrupted, execute, stops
 from ..protocol import Protocol
@@ -62,21 +62,13 @@ def settled_dir(engine, scene, protocol, options, cache_dir: Path) -> Path:
     return Path(cache_dir) / f"{engine.name}-L{scene.L}-settled-{run_key(engine, s, p, o, engine.inputs(s, p, o))}"
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def settled_seconds(sdir: Path) -> float | None:
     """The wall seconds the shared settling took; None: not made yet, or damaged (the saved
     state not the one its settled.json hashed, or frame 0 missing), to be made again."""
     try:
         st = json.loads((Path(sdir) / STATE).read_text())
         sim = Path(sdir) / SIM
-        if sim.stat().st_size != st["size"] or _sha256(sim) != st["sha256"] or not (Path(sdir) / FRAME0).is_file():
+        if sim.stat().st_size != st["size"] or file_digest(sim) != st["sha256"] or not (Path(sdir) / FRAME0).is_file():
             return None
         return float(st["seconds"])
     except (OSError, ValueError, KeyError, TypeError):
