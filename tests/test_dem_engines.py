@@ -313,37 +313,36 @@ def test_a_killed_paper_scene_run_resumes_to_the_uninterrupted_result(engine, tm
     kill_and_resume(engine, tmp_path / "resumed", reference, PAPER_REQUEST, "0.2", max_delay=60.0, timeout=3600.0)
 
 
-def test_fine_history_rows_land_on_the_protocols_thetas_and_leave_the_coarse_rows(engine, cache, run10):
+# fine rows over most of the turn (the kill below lands among them); every engine's onset at L = 10 (2.4) is inside
+FINE = (0.2, 3.0, 10)
+FINE_REQUEST = ["--L", "10", "--theta-end", "3", "--snapshots", "1,3", "--history-fine", "0.2,3,10"]
+
+
+@pytest.fixture(scope="module")
+def fine10(engine, cache):
+    """run10's request with fine history rows (FINE_REQUEST's, through the Python API)."""
+    return run(engine, Scene(L=10), Protocol(**TURN, history_fine=FINE), cache)
+
+
+def test_fine_history_rows_land_on_the_protocols_thetas_and_leave_the_coarse_rows(engine, run10, fine10):
     """``history_fine``: a row at every theta ``Protocol.history_thetas`` names (every engine the
     same), and at the coarse thetas before the onset the rows of the run without fine rows: the
     wall turns the same (YADE lands on more angles, LIGGGHTS' step count per row is rounded to a
     multiple of 10), so the largest Coulomb ratio agrees to 1e-3. The first contact's onset, read
     off rows 0.002 apart, lies within a coarse row of the one read off rows 0.02 apart."""
-    p = Protocol(**TURN, history_fine=(2.16, 2.66, 10))
-    fine = load(run(engine, Scene(L=10), p, cache))
-    coarse = load(run10)
+    p = Protocol(**TURN, history_fine=FINE)
+    fine, coarse = load(fine10), load(run10)
     h, h0 = fine.history(), coarse.history()
     np.testing.assert_allclose(h["theta"], (0.0,) + p.history_thetas(), rtol=0, atol=1e-12)
-    assert len(h) == len(h0) + 9 * 25  # 25 coarse intervals in the window, 9 more rows in each
+    assert len(h) == len(h0) + 9 * 140  # 140 coarse intervals in the window, 9 more rows in each
     assert coarse.onset() is not None and abs(fine.onset() - coarse.onset()) <= Protocol().history_dtheta
     before = h0[h0["theta"] < coarse.onset()]  # deterministic there; past it slips pick their contacts
     at = h.set_index(h["theta"].round(9)).loc[before["theta"].round(9)]
     np.testing.assert_allclose(at["max_ratio"].to_numpy(), before["max_ratio"].to_numpy(), rtol=0, atol=1e-3)
 
 
-# the fine rows over most of the turn, so that the kill lands among them
-FINE_REQUEST = ["--L", "10", "--theta-end", "3", "--snapshots", "1,3", "--history-fine", "0.2,3,10"]
-
-
-def test_a_run_killed_among_its_fine_rows_resumes_to_the_uninterrupted_result(engine, tmp_path):
-    """A run with fine history rows, killed at a random moment after its first checkpoint and
-    rerun: every fine row is there once, and the result equals the uninterrupted run bit for bit
-    (LIGGGHTS resumes in a chunk that dumps at the fine cadence)."""
-    ref = subprocess.run(cli(engine, tmp_path / "reference", FINE_REQUEST), capture_output=True, text=True,
-                         timeout=1800, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
-    assert ref.returncode == 0, ref.stderr[-3000:]
-    reference = Path(json.loads(ref.stdout)["path"])
-    h = load(reference).history()
-    p = Protocol(theta_end=3.0, snapshots=(1.0, 3.0), history_fine=(0.2, 3.0, 10))
-    np.testing.assert_allclose(h["theta"], (0.0,) + p.history_thetas(), rtol=0, atol=1e-12)
-    kill_and_resume(engine, tmp_path / "resumed", reference, FINE_REQUEST)
+def test_a_run_killed_among_its_fine_rows_resumes_to_the_uninterrupted_result(engine, tmp_path, fine10):
+    """The same request from the command line, killed at a random moment after its first
+    checkpoint and rerun: the result equals the uninterrupted one bit for bit (LIGGGHTS resumes
+    in a chunk that dumps at the fine cadence)."""
+    kill_and_resume(engine, tmp_path / "resumed", fine10, FINE_REQUEST)
