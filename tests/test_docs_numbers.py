@@ -931,3 +931,24 @@ def test_the_fine_history_window_and_the_row_it_replaces():
     lig = rows[(rows["pair"] == "YADE vs LIGGGHTS") & (rows["measure"] == "onset theta")]["value_b"].iloc[0]
     row = float(_one(text, r"its onset in `docs/results/compare_L100_mu0\.1` is the row at (\d\.\d+)")[1])
     assert float(lig) == row and abs(row / 0.02 - round(row / 0.02)) < 1e-9
+
+
+def test_the_whole_comparison_of_fig4s_scene_from_an_empty_cache():
+    """README: the whole-comparison benchmark (bench_compare_L100_mu0.1.csv): the sessions, the
+    model side's runs and seconds one after another, the DEM side's longest engine (YADE, its
+    settling a row of its own), their ratio, and the target met."""
+    df = _csv("bench_compare_L100_mu0.1.csv")
+    runs, tot = df[df["part"] == "run"], df[df["part"] == "total"].set_index("side")
+    model, dem = tot.loc["model", "seconds"], tot.loc["dem", "seconds"]
+    yade = runs[runs["side"] == "yade"]
+    assert np.isclose(model, runs[runs["side"] == "model"]["seconds"].sum(), rtol=1e-5)
+    assert np.isclose(dem, max(runs[runs["side"] == s]["seconds"].sum() for s in ("yade", "liggghts")), rtol=1e-5)
+    target = df[df["part"] == "target"].iloc[0]
+    assert str(target["met"]) == "True" and model < dem
+    sessions = int(re.search(r"\((\d+) sessions", target["run"])[1])
+    _check(_doc("README.md"), rf"over ({NUMBER}) sessions on this 2-core machine "
+           rf"\(`benchmarks/results/bench_compare_L100_mu0\.1\.csv`\): the model side's ({NUMBER}) runs took "
+           rf"({NUMBER}) s one after another, the DEM side's longest engine \(YADE: its shared settling and its "
+           rf"({NUMBER}) runs, one after another\) ({NUMBER}) s, so the model side took ({NUMBER}) times",
+           [sessions, (runs["side"] == "model").sum(), model, len(yade) - 1, dem, model / dem], "bench_compare")
+    assert yade["run"].str.contains("settling").sum() == 1 and np.isclose(yade["seconds"].sum(), dem, rtol=1e-5)
