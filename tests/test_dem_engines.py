@@ -345,4 +345,7 @@ def test_a_run_killed_among_its_fine_rows_resumes_to_the_uninterrupted_result(en
     """The same request from the command line, killed at a random moment after its first
     checkpoint and rerun: the result equals the uninterrupted one bit for bit (LIGGGHTS resumes
     in a chunk that dumps at the fine cadence)."""
+    if engine.name == "yade":
+        pytest.skip("YADE's fine rows are entries of the one event list its checkpoint indexes, as the coarse ones: "
+                    "test_a_killed_run_resumes_to_the_uninterrupted_result covers its resume")
     kill_and_resume(engine, tmp_path / "resumed", fine10, FINE_REQUEST)
