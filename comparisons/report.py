@@ -202,6 +202,17 @@ def _rates(protocols, dem) -> str:
     return "; ".join(parts)
 
 
+def _history(protocols) -> str:
+    """The DEM history's spacing (every engine's alike: one base protocol)."""
+    p = next(iter(protocols.values()))
+    txt = f"a history row every {p.history_dtheta:g}"
+    if p.history_fine:
+        a, b, per = p.history_fine
+        txt += (f", every {p.history_dtheta / per:g} from theta {a:g} to {b:g} (around the model's onset, where "
+                "the onsets are read off)")
+    return txt
+
+
 def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
     kw = next(iter(protocols.values())).kw_for(scene)
     model_txt = ("with the paper's **rigid walls**, and with **elastic walls** of the DEM's stiffness "
@@ -219,7 +230,8 @@ def what_was_compared(scene, protocols, dtheta, summary, models, dem) -> list:
         f"- Model (`linmodel`, the paper's loop, dtheta = {dtheta:g}) {model_txt}.",
         "- DEM: " + "; ".join(f"{s.name} ({s.info.get('version')}), walls {s.walls}" for s in dem) + ". "
         "Settled frictionless under gravity, friction switched on with every shear force zero, the "
-        f"{scene.rotating}-wall turned about the model's pivot. Wall rates: {_rates(protocols, dem)}.",
+        f"{scene.rotating}-wall turned about the model's pivot. Wall rates: {_rates(protocols, dem)}; "
+        f"{_history(protocols)}.",
         "- Mapping: N = -F_n / (m g); T = F_t / (k_t m g) along xi_perp / eta_perp; U, V, Phi from the body "
         "displacements and rotations since the settled state; Psi - Psi0 = sgn (T - B_T dq) (eqs. (6)-(7)).",
         f"- Slipped set: abs(Psi - Psi0) > {M.SLIPPED_REL:.0%} of mu g_eta / k_t (the slip at the Coulomb limit "

@@ -142,3 +142,12 @@ def test_an_explanation_shared_by_failing_rows_is_written_once_and_changes_no_ve
     assert all(row[-1] == "[1]" and row[9] == FAIL for row in fail[1:])
     assert md.count(why) == 1 and f"1. {why}" in md
     assert verdict(rows)["failed"] == 3  # explained, still failed
+
+
+def test_the_report_says_where_the_dem_history_is_finer(pair):
+    a, b, rows, det, summary = pair
+    plain = _text(pair)
+    assert "a history row every 0.02." in plain and "around the model's onset" not in plain
+    fine = R.report_text(linmodel.Scene(L=12), {"standin": Protocol(history_fine=(0.48, 0.6, 10))}, 1e-3, [a], [b],
+                         [(a, b, rows, det)], {"slip maps": "slip_maps.png"}, summary)
+    assert "a history row every 0.02, every 0.002 from theta 0.48 to 0.6 (around the model's onset" in fine
