@@ -21,7 +21,7 @@ import dem_reference
 import linmodel
 from dem_reference.engine import check_request
 from dem_reference.geometry import Geometry
-from dem_reference.process import RunStopped, kill_running, stop_running
+from dem_reference.process import RunStopped, kill_running, stop_running, stops
 from dem_reference.protocol import history_fine_around
 from linmodel import infra
 from linmodel.outdir import OutputFolder
@@ -85,7 +85,12 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
     (``time.perf_counter``) at the end of its last run."""
     plans = {eng.name: V.engine_runs(eng, protocols[eng.name], options.get(eng.name), variants) for eng in engines}
 
+    n_stops = stops()[0]
+
     def one_run(eng, label, prot, opts):
+        # a run queued behind a stopped one (Ctrl-C, SIGTERM, a failure) must not start in its slot
+        if stops()[0] != n_stops:
+            raise RunStopped(f"{label} not started: the runs were asked to stop ({stops()[1]})")
         if progress:
             print(f"[compare] {label}: L = {scene.L}, walls k_w = {prot.kw_for(scene):g} k_n", flush=True)
         t0 = time.perf_counter()

@@ -82,13 +82,12 @@ def test_sigterm_stops_the_benchmark_and_its_engine_and_keeps_what_a_resume_need
                             env=dict(__import__("os").environ, OPENBLAS_NUM_THREADS="1"))
     try:
         engine = []
-        for _ in range(1200):  # until YADE runs (a process of the benchmark's, in its own session)
+        for _ in range(1200):  # until YADE turns the wall (past the settling: its stop then checkpoints)
             engine = [p for p in children(proc.pid) if not gone(p)]
-            if engine and list((work / "cache").glob("yade-*.running-*")):
+            if engine and list((work / "cache").glob("yade-*.running-*/frames/frame_00001.npz")):
                 break
             time.sleep(0.05)
-        assert proc.poll() is None and engine, "the benchmark ended before YADE started: no test"
-        time.sleep(1.0)
+        assert proc.poll() is None and engine, "the benchmark ended before YADE turned the wall: no test"
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
     finally:

@@ -122,3 +122,19 @@ def test_the_command_refuses_dem_jobs_below_one_with_a_clear_error():
                        capture_output=True, text=True)
     assert p.returncode == 2 and "--dem-jobs must be a whole number >= 1, got 0" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_runs_queued_when_the_runs_are_asked_to_stop_do_not_start(record):
+    """Ctrl-C or SIGTERM (``stop_running``) while the first runs go: those queued behind them end
+    as stopped without starting, instead of taking the slot a stopped run leaves."""
+    from dem_reference.process import stop_running
+
+    run, log = record
+    futures = _start([Fake("a"), Fake("b")], 3)  # six runs on three
+    time.sleep(SLEEP / 4)
+    stop_running("the test stops the runs")
+    for f in futures.values():
+        with pytest.raises(RunStopped, match="asked to stop"):
+            f.result(timeout=30)
+    time.sleep(2 * SLEEP)
+    assert len(log) == 3  # the three that were running; none of the queued three started
