@@ -596,24 +596,38 @@ def test_dem_rate_numbers():
 
 
 def test_fig4s_verdict_numbers():
-    """README "The paper's scenes": Fig. 4's onsets and the model's zone-angle spread, from the rows
-    of docs/results/compare_L100_mu0.1/summary.json (E, 2u and each side's u)."""
+    """README "The paper's scenes": Fig. 4's onsets, which pair meets the 1% target, and the model's
+    zone-angle spread, from the rows of docs/results/compare_L100_mu0.1/summary.json (E, 2u and each
+    side's u)."""
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
     rows = {(c["a"], c["b"], r["measure"]): r for c in s["comparisons"] for r in c["rows"]}
     onset, robust = "onset theta", "robust onset theta (a tenth of the first slip's row)"
     zone = "mean zone angle over windows ending 14-20"
     y, yr = rows[("model, rigid walls", "YADE", onset)], rows[("model, rigid walls", "YADE", robust)]
     lo, lr = rows[("model, rigid walls", "LIGGGHTS", onset)], rows[("model, rigid walls", "LIGGGHTS", robust)]
-    _check(_doc("README.md"), rf"YADE's first contact reaches its limit ({NUMBER})% before the model's, inside the "
-           rf"bound its own variants set \(2u = ({NUMBER})%: half the rate and the other damping move it\), and its "
-           rf"robust onset comes ({NUMBER})% before the model's. LIGGGHTS' two onsets are not determined: its "
-           rf"half-rate run moves them \(u = ({NUMBER})% and ({NUMBER})%, against the 1% target\). The late zone angle "
-           rf"now has a spread of the model's own that reaches the chaos \(the walls, the halved step, contacts turned "
-           rf"by 1e-6 xi\): u = ({NUMBER}) degrees",
-           [-100 * y["diff"], 200 * y["u"], -100 * yr["diff"], 100 * lo["u_b"], 100 * lr["u_b"],
-            rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 verdict")
-    assert y["status"] == yr["status"] == "pass" and y["diff"] < 0 and yr["diff"] < 0
-    assert lo["status"] == lr["status"] == "not determined" and lo["u_b"] > lo["target"] and lr["u_b"] > lr["target"]
+    e, er = rows[("YADE", "LIGGGHTS", onset)], rows[("YADE", "LIGGGHTS", robust)]
+    _check(_doc("README.md"), rf"YADE's first contact reaches its limit ({NUMBER})% after the model's and its robust "
+           rf"onset comes ({NUMBER})% after the model's: both within the 1% target \(and inside the bound its own "
+           rf"variants set, 2u = ({NUMBER})% and ({NUMBER})%: half the rate and the other damping move them\). "
+           rf"LIGGGHTS' first contact reaches its limit ({NUMBER})% before the model's, its robust onset ({NUMBER})% "
+           rf"before it; both are not determined: its half-rate run moves them \(u = ({NUMBER})% and ({NUMBER})%, "
+           rf"against the 1% target\). Between the engines they differ by ({NUMBER})% and ({NUMBER})%, not determined "
+           rf"either.",
+           [100 * y["diff"], 100 * yr["diff"], 200 * y["u"], 200 * yr["u"], -100 * lo["diff"], -100 * lr["diff"],
+            100 * lo["u_b"], 100 * lr["u_b"], -100 * e["diff"], -100 * er["diff"]], "Fig. 4 verdict")
+    _check(_doc("README.md"), rf"contacts turned by 1e-6 xi\): u = ({NUMBER}) degrees for the mean over the windows "
+           rf"ending at theta 14-20", [rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 zone spread")
+    assert y["status"] == yr["status"] == "pass" and y["diff"] > 0 and yr["diff"] > 0
+    assert lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 and er["diff"] < 0
+    assert lo["status"] == lr["status"] == e["status"] == er["status"] == "not determined"
+    assert lo["u_b"] > lo["target"] and lr["u_b"] > lr["target"]
+    # "met against YADE and missed by LIGGGHTS' first contact (against the model and YADE) and its
+    # robust onset (against YADE)"
+    within = {k: abs(r["diff"]) <= r["target"] for k, r in
+              {"y": y, "yr": yr, "lo": lo, "lr": lr, "e": e, "er": er}.items()}
+    assert within == {"y": True, "yr": True, "lo": False, "lr": True, "e": False, "er": False}, within
+    assert ("So the 1% target on Fig. 4's onsets is met against YADE and missed by LIGGGHTS' first contact (against "
+            "the model and YADE) and its robust onset (against YADE).") in " ".join(_doc("README.md").split())
     assert s["variants"]["LIGGGHTS"] == ["LIGGGHTS, half the rate"]
 
 
@@ -913,9 +927,10 @@ def test_speed_with_cholmod_side_by_side_with_superlu():
                                                           100 * ch["splu_max_rel_diff_T"]], "CHOLMOD against SuperLU")
 
 
-def test_the_fine_history_window_and_the_row_it_replaces():
-    """docs/dem_protocol.md's window on Fig. 4's scene is the one the comparison puts there, and
-    LIGGGHTS' onset in the committed report is a coarse row."""
+def test_the_fine_history_window_and_the_onsets_read_with_it():
+    """docs/dem_protocol.md's window on Fig. 4's scene is the one the comparison puts there, the
+    committed report was made with it (its LIGGGHTS onset is no longer a coarse row), and the
+    onsets quoted are the report's."""
     import dem_reference
     from dem_reference.geometry import Geometry
     from dem_reference.protocol import history_fine_around
@@ -927,10 +942,20 @@ def test_the_fine_history_window_and_the_row_it_replaces():
     p = dem_reference.default_protocol(scene)
     a, b, per = history_fine_around(Geometry(scene, p).model_onset, p)
     assert (float(m[1]), float(m[2])) == (a, b) and p.history_dtheta / per == 0.002
-    rows = pd.read_csv(ROOT / "docs/results/compare_L100_mu0.1/rows.csv")
-    lig = rows[(rows["pair"] == "YADE vs LIGGGHTS") & (rows["measure"] == "onset theta")]["value_b"].iloc[0]
-    row = float(_one(text, r"its onset in `docs/results/compare_L100_mu0\.1` is the row at (\d\.\d+)")[1])
-    assert float(lig) == row and abs(row / 0.02 - round(row / 0.02)) < 1e-9
+    s = json.loads((ROOT / "docs/results/compare_L100_mu0.1/summary.json").read_text())
+    assert all(tuple(s["protocols"][e]["history_fine"]) == (a, b, per) for e in ("yade", "liggghts"))
+    rows = pd.read_csv(ROOT / "docs/results/compare_L100_mu0.1/rows.csv").set_index(["pair", "measure"])
+    first, robust = "onset theta", "robust onset theta (a tenth of the first slip's row)"
+    y, lig = rows.loc[("YADE vs LIGGGHTS", first)], rows.loc[("YADE vs LIGGGHTS", robust)]
+    my, mr = rows.loc[("model, rigid walls vs YADE", first)], rows.loc[("model, rigid walls vs YADE", robust)]
+    assert abs(float(y["value_b"]) / 0.02 - round(float(y["value_b"]) / 0.02)) > 1e-3  # not a coarse row
+    m0, r0 = float(my["value_a"]), float(mr["value_a"])
+    vals = [float(y["value_b"]), float(y["value_a"]), float(lig["value_b"]), float(lig["value_a"])]
+    _check(text, rf"LIGGGHTS' first contact reaches its limit at theta ({NUMBER}) \(-({NUMBER})% of the model's "
+           rf"({NUMBER})\) and YADE's at ({NUMBER}) \(\+({NUMBER})%\); their robust onsets come at ({NUMBER}) and "
+           rf"({NUMBER}) \(-({NUMBER})% and \+({NUMBER})% of the model's ({NUMBER})\)",
+           [vals[0], 100 * (1 - vals[0] / m0), m0, vals[1], 100 * (vals[1] / m0 - 1), vals[2], vals[3],
+            100 * (1 - vals[2] / r0), 100 * (vals[3] / r0 - 1), r0], "the onsets read with the fine rows")
 
 
 def test_the_whole_comparison_of_fig4s_scene_from_an_empty_cache():
