@@ -16,7 +16,9 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 
@@ -267,20 +269,54 @@ class OutputFolder:
             self._refuse(blocked)
         self._clean()
         tmp = self.path / (TMP_PREFIX + rel.replace("/", "-"))
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir(parents=True)
-        try:
-            yield tmp
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        for f in sorted(q for q in tmp.rglob("*") if q.is_file()):
-            self.rec["files"].setdefault(str(PurePosixPath(rel) / f.relative_to(tmp).as_posix()), []).append(
-                file_digest(f))
-        self._save()  # the new files' hashes first: a kill from here on leaves nothing unproven
-        final = self.path / rel
-        if final.exists():
-            shutil.rmtree(final)
-        final.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(tmp, final)
+        # a Ctrl-C (or a SIGTERM Python handles) while the folder is written and put in place waits
+        # until it is in place: otherwise one between the writing and the rename left the temporary
+        # folder behind, or the earlier folder removed and the new one not yet in its place
+        with _interrupts_held():
+            try:
+                if tmp.exists():
+                    shutil.rmtree(tmp)
+                tmp.mkdir(parents=True)
+                yield tmp
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+            for f in sorted(q for q in tmp.rglob("*") if q.is_file()):
+                self.rec["files"].setdefault(str(PurePosixPath(rel) / f.relative_to(tmp).as_posix()), []).append(
+                    file_digest(f))
+            self._save()  # the new files' hashes first: a kill from here on leaves nothing unproven
+            final = self.path / rel
+            if final.exists():
+                shutil.rmtree(final)
+            final.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp, final)
+
+
+@contextmanager
+def _interrupts_held():
+    """SIGINT and SIGTERM, where Python handles them, held until the block ends and then handled
+    as they would have been; a second one while held is handled at once (a user who presses
+    Ctrl-C again does not wait). Only the main thread receives them: elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held, previous = [], {}
+
+    def hold(signum, frame):
+        if held:  # the second: as it would have been handled
+            previous[signum](signum, frame)
+        held.append((signum, frame))
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if callable(handler):  # Python's KeyboardInterrupt or the program's own; not SIG_DFL/SIG_IGN
+            previous[sig] = handler
+            signal.signal(sig, hold)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if held:
+            signum, frame = held[0]
+            previous[signum](signum, frame)

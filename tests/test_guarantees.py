@@ -315,3 +315,40 @@ def test_a_scene_starting_in_tension_warns(tmp_path):
             "--quiet", "--out", str(tmp_path / "run"))
     assert p.returncode == 0 and "warning:" in p.stderr and "in tension at theta = 0" in p.stderr
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["warnings"] == r.summary["warnings"]
+
+
+def test_a_ctrl_c_while_a_snapshot_folder_is_written_waits_until_it_is_in_place(tmp_path):
+    """The interrupt that make test once caught between a snapshot's writing and its rename (its
+    temporary folder left behind), made deterministic: SIGINT arrives inside the folder's block;
+    the block runs to its end, the folder is in place whole, and KeyboardInterrupt comes after."""
+    from linmodel.outdir import TMP_PREFIX, OutputFolder
+
+    done = []
+    with OutputFolder(tmp_path / "out", "test") as o:
+        with pytest.raises(KeyboardInterrupt):
+            with o.folder("theta_1.0000") as d:
+                (d / "a.csv").write_text("a")
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)  # the signal is delivered here, and held
+                (d / "b.csv").write_text("b")
+                done.append(True)
+    assert done == [True]
+    assert sorted(p.name for p in (tmp_path / "out" / "theta_1.0000").iterdir()) == ["a.csv", "b.csv"]
+    assert not list((tmp_path / "out").glob(TMP_PREFIX + "*"))
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+
+
+def test_a_second_ctrl_c_while_a_snapshot_folder_is_written_stops_at_once_and_leaves_no_part(tmp_path):
+    from linmodel.outdir import TMP_PREFIX, OutputFolder
+
+    with OutputFolder(tmp_path / "out", "test") as o:
+        with pytest.raises(KeyboardInterrupt):
+            with o.folder("theta_1.0000") as d:
+                (d / "a.csv").write_text("a")
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)  # the second is raised here
+                pytest.fail("the second Ctrl-C did not stop the block")
+    assert not (tmp_path / "out" / "theta_1.0000").exists()
+    assert not list((tmp_path / "out").glob(TMP_PREFIX + "*"))
