@@ -3,7 +3,8 @@ onsets the history's resolution or the engines themselves?
 
 Runs each engine on the scene from theta = 0 to --theta-end (past the onset) with a history
 row every theta of --spacings (the comparison's and a finer one), at the default rate times each
-of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic), and
+of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic), each
+engine's comparison protocol otherwise (YADE settles to its tolerance for the scene's L), and
 writes one row per run: the onset from its history, the onset from the same history thinned to
 the comparison's spacing (--coarse), the model's onset, each relative to the model's, and how far
 the largest Coulomb ratio falls back between consecutive rows before the onset (a quasi-static,
@@ -87,9 +88,12 @@ def main(argv=None):
     rows = []
     plans = [(float(f), float(h)) for f in a.factors.split(",") for h in a.spacings.split(",")]
     for factor, spacing in plans:
-        prot = base.replace(theta_end=a.theta_end, snapshots=(a.snapshot,), history_dtheta=spacing,
-                            rate=factor * base.rate, rate_elastic=None)
         for eng in a.engines.split(","):
+            # each engine's comparison protocol (YADE's settling tolerance at this L among it), at
+            # one rate throughout: the ladder's factor times the default
+            prot = dem_reference.get_engine(eng).comparison_protocol(base, 1.0, sc).replace(
+                theta_end=a.theta_end, snapshots=(a.snapshot,), history_dtheta=spacing,
+                rate=factor * base.rate, rate_elastic=None)
             for damping in (dampings if eng == "yade" else [None]):
                 options = dem_reference.get_engine(eng).make_options(damping_elastic=damping) if damping is not None else None
                 run = dem_reference.load(dem_reference.run(eng, sc, prot, options, cache_dir=a.cache, progress=False))

@@ -746,23 +746,41 @@ def test_tracked_migration_table():
 
 
 def test_dem_rate_ladder_at_low_friction():
-    """docs/dem_protocol.md: the onset and the first-slip row's T of each engine at each rate of
-    the ladder (dem_rate_ladder_L100_mu0.1.csv)."""
+    """docs/dem_protocol.md: each engine's onset, robust onset and first-slip row's T at each rate
+    of the ladder (dem_rate_ladder_L100_mu0.1.csv), and what the ladder as first made
+    (dem_rate_ladder_L100_mu0.1_settle1e-5.csv) had."""
     text = _doc("docs/dem_protocol.md")
-    d = _csv("dem_rate_ladder_L100_mu0.1.csv")
-    y, lg = d[d.engine == "yade"].sort_values("rate_factor", ascending=False), \
-        d[d.engine == "liggghts"].sort_values("rate_factor", ascending=False)
-    _check(text, rf"YADE's first slip comes ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% early",
-           list(-100 * y.fine_rel), "YADE onsets")
+
+    def by_engine(d):
+        return [d[d.engine == e].sort_values("rate_factor", ascending=False) for e in ("yade", "liggghts")]
+
+    y, lg = by_engine(_csv("dem_rate_ladder_L100_mu0.1.csv"))
+    y0, lg0 = by_engine(_csv("dem_rate_ladder_L100_mu0.1_settle1e-5.csv"))
+    assert list(y.rate_factor) == list(lg.rate_factor) == [1, 0.5, 0.25, 0.125]
+    _check(text, rf"YADE's first slip comes ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})%\s+early: within 1% "
+           rf"at every rate", list(-100 * y.fine_rel), "YADE onsets")
+    assert (y.fine_rel.abs() < 0.01).all() and (y.fine_rel < 0).all()
     f = list(100 * lg.fine_rel)
-    _check(text, rf"LIGGGHTS' ({NUMBER})% early, ({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early",
+    _check(text, rf"LIGGGHTS' comes ({NUMBER})% early, ({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early",
            [-f[0], f[1], -f[2], -f[3]], "LIGGGHTS onsets")
     _check(text, rf"by ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% \(YADE, relative L2\) and ({NUMBER})%, "
-           rf"({NUMBER})%, ({NUMBER})% and ({NUMBER})% \(LIGGGHTS\)",
+           rf"({NUMBER})%,\s+({NUMBER})% and ({NUMBER})% \(LIGGGHTS\)",
            list(100 * y.row_T_rel_l2) + list(100 * lg.row_T_rel_l2), "row T")
-    _check(text, rf"YADE's robust onset \(a tenth of the row at its limit\) is ({NUMBER})%, ({NUMBER})%, ({NUMBER})% "
-           rf"and ({NUMBER})% early", list(-100 * y.robust_rel), "YADE robust onsets")
-    assert lg.robust_rel.isna().iloc[-1]  # "does not reach its limit before theta 0.7"
+    _check(text, rf"what is\s+left \(({NUMBER})% and ({NUMBER})%\)",
+           [100 * y.row_T_rel_l2.min(), 100 * lg.row_T_rel_l2.min()], "row T left")
+    assert (y.row_T_rel_l2 > 0.01).all() and (lg.row_T_rel_l2 > 0.01).all()  # "neither ... within 1%"
+    r, rl = list(100 * y.robust_rel), list(100 * lg.robust_rel)
+    _check(text, rf"is ({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early and\s+({NUMBER})% late for YADE, and "
+           rf"({NUMBER})% early, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% late for LIGGGHTS",
+           [r[0], -r[1], -r[2], r[3], -rl[0], rl[1], rl[2], rl[3]], "robust onsets")
+    assert r[0] > 0 > r[1] and r[2] < 0 < r[3] and rl[0] < 0 < min(rl[1:])
+    _check(text, rf"had YADE's first slip ({NUMBER})%,\s+({NUMBER})%, ({NUMBER})% and ({NUMBER})% early and its "
+           rf"row's T ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% off",
+           list(-100 * y0.fine_rel) + list(100 * y0.row_T_rel_l2), "the ladder as first made")
+    assert list(lg.onset_fine) == list(lg0.onset_fine)  # "the same bits in both"
+    _check(text, rf"its robust onset at a quarter of the rate was then\s+({NUMBER})% late",
+           [100 * lg0.robust_rel.iloc[2]], "the old count")
+    assert lg0.robust_rel.isna().iloc[-1]  # "at an eighth not reached before theta 0.7"
 
 
 def test_dem_kn_ladder():
