@@ -608,7 +608,7 @@ def test_fig4s_verdict_numbers():
     e, er = rows[("YADE", "LIGGGHTS", onset)], rows[("YADE", "LIGGGHTS", robust)]
     _check(_doc("README.md"), rf"YADE's first contact reaches its limit ({NUMBER})% after the model's and its robust "
            rf"onset comes ({NUMBER})% after the model's: both within the 1% target \(and inside the bound its own "
-           rf"variants set, 2u = ({NUMBER})% and ({NUMBER})%: half the rate and the other damping move them\). "
+           rf"variants set, 2u = ({NUMBER})% and ({NUMBER})%: half the rate and the other damping move them\); but YADE.s wall lands .*? "
            rf"LIGGGHTS' first contact reaches its limit ({NUMBER})% before the model's, its robust onset ({NUMBER})% "
            rf"before it; both are not determined: its half-rate run moves them \(u = ({NUMBER})% and ({NUMBER})%, "
            rf"against the 1% target\). Between the engines they differ by ({NUMBER})% and ({NUMBER})%, not determined "
@@ -995,3 +995,31 @@ def test_the_whole_comparison_of_fig4s_scene_from_an_empty_cache():
            rf"({NUMBER}) runs, one after another\) ({NUMBER}) s, so the model side took ({NUMBER}) times",
            [sessions, (runs["side"] == "model").sum(), model, len(yade) - 1, dem, model / dem], "bench_compare")
     assert yade["run"].str.contains("settling").sum() == 1 and np.isclose(yade["seconds"].sum(), dem, rtol=1e-5)
+
+
+def test_how_yades_wall_lands_moves_its_onset():
+    """docs/dem_protocol.md and README: YADE's onset with rows every 0.002 and with the
+    comparison's rows (yade_landing_L100_mu0.1.csv), the control that changes no bit, and the
+    comparison's row being the committed Fig. 4 report's YADE onset."""
+    d = _csv("yade_landing_L100_mu0.1.csv")
+    one = d[d.yade_damping_elastic == 0.1].set_index("history")
+    three = d[d.yade_damping_elastic == 0.3].set_index("history")
+    every, comp = one.loc["every 0.002"], one.loc["the comparison's"]
+    control = one.loc["every 0.002, to theta 1, a snapshot there"]
+    assert control.onset == every.onset and control.robust_onset == every.robust_onset  # "change no bit"
+    e3, c3 = three.loc["every 0.002"], three.loc["the comparison's"]
+    _check(_doc("docs/dem_protocol.md"), rf"has the first contact's onset ({NUMBER})% before the\s+model's with a row "
+           rf"every 0.002 and ({NUMBER})% after it with the comparison's rows \(every 0.02, every\s+0.002 from 0.48\): "
+           rf"({NUMBER}) points apart", [-100 * every.onset_rel, 100 * comp.onset_rel, 100 * every.onset_rel_spread],
+           "landing, damping 0.1")
+    _check(_doc("docs/dem_protocol.md"), rf"the two spacings put it ({NUMBER})% early and ({NUMBER})% late, ({NUMBER})\s+"
+           rf"points apart; the robust onset moves with it \(({NUMBER}) and ({NUMBER}) points\)",
+           [-100 * e3.onset_rel, 100 * c3.onset_rel, 100 * e3.onset_rel_spread, 100 * every.robust_rel_spread,
+            100 * e3.robust_rel_spread], "landing, damping 0.3")
+    _check(_doc("README.md"), rf"instead of the report's its first contact comes ({NUMBER})% before the model's:\s+"
+           rf"({NUMBER}) points of the history's spacing alone",
+           [-100 * every.onset_rel, 100 * every.onset_rel_spread], "README landing")
+    s = json.loads((ROOT / "docs/results/compare_L100_mu0.1/summary.json").read_text())
+    y = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
+         for r in c["rows"]}
+    assert y["onset theta"]["b"] == comp.onset  # the report's YADE run lands as this row's
