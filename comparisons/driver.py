@@ -76,9 +76,10 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
 
     Side by side, one thread per engine around ``dem_reference.run`` (each engine is its own
     subprocess on one core, its runs one after another), so ``ENGINE=all`` costs the slowest
-    engine, not the sum; the model runs meanwhile. ``jobs`` (``--dem-jobs``) above the number of
-    engines runs that many DEM processes at once over all the runs (every engine's reference first,
-    then the variants, the slowest wall rate first), for a machine with the cores.
+    engine, not the sum; the model runs meanwhile. ``jobs`` (``--dem-jobs``) runs that many DEM
+    processes at once over all the runs (every engine's reference first, then the variants, the
+    slowest wall rate first): more than the engines for a machine with the cores, and as many as
+    the engines still uses the slot of an engine whose runs are cached or done.
     ``parallel=False`` runs the engines one after another (for timing an engine alone on a shared
     machine), none after a failure. When one fails, the others are asked to checkpoint and stop at
     once (their work is kept for a rerun). ``ended``: a dict that gets each engine's time
@@ -118,7 +119,7 @@ def start_engines(scene, engines, protocols, options, cache, progress, parallel=
             out[eng.name] = f
         return out
     check_dem_jobs(jobs)
-    if jobs is None or jobs <= len(engines):
+    if jobs is None:
         pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(engines)), thread_name_prefix="dem")
         futures = {eng.name: pool.submit(one, eng) for eng in engines}
         for eng in engines:
@@ -293,7 +294,7 @@ def run_compare(scene, engines=(dem_reference.DEFAULT_ENGINE,), theta_end=RUN.th
     variants (``comparisons.variants``; ``perturbed`` runs of the model with perturbed radii);
     ``client``: a Dask client for the model runs (default: one after another); ``limits``: each
     engine's ``dem_reference.RunLimits`` (stall, time limit, checkpoints); ``dem_jobs``: DEM
-    processes at once when more than one per engine (``start_engines``)."""
+    processes at once over all the runs (``start_engines``; None: one per engine)."""
     t0 = time.perf_counter()
     cache = Path(cache) if cache is not None else dem_reference.DEFAULT_CACHE
     engines, options, protocols, kw, snaps = plan(scene, engines, theta_end, rate_factor, protocol, options)

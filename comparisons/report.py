@@ -280,7 +280,9 @@ def closing_sections(summary, figs) -> list:
         for k, v in summary["run_seconds"].items():
             w = waited.get(k)
             lines.append(f"| {k} | {v:.1f} | {'-' if w is None else f'{w:.1f}'} |")
-    side = ("the engines ran side by side, one process each" if summary.get("engines_side_by_side")
+    jobs = summary.get("dem_jobs")
+    side = (f"{jobs} DEM process{'es' if jobs > 1 else ''} at once over every engine's runs" if jobs
+            else "the engines ran side by side, one process each" if summary.get("engines_side_by_side")
             else "one engine" if len(waited) <= 1 else "the engines ran one after another")
     split = ""
     if summary.get("model_side_seconds") is not None and summary.get("engines_seconds") is not None:

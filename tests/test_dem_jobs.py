@@ -35,7 +35,7 @@ def record(monkeypatch):
 
     def run(eng, scene, prot, opts, cache, progress=True, limits=None):
         t0 = time.perf_counter()
-        time.sleep(SLEEP)
+        time.sleep(0 if eng.name in getattr(run, "cached", ()) else SLEEP)
         with lock:
             log.append((eng.name, prot.rate, t0, time.perf_counter()))
         if eng.name == getattr(run, "fail", None):
@@ -95,6 +95,26 @@ def test_dem_jobs_start_the_references_first_then_the_slowest_variants(record):
     rate = dem_reference.Protocol().rate
     assert {(r[0], r[1]) for r in first[:2]} == {("a", rate), ("b", rate)}
     assert first[2][1] == rate / 2  # then a half-rate variant: the longest run
+
+
+def test_one_dem_job_runs_one_dem_process_at_a_time_over_both_engines(record):
+    _, log = record
+    futures = _start([Fake("a"), Fake("b")], 1)
+    for f in futures.values():
+        f.result(timeout=30)
+    assert len(log) == 6 and not any(_overlap(x, y) for i, x in enumerate(log) for y in log[i + 1:])
+
+
+def test_as_many_dem_jobs_as_engines_use_the_slot_of_an_engine_whose_runs_are_cached(record):
+    # found resuming Fig. 4's scene with LIGGGHTS cached: --dem-jobs 2 with both engines ran YADE's
+    # three runs one after another, one core idle
+    run, log = record
+    run.cached = ("b",)
+    futures = _start([Fake("a"), Fake("b")], 2)
+    for f in futures.values():
+        f.result(timeout=30)
+    a = [r for r in log if r[0] == "a"]
+    assert len(a) == 3 and any(_overlap(x, y) for i, x in enumerate(a) for y in a[i + 1:])
 
 
 def test_a_failed_run_cancels_the_runs_not_started_and_fails_its_engine(record):

@@ -151,3 +151,14 @@ def test_the_report_says_where_the_dem_history_is_finer(pair):
     fine = R.report_text(linmodel.Scene(L=12), {"standin": Protocol(history_fine=(0.48, 0.6, 10))}, 1e-3, [a], [b],
                          [(a, b, rows, det)], {"slip maps": "slip_maps.png"}, summary)
     assert "a history row every 0.02, every 0.002 from theta 0.48 to 0.6 (around the model's onset" in fine
+
+
+@pytest.mark.parametrize("extra, said", [
+    (dict(dem_jobs=2, engines_side_by_side=True), "(2 DEM processes at once over every engine's runs;"),
+    (dict(dem_jobs=1, engines_side_by_side=True), "(1 DEM process at once over every engine's runs;"),
+    (dict(dem_jobs=None, engines_side_by_side=True), "(the engines ran side by side, one process each;"),
+])
+def test_the_run_times_say_how_the_dem_runs_were_scheduled(extra, said):
+    summary = dict(total_seconds=10.0, engines={}, dem_waited_seconds={"yade": 1.0, "liggghts": 1.0},
+                   run_seconds={"yade": 1.0, "liggghts": 1.0}, **extra)
+    assert said in " ".join(R.closing_sections(summary, {}))
