@@ -1023,3 +1023,19 @@ def test_how_yades_wall_lands_moves_its_onset():
     y = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
          for r in c["rows"]}
     assert y["onset theta"]["b"] == comp.onset  # the report's YADE run lands as this row's
+
+
+def test_liggghts_onset_does_not_depend_on_the_history_spacing():
+    """docs/dem_protocol.md: LIGGGHTS' onset with a row every 0.002 (the rate ladder at the default
+    rate) and with the comparison's rows (the committed Fig. 4 report), and how far apart."""
+    d = _csv("dem_rate_ladder_L100_mu0.1.csv")
+    every = d[(d.engine == "liggghts") & (d.rate_factor == 1.0)].iloc[0]
+    rows = pd.read_csv(ROOT / "docs/results/compare_L100_mu0.1/rows.csv").set_index(["pair", "measure"])
+    comp = float(rows.loc[("YADE vs LIGGGHTS", "onset theta"), "value_b"])
+    apart = 100 * abs(every.onset_fine - comp) / every.onset_model
+    _check(_doc("docs/dem_protocol.md"), rf"its first contact reaches its\s+limit at ({NUMBER}) with a row every 0.002 "
+           rf"\(the rate ladder's run at the default rate\) and at\s+({NUMBER}) with the comparison's rows "
+           rf"\(`docs/results/compare_L100_mu0.1`\): ({NUMBER}) points of the\s+model's onset apart",
+           [every.onset_fine, comp, apart], "LIGGGHTS spacing")
+    landing = _csv("yade_landing_L100_mu0.1.csv")
+    assert apart < 100 * landing.onset_rel_spread.min() / 10  # a tenth of YADE's at the least
