@@ -89,13 +89,14 @@ def main(argv=None):
     plans = [(float(f), float(h)) for f in a.factors.split(",") for h in a.spacings.split(",")]
     for factor, spacing in plans:
         for eng in a.engines.split(","):
+            engine = dem_reference.get_engine(eng)
             # each engine's comparison protocol (YADE's settling tolerance at this L among it), at
             # one rate throughout: the ladder's factor times the default
-            prot = dem_reference.get_engine(eng).comparison_protocol(base, 1.0, sc).replace(
+            prot = engine.comparison_protocol(base, 1.0, sc).replace(
                 theta_end=a.theta_end, snapshots=(a.snapshot,), history_dtheta=spacing,
                 rate=factor * base.rate, rate_elastic=None)
             for damping in (dampings if eng == "yade" else [None]):
-                options = dem_reference.get_engine(eng).make_options(damping_elastic=damping) if damping is not None else None
+                options = engine.make_options(damping_elastic=damping) if damping is not None else None
                 run = dem_reference.load(dem_reference.run(eng, sc, prot, options, cache_dir=a.cache, progress=False))
                 h = run.history()
                 th, r = h["theta"].to_numpy(float), h["max_ratio"].to_numpy(float)

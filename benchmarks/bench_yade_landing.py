@@ -7,8 +7,9 @@ protocol at the default rate, for each elastic-phase damping of --dampings, with
 every 0.002 throughout and with the comparison's rows (every 0.02, every 0.002 from 0.48 to 0.6),
 and writes one row per run: the first contact's onset and the robust onset, each relative to the
 model's, and the difference between the two spacings per damping; for the first damping also a
-control, the rows every 0.002 in a run to theta 1 with its snapshot there (no bit may change). Run it at another commit (with
-that commit's package first on PYTHONPATH) to measure another landing.
+control, the rows every 0.002 in a run to theta 1 with its snapshot there (no bit may change).
+Run it with another package first on PYTHONPATH (another commit, or main with
+benchmarks/patches/yade_even_landing.patch applied) to measure another landing.
 
     .venv/bin/python benchmarks/bench_yade_landing.py --cache DIR --out benchmarks/results/yade_landing_L100_mu0.1.csv
 """
@@ -45,34 +46,30 @@ def main(argv=None):
                 "the comparison's": every.replace(history_dtheta=base.history_dtheta, history_fine=(0.48, 0.6, 10))}
     model = simulate(sc, theta_end=a.theta_end, dtheta=1e-4)
     onset_model, robust_model = float(model.onset_theta_exact), model.summary["onset_theta_robust"]
+    def row(name, prot, opts, damping):
+        run = dem_reference.load(dem_reference.run(eng, sc, prot, opts, cache_dir=a.cache, progress=False))
+        o, ro = run.onset(), run.robust_onset()
+        r = dict(history=name, history_dtheta=prot.history_dtheta,
+                 history_fine=" ".join(f"{x:g}" for x in prot.history_fine), yade_damping_elastic=damping,
+                 onset=o, onset_model=onset_model, onset_rel=o / onset_model - 1, robust_onset=ro,
+                 robust_onset_model=robust_model, robust_rel=ro / robust_model - 1,
+                 wall_seconds=run.meta.get("wall_seconds"), path=run.path.name)
+        print(r, flush=True)
+        return r
+
     rows = []
-    for damping in (float(x) for x in a.dampings.split(",")):
+    dampings = [float(x) for x in a.dampings.split(",")]
+    for damping in dampings:
         opts = eng.make_options(damping_elastic=damping)
-        pair = []
-        for name, prot in spacings.items():
-            run = dem_reference.load(dem_reference.run(eng, sc, prot, opts, cache_dir=a.cache, progress=False))
-            o, ro = run.onset(), run.robust_onset()
-            pair.append(dict(history=name, history_dtheta=prot.history_dtheta,
-                             history_fine=" ".join(f"{x:g}" for x in prot.history_fine),
-                             yade_damping_elastic=damping, onset=o, onset_model=onset_model,
-                             onset_rel=o / onset_model - 1, robust_onset=ro, robust_onset_model=robust_model,
-                             robust_rel=ro / robust_model - 1, wall_seconds=run.meta.get("wall_seconds"),
-                             path=run.path.name))
-            print(pair[-1], flush=True)
+        pair = [row(name, prot, opts, damping) for name, prot in spacings.items()]
         for r in pair:  # how far the two spacings put the onsets apart, in units of the model's
             r["onset_rel_spread"] = abs(pair[0]["onset_rel"] - pair[1]["onset_rel"])
             r["robust_rel_spread"] = abs(pair[0]["robust_rel"] - pair[1]["robust_rel"])
         rows += pair
-        if damping == float(a.dampings.split(",")[0]):
+        if damping == dampings[0]:
             # the control: the same rows to a later end, a snapshot elsewhere (must change no bit)
-            prot = every.replace(theta_end=1.0, snapshots=(1.0,))
-            run = dem_reference.load(dem_reference.run(eng, sc, prot, opts, cache_dir=a.cache, progress=False))
-            o, ro = run.onset(), run.robust_onset()
-            rows.append(dict(history="every 0.002, to theta 1, a snapshot there", history_dtheta=prot.history_dtheta,
-                             history_fine="", yade_damping_elastic=damping, onset=o, onset_model=onset_model,
-                             onset_rel=o / onset_model - 1, robust_onset=ro, robust_onset_model=robust_model,
-                             robust_rel=ro / robust_model - 1, wall_seconds=run.meta.get("wall_seconds"),
-                             path=run.path.name))
+            rows.append(row("every 0.002, to theta 1, a snapshot there", every.replace(theta_end=1.0, snapshots=(1.0,)),
+                            opts, damping))
     write_table(a.out, "bench_yade_landing.py", argv, "YADE, L = 100, mu = 0.1, the comparison protocol at the "
                 "default rate; history every 0.002 against the comparison's rows", FIELDS, rows)
 
