@@ -1039,3 +1039,20 @@ def test_liggghts_onset_does_not_depend_on_the_history_spacing():
            [every.onset_fine, comp, apart], "LIGGGHTS spacing")
     landing = _csv("yade_landing_L100_mu0.1.csv")
     assert apart < 100 * landing.onset_rel_spread.min() / 10  # a tenth of YADE's at the least
+
+
+def test_the_even_landing_removes_most_of_the_spacing_dependence():
+    """docs/dem_protocol.md: YADE's onset at the two spacings with the even landing (the patch's
+    CSV), and its spread against the committed landing's."""
+    even, now = _csv("yade_landing_L100_mu0.1_even.csv"), _csv("yade_landing_L100_mu0.1.csv")
+    e1, e3 = (even[even.yade_damping_elastic == d].set_index("history") for d in (0.1, 0.3))
+    assert (ROOT / "benchmarks/patches/yade_even_landing.patch").is_file()
+    _check(_doc("docs/dem_protocol.md"), rf"the two spacings put the onset ({NUMBER})% and ({NUMBER})% early "
+           rf"\(({NUMBER}) points apart\) and, at damping 0.3,\s+({NUMBER})% late and ({NUMBER})% early "
+           rf"\(({NUMBER}) points;",
+           [-100 * e1.loc["every 0.002"].onset_rel, -100 * e1.loc["the comparison's"].onset_rel,
+            100 * e1.onset_rel_spread.iloc[0], 100 * e3.loc["every 0.002"].onset_rel,
+            -100 * e3.loc["the comparison's"].onset_rel, 100 * e3.onset_rel_spread.iloc[0]], "even landing")
+    for d in (0.1, 0.3):  # "removes most of it": under half of the committed landing's spread
+        assert even[even.yade_damping_elastic == d].onset_rel_spread.max() < \
+            0.5 * now[now.yade_damping_elastic == d].onset_rel_spread.max()
