@@ -189,6 +189,20 @@ RATE_FULL_UP_TO_L = 50
 SETTLE_TOL_FULL_UP_TO_L = 30
 
 
+# LIGGGHTS' settling stops on its own check (the mean net force, the settling drag among it,
+# read every settle_chunk steps): settled to the protocol's settle_tol, the remainder it leaves is
+# locked into the shear springs when friction is switched on, an offset of T that the turn does
+# not remove; a hundredth of it removes most, a tighter one is below LIGGGHTS' floor at L = 100
+# (benchmarks/results/dem_settled_offset_L100.csv, docs/dem_protocol.md).
+LIGGGHTS_SETTLE_FACTOR = 0.01
+
+
+def liggghts_settle_tol(settle_tol: float = Protocol.settle_tol) -> float:
+    """LIGGGHTS' settle_tol: ``LIGGGHTS_SETTLE_FACTOR`` of the protocol's (1e-7 from the default),
+    three digits as ``settle_tol_for``."""
+    return float(f"{float(settle_tol) * LIGGGHTS_SETTLE_FACTOR:.3g}")
+
+
 def settle_tol_for(L: int, settle_tol: float = Protocol.settle_tol) -> float:
     """``settle_tol`` tightened as ``30 / L`` above L = 30 (3e-6 at L = 100 from the default
     1e-5): the settled state's remainder then stays near L = 30's. Three digits, so that the

@@ -1056,3 +1056,57 @@ def test_the_even_landing_removes_most_of_the_spacing_dependence():
     for d in (0.1, 0.3):  # "removes most of it": under half of the committed landing's spread
         assert even[even.yade_damping_elastic == d].onset_rel_spread.max() < \
             0.5 * now[now.yade_damping_elastic == d].onset_rel_spread.max()
+
+
+def test_liggghts_t_offset_enters_at_the_start_and_a_tighter_settling_removes_it():
+    """docs/dem_protocol.md: the early T difference of each engine (dem_settled_offset_L100.csv)
+    and LIGGGHTS' rows at 3e-7 and 1e-7 of the settle_tol ladder (dem_settle_ladder_L100.csv):
+    the numbers quoted, the offset already there at theta = 0.01, the targets met once settled."""
+    o = _csv("dem_settled_offset_L100.csv")
+
+    def early(engine, tol, th, col):
+        sel = (o.engine == engine) & np.isclose(o.settle_tol.astype(float), tol) & np.isclose(o.theta.astype(float), th)
+        (v,) = o[sel][col]
+        return float(v)
+
+    text = _doc("docs/dem_protocol.md")
+    _check(text, rf"Settled to the default 1e-5, LIGGGHTS' T differs from the model's by an RMS of ({NUMBER}) m g at "
+           rf"theta = 0.01 and ({NUMBER}) at 0.4 \(YADE, settled to 3e-6: ({NUMBER}) and ({NUMBER})\)",
+           [early("liggghts", 1e-5, 0.01, "T_rms_diff"), early("liggghts", 1e-5, 0.4, "T_rms_diff"),
+            early("yade", 3e-6, 0.01, "T_rms_diff"), early("yade", 3e-6, 0.4, "T_rms_diff")], "early offset")
+    _check(text, rf"there at the first snapshot, ({NUMBER}) times the model's own T there \(YADE: ({NUMBER})\), and it "
+           rf"is the field of theta = 0.4 \(cosine ({NUMBER}); YADE ({NUMBER})\)",
+           [early("liggghts", 1e-5, 0.01, "T_rel_l2"), early("yade", 3e-6, 0.01, "T_rel_l2"),
+            early("liggghts", 1e-5, 0.01, "cosine_to_last"), early("yade", 3e-6, 0.01, "cosine_to_last")], "early field")
+    _check(text, rf"Settled to 1e-7, LIGGGHTS' RMS difference is ({NUMBER}) m g at theta = 0.01 and ({NUMBER}) at 0.4 "
+           rf"\(relative L2 at 0.4: ({NUMBER})% to ({NUMBER})%\), and what is left is another field \(cosine ({NUMBER})",
+           [early("liggghts", 1e-7, 0.01, "T_rms_diff"), early("liggghts", 1e-7, 0.4, "T_rms_diff"),
+            100 * early("liggghts", 1e-5, 0.4, "T_rel_l2"), 100 * early("liggghts", 1e-7, 0.4, "T_rel_l2"),
+            early("liggghts", 1e-7, 0.01, "cosine_to_last")], "settled to 1e-7")
+    # the offset does not grow with theta: it is largest at the first snapshot, on both engines
+    for engine, tol in (("liggghts", 1e-5), ("yade", 3e-6)):
+        rms = [early(engine, tol, th, "T_rms_diff") for th in (0.01, 0.03, 0.1, 0.4)]
+        assert rms == sorted(rms, reverse=True), engine
+
+    d = _csv("dem_settle_ladder_L100.csv")
+    d = d[d.engine == "liggghts"].assign(tol=d["settle_tol"].astype(float))
+
+    def lad(part, tol, col, th=None):
+        sel = (d.part == part) & np.isclose(d.tol, tol)
+        if th is not None:
+            sel &= np.isclose(d["theta"].astype(float), th)
+        (v,) = d[sel][col]
+        return float(v)
+
+    _check(text, rf"the pre-onset T at theta = 2 \(mu = 0.5\) is ({NUMBER})% and ({NUMBER})% off the model \(({NUMBER})% "
+           rf"at the default, ({NUMBER})% at 1e-6\), within the 0.5% target; Fig. 4's first contact reaches its limit "
+           rf"({NUMBER})% and ({NUMBER})% before the model's \(({NUMBER})% at the default\), the robust onset is "
+           rf"({NUMBER})% and ({NUMBER})% early",
+           [100 * lad("field", 3e-7, "T_rel_l2", 2), 100 * lad("field", 1e-7, "T_rel_l2", 2),
+            100 * lad("field", 1e-5, "T_rel_l2", 2), 100 * lad("field", 1e-6, "T_rel_l2", 2),
+            -100 * lad("onset", 3e-7, "fine_rel"), -100 * lad("onset", 1e-7, "fine_rel"),
+            -100 * float(_csv("dem_kn_ladder_L100.csv").query("part == 'onset' and engine == 'liggghts' and kn == 1e9")
+                         .fine_rel.iloc[0]),
+            -100 * lad("onset", 3e-7, "robust_rel"), -100 * lad("onset", 1e-7, "robust_rel")], "LIGGGHTS settled")
+    assert lad("field", 1e-7, "T_rel_l2", 2) < 0.005 < lad("field", 1e-6, "T_rel_l2", 2)
+    assert abs(lad("onset", 1e-7, "fine_rel")) < 0.01 and abs(lad("onset", 1e-7, "robust_rel")) < 0.01

@@ -81,20 +81,27 @@ def test_a_stiffness_other_than_the_default_reaches_both_engines_with_its_own_ra
     assert f"{kn:g}" in deck_text(sc, p)
 
 
-def test_yade_settles_to_a_tolerance_tightened_with_L_above_30():
+def test_yade_settles_to_a_tolerance_tightened_with_L_above_30_and_liggghts_to_a_hundredth():
     """YADE's comparison protocol settles to 1e-5 x 30 / L above L = 30 (3e-6 at L = 100, the
     settle_tol ladder's value that brings the pre-onset T within 0.5%), the default at and
-    below L = 30; its uncertainty variants and its script inherit it; LIGGGHTS keeps the
-    default (its own check already lands below 3e-6)."""
+    below L = 30; its uncertainty variants and its script inherit it. LIGGGHTS settles to a
+    hundredth of the protocol's tolerance at every L (1e-7: its own check leaves a remainder
+    that offsets T, docs/dem_protocol.md), its variants and its deck too."""
     yade, lig = dem_reference.get_engine("yade"), dem_reference.get_engine("liggghts")
     default = Protocol().settle_tol
+    assert default == 1e-5
     for L, want in ((10, default), (30, default), (60, 5e-6), (100, 3e-6)):
         p = engine_protocols(Scene(L=L), [yade, lig], 20.0, snapshot_thetas(20.0), None)
         assert p["yade"].settle_tol == want, L
-        assert p["liggghts"].settle_tol == default
         for _, q, opts in yade.uncertainty_variants(p["yade"], yade.Options()):
             assert q.settle_tol == want
         assert script_params(Scene(L=L), p["yade"], yade.Options())["settle_tol"] == want
+        assert p["liggghts"].settle_tol == 1e-7, L
+        for _, q, _ in lig.uncertainty_variants(p["liggghts"], lig.Options()):
+            assert q.settle_tol == 1e-7
+        assert "settle_tol   index 9.9999999999999995e-08 " in deck_text(Scene(L=L), p["liggghts"])
+    tight = Protocol(settle_tol=3e-5)  # a user's own tolerance is scaled, not replaced
+    assert lig.comparison_protocol(tight, 1.0, Scene(L=30)).settle_tol == 3e-7
 
 
 # --- history_fine: rows closer together where the onsets are read off --------------------------

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..engine import Engine
 from ..geometry import Geometry
+from ..protocol import liggghts_settle_tol
 from . import checkpoint as ckpt
 from . import collect as collect_module
 from . import layout
@@ -79,8 +80,8 @@ class LiggghtsEngine(Engine):
     def comparison_protocol(self, base, rate_factor, scene=None):
         # One rate throughout (the deck has no state-driven rate): the default one. With the
         # displacement accumulators and the dither, slower rates add no accuracy
-        # (docs/dem_protocol.md).
-        return base.replace(rate_elastic=None)
+        # (docs/dem_protocol.md). Settled tighter than YADE: liggghts_settle_tol.
+        return base.replace(rate_elastic=None, settle_tol=liggghts_settle_tol(base.settle_tol))
 
     def check(self, scene, protocol, options):
         check(scene, protocol, options)

@@ -47,9 +47,8 @@ class YadeEngine(Engine):
         # fingers (up to RATE_FULL_UP_TO_L; above it the default rate is already slowed with L).
         # Until the first contact nears its limit the state is elastic and the default is free.
         # The rate ladders behind this: docs/dem_protocol.md.
-        # YADE's settling stops at its own unbalanced force, which leaves the soft modes less
-        # settled than LIGGGHTS' check does (LIGGGHTS at the default lands below 3e-6 and gives
-        # the same bits at 3e-6): above L = 30 it settles to settle_tol_for(L).
+        # What the settling leaves of the soft modes grows with L: above L = 30 YADE settles to
+        # settle_tol_for(L) (LIGGGHTS, whose check is its own, to liggghts_settle_tol).
         if scene is not None:
             base = base.replace(settle_tol=settle_tol_for(scene.L, base.settle_tol))
         if rate_factor is None:
