@@ -18,12 +18,11 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from bench_dem_onset import write_table
 
 import dem_reference
 from comparisons.mapping import dem_fields
 from linmodel import Scene, simulate
-
-from bench_dem_onset import write_table
 
 FIELDS = ["engine", "settle_tol", "rate_factor", "theta", "T_rel_l2", "T_rms_diff", "cosine_to_last", "wall_seconds"]
 
