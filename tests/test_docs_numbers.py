@@ -606,28 +606,35 @@ def test_fig4s_verdict_numbers():
     y, yr = rows[("model, rigid walls", "YADE", onset)], rows[("model, rigid walls", "YADE", robust)]
     lo, lr = rows[("model, rigid walls", "LIGGGHTS", onset)], rows[("model, rigid walls", "LIGGGHTS", robust)]
     e, er = rows[("YADE", "LIGGGHTS", onset)], rows[("YADE", "LIGGGHTS", robust)]
-    _check(_doc("README.md"), rf"YADE's first contact reaches its limit ({NUMBER})% after the model's and its robust "
+    text = _doc("README.md")
+    _check(text, rf"YADE's first contact reaches its limit ({NUMBER})% after the model's and its robust "
            rf"onset comes ({NUMBER})% after the model's: both within the 1% target \(and inside the bound its own "
            rf"variants set, 2u = ({NUMBER})% and ({NUMBER})%: half the rate and the other damping move them\); but YADE.s wall lands .*? "
-           rf"LIGGGHTS' first contact reaches its limit ({NUMBER})% before the model's, its robust onset ({NUMBER})% "
-           rf"before it; both are not determined: its half-rate run moves them \(u = ({NUMBER})% and ({NUMBER})%, "
-           rf"against the 1% target\). Between the engines they differ by ({NUMBER})% and ({NUMBER})%, not determined "
-           rf"either.",
+           rf"LIGGGHTS' first contact reaches its limit ({NUMBER})% before the model's and its robust onset ({NUMBER})% "
+           rf"before it, both within the 1% target \(its runs settled to 1e-7, above\); the robust onset is not "
+           rf"determined: its half-rate run moves it \(u = ({NUMBER})%, against the 1% target\). Between the engines "
+           rf"the onsets differ by ({NUMBER})% and ({NUMBER})%: the first contact's passes inside the bound their "
+           rf"variants set \(2u = ({NUMBER})%\), the robust onset is not determined.",
            [100 * y["diff"], 100 * yr["diff"], 200 * y["u"], 200 * yr["u"], -100 * lo["diff"], -100 * lr["diff"],
-            100 * lo["u_b"], 100 * lr["u_b"], -100 * e["diff"], -100 * er["diff"]], "Fig. 4 verdict")
-    _check(_doc("README.md"), rf"contacts turned by 1e-6 xi\): u = ({NUMBER}) degrees for the mean over the windows "
+            100 * lr["u_b"], -100 * e["diff"], -100 * er["diff"], 200 * e["u"]], "Fig. 4 verdict")
+    _check(text, rf"contacts turned by 1e-6 xi\): u = ({NUMBER}) degrees for the mean over the windows "
            rf"ending at theta 14-20", [rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 zone spread")
-    assert y["status"] == yr["status"] == "pass" and y["diff"] > 0 and yr["diff"] > 0
-    assert lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 and er["diff"] < 0
-    assert lo["status"] == lr["status"] == e["status"] == er["status"] == "not determined"
-    assert lo["u_b"] > lo["target"] and lr["u_b"] > lr["target"]
-    # "met against YADE and missed by LIGGGHTS' first contact (against the model and YADE) and its
-    # robust onset (against YADE)"
+    assert y["status"] == yr["status"] == lo["status"] == e["status"] == "pass"
+    assert y["diff"] > 0 and yr["diff"] > 0 and lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 and er["diff"] < 0
+    assert lr["status"] == er["status"] == "not determined" and lr["u_b"] > lr["target"]
+    assert abs(e["diff"]) <= 2 * e["u"]  # "passes inside the bound their variants set"
+    # "met against the model by both engines and missed between the engines"
     within = {k: abs(r["diff"]) <= r["target"] for k, r in
               {"y": y, "yr": yr, "lo": lo, "lr": lr, "e": e, "er": er}.items()}
-    assert within == {"y": True, "yr": True, "lo": False, "lr": True, "e": False, "er": False}, within
-    assert ("So the 1% target on Fig. 4's onsets is met against YADE and missed by LIGGGHTS' first contact (against "
-            "the model and YADE) and its robust onset (against YADE).") in " ".join(_doc("README.md").split())
+    assert within == {"y": True, "yr": True, "lo": True, "lr": True, "e": False, "er": False}, within
+    assert ("So the 1% target on Fig. 4's onsets is met against the model by both engines and missed between the "
+            "engines, where YADE's landing is what is measured to part them") in text
+    # with YADE's rows every 0.002 (yade_landing_L100_mu0.1.csv, damping 0.1) against LIGGGHTS' report values
+    land = _csv("yade_landing_L100_mu0.1.csv")
+    fine = land[(land.history == "every 0.002") & np.isclose(land.yade_damping_elastic.astype(float), 0.1)].iloc[0]
+    _check(text, rf"with YADE's rows every 0.002 the engines' first contacts are ({NUMBER})% apart and their robust "
+           rf"onsets ({NUMBER})%", [100 * (1 - lo["b"] / float(fine["onset"])), 100 * (1 - lr["b"] / float(fine["robust_onset"]))],
+           "YADE fine rows against LIGGGHTS")
     assert s["variants"]["LIGGGHTS"] == ["LIGGGHTS, half the rate"]
 
 

@@ -193,7 +193,7 @@ def test_readme_says_the_L100_mu1_verdict_as_its_report_has_it():
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
     """The first lines on Fig. 4's scene (L = 100, mu = 0.1): no pair fails, the model agrees with
     YADE on every asserted measure on both wall variants, and what is not determined is LIGGGHTS'
-    two onsets, on every pair with LIGGGHTS."""
+    robust onset, on every pair with LIGGGHTS."""
     text = " ".join((ROOT / "README.md").read_text().split())
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
     by_pair = {(c["a"], c["b"]): c for c in s["comparisons"]}
@@ -203,7 +203,26 @@ def test_readme_says_fig4s_verdict_as_its_report_has_it():
     n = {c["asserted"] for c in yade}
     assert len(n) == 1 and f"on the paper's Fig. 4 scene (L = 100, mu = 0.1: {n.pop()} of" in text
     nd = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "not determined"}
-    onsets = {"onset theta", "robust onset theta (a tenth of the first slip's row)"}
-    assert nd == {(a, b, m) for (a, b) in by_pair if b == "LIGGGHTS" for m in onsets}, nd
-    assert ("where no pair fails and LIGGGHTS' first contact's onset and robust onset are not determined (its own "
-            "half-rate run moves them by more than the 1% target)") in text
+    assert nd == {(a, b, "robust onset theta (a tenth of the first slip's row)") for (a, b) in by_pair
+                  if b == "LIGGGHTS"}, nd
+    assert ("where no pair fails and LIGGGHTS' robust onset is not determined (its own half-rate run moves it by "
+            "more than the 1% target)") in text
+
+
+def test_readme_names_the_reports_whose_liggghts_runs_settled_before_the_tighter_tolerance():
+    """LIGGGHTS' comparison protocol settles to 1e-7; the committed reports whose LIGGGHTS runs
+    settled to the old 1e-5 are exactly the ones the README names as made before it (a report
+    made again drops out of the sentence, or this fails)."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    results = ROOT / "docs" / "results"
+    old = set()
+    for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json")):
+        lig = json.loads(f.read_text()).get("protocols", {}).get("liggghts")
+        if lig is not None:
+            assert lig["settle_tol"] in (1e-5, 1e-7), f
+            if lig["settle_tol"] == 1e-5:
+                old.add(f.relative_to(results).parts[0])
+    named = {"compare_L100_mu0.5", "sweep_mu"}
+    assert old == named, old
+    assert ("The committed reports of Fig. 3's scene (`compare_L100_mu0.5`) and of the L = 30 sweep (`sweep_mu`) "
+            "were made before it: their LIGGGHTS runs settled to 1e-5, and they are to be made again.") in text
