@@ -74,7 +74,7 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     # every failing row, as the text names it: (engine side, mu, kind of measure)
     named = {("YADE", 0.7, "zone angle"), ("YADE", 1.0, "robust onset"), ("LIGGGHTS", 0.1, "robust onset"),
              ("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 0.7, "zone angle"), ("LIGGGHTS", 1.0, "total slip"),
-             ("LIGGGHTS", 1.0, "zone angle")}
+             ("LIGGGHTS", 1.0, "zone angle"), ("LIGGGHTS", 0.5, "slipped set Jaccard distance")}
     found = {(pair.split(" vs ")[1], mu, _kind(m)) for mu, pair, m, _ in fails}
     assert found == named, found ^ named
 
@@ -86,9 +86,18 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     assert f"reaches its limit {size(1.0, 'model, rigid walls vs YADE', onset)} later than the model's" in text
     assert f"(the robust onset, {size(0.1, 'model, rigid walls vs LIGGGHTS', onset)} later than the model's)" in text
     assert f"total slip at theta = 3, {size(0.7, 'model, rigid walls vs LIGGGHTS', 'total slip, theta=3')} more" in text
-    # LIGGGHTS against YADE fails where LIGGGHTS against the model does
+    # LIGGGHTS against YADE fails where LIGGGHTS against the model does, but the default scene's
     lig = {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.startswith("model") and pair.endswith("LIGGGHTS")}
-    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig
+    jac = (0.5, "slipped set Jaccard distance")
+    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig - {jac}
+    default = json.loads((ROOT / "docs" / "results" / "compare_L30" / "summary.json").read_text())
+    row = {(c["a"], c["b"]): r for c in default["comparisons"] for r in c["rows"]
+           if r["measure"] == "slipped set Jaccard distance, theta=14"}
+    lr, yr, er = row[("model, rigid walls", "LIGGGHTS")], row[("model, rigid walls", "YADE")], row[("YADE", "LIGGGHTS")]
+    assert lr["status"] == "fail" and yr["status"] == er["status"] == "pass"
+    assert (f"the slipped set at theta = 14, a Jaccard distance of {lr['diff']:.3f} between the model's and "
+            f"LIGGGHTS', against a {lr['target']:g} target that its variants' 2u = {2 * lr['u']:.3f} does not widen; "
+            f"YADE's is {yr['diff']:.3f}, and the engines' {er['diff']:.3f}") in text
 
 
 def test_readme_lists_every_kind_of_not_determined_row():
@@ -107,10 +116,10 @@ def test_readme_lists_every_kind_of_not_determined_row():
     assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if "zone angle" in m} == {"YADE vs LIGGGHTS"}
 
 
-def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes():
+def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_against_yade():
     """Every committed report, the paper's two scenes among them, is decided by V&V 20 with each
     side's variants, YADE settled to settle_tol_for(L = 100); the default scene passes
-    everything."""
+    everything against YADE and between the engines, and one row fails against LIGGGHTS."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
     for name in ("compare_L100_mu0.5", "compare_L100_mu0.1"):
@@ -119,8 +128,12 @@ def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes(
         assert s["variants"]["LIGGGHTS"] and s["protocols"]["yade"]["settle_tol"] == 3e-6, name
     assert "fixed tolerances" not in text.split("<!-- verdicts")[1].split("<!-- /verdicts -->")[0]
     default = json.loads((results / "compare_L30" / "summary.json").read_text())
-    assert all(c["passed"] == c["asserted"] and "undetermined" in c for c in default["comparisons"])
-    assert "The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every" in text
+    assert all("undetermined" in c for c in default["comparisons"])
+    by_pair = {(c["a"], c["b"]): c for c in default["comparisons"]}
+    assert all(c["passed"] == c["asserted"] for (a, b), c in by_pair.items() if b == "YADE" or a == "YADE")
+    assert all(c["failed"] == 1 for (a, b), c in by_pair.items() if a.startswith("model") and b == "LIGGGHTS")
+    assert ("The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every asserted "
+            "measure against YADE and between the engines, and fails one against LIGGGHTS (above).") in text
 
 
 def test_readme_says_fig3s_verdict_as_its_report_has_it():
