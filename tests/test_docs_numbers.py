@@ -767,25 +767,28 @@ def test_dem_rate_ladder_at_low_friction():
     _check(text, rf"YADE's first slip comes ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})%\s+early: within 1% "
            rf"at every rate", list(-100 * y.fine_rel), "YADE onsets")
     assert (y.fine_rel.abs() < 0.01).all() and (y.fine_rel < 0).all()
-    f = list(100 * lg.fine_rel)
-    _check(text, rf"LIGGGHTS' comes ({NUMBER})% early, ({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early",
-           [-f[0], f[1], -f[2], -f[3]], "LIGGGHTS onsets")
+    _check(text, rf"LIGGGHTS' comes ({NUMBER})%, ({NUMBER})%, ({NUMBER})%\s+and ({NUMBER})% early: within 1% at two "
+           rf"of the four rates", list(-100 * lg.fine_rel), "LIGGGHTS onsets")
+    assert (lg.fine_rel < 0).all() and (lg.fine_rel.abs() < 0.01).sum() == 2
     _check(text, rf"by ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% \(YADE, relative L2\) and ({NUMBER})%, "
            rf"({NUMBER})%,\s+({NUMBER})% and ({NUMBER})% \(LIGGGHTS\)",
            list(100 * y.row_T_rel_l2) + list(100 * lg.row_T_rel_l2), "row T")
-    _check(text, rf"what is\s+left \(({NUMBER})% and ({NUMBER})%\)",
-           [100 * y.row_T_rel_l2.min(), 100 * lg.row_T_rel_l2.min()], "row T left")
-    assert (y.row_T_rel_l2 > 0.01).all() and (lg.row_T_rel_l2 > 0.01).all()  # "neither ... within 1%"
+    _check(text, rf"what is left, ({NUMBER})%, is not dynamic", [100 * y.row_T_rel_l2.min()], "YADE's row T left")
+    assert (y.row_T_rel_l2 > 0.01).all() and lg.row_T_rel_l2.iloc[-1] < 0.01 < lg.row_T_rel_l2.iloc[-2]
+    assert list(lg.row_T_rel_l2) == sorted(lg.row_T_rel_l2, reverse=True)  # "it falls with the rate"
     r, rl = list(100 * y.robust_rel), list(100 * lg.robust_rel)
-    _check(text, rf"is ({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early and\s+({NUMBER})% late for YADE, and "
-           rf"({NUMBER})% early, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% late for LIGGGHTS",
+    _check(text, rf"is ({NUMBER})% late, ({NUMBER})% and\s+({NUMBER})% early and ({NUMBER})% late for YADE, and "
+           rf"({NUMBER})% early, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% late for\s+LIGGGHTS",
            [r[0], -r[1], -r[2], r[3], -rl[0], rl[1], rl[2], rl[3]], "robust onsets")
     assert r[0] > 0 > r[1] and r[2] < 0 < r[3] and rl[0] < 0 < min(rl[1:])
-    _check(text, rf"had YADE's first slip ({NUMBER})%,\s+({NUMBER})%, ({NUMBER})% and ({NUMBER})% early and its "
-           rf"row's T ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% off",
-           list(-100 * y0.fine_rel) + list(100 * y0.row_T_rel_l2), "the ladder as first made")
-    assert list(lg.onset_fine) == list(lg0.onset_fine)  # "the same bits in both"
-    _check(text, rf"its robust onset at a quarter of the rate was then\s+({NUMBER})% late",
+    f0 = list(100 * lg0.fine_rel)
+    _check(text, rf"had\s+YADE's first slip ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% early and its row's T "
+           rf"({NUMBER})%, ({NUMBER})%, ({NUMBER})% and\s+({NUMBER})% off, and LIGGGHTS' first slip ({NUMBER})% early, "
+           rf"({NUMBER})% late, ({NUMBER})% and ({NUMBER})% early and its\s+row's T ({NUMBER})%, ({NUMBER})%, ({NUMBER})% "
+           rf"and ({NUMBER})% off",
+           list(-100 * y0.fine_rel) + list(100 * y0.row_T_rel_l2) + [-f0[0], f0[1], -f0[2], -f0[3]]
+           + list(100 * lg0.row_T_rel_l2), "the ladder as first made")
+    _check(text, rf"LIGGGHTS' robust onset at a\s+quarter of the rate was then ({NUMBER})% late",
            [100 * lg0.robust_rel.iloc[2]], "the old count")
     assert lg0.robust_rel.isna().iloc[-1]  # "at an eighth not reached before theta 0.7"
 
