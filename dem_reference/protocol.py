@@ -193,14 +193,19 @@ SETTLE_TOL_FULL_UP_TO_L = 30
 # read every settle_chunk steps): settled to the protocol's settle_tol, the remainder it leaves is
 # locked into the shear springs when friction is switched on, an offset of T that the turn does
 # not remove; a hundredth of it removes most, a tighter one is below LIGGGHTS' floor at L = 100
-# (benchmarks/results/dem_settled_offset_L100.csv, docs/dem_protocol.md).
+# (benchmarks/results/dem_settled_offset_L100.csv, docs/dem_protocol.md). Below L = 30 the floor
+# rises (at L = 10 the settling stalls several times above 1e-7 and fails): the factor is
+# loosened as (30 / L)^2 there, and never above the protocol's own tolerance.
 LIGGGHTS_SETTLE_FACTOR = 0.01
+LIGGGHTS_SETTLE_FULL_FROM_L = 30
 
 
-def liggghts_settle_tol(settle_tol: float = Protocol.settle_tol) -> float:
-    """LIGGGHTS' settle_tol: ``LIGGGHTS_SETTLE_FACTOR`` of the protocol's (1e-7 from the default),
-    three digits as ``settle_tol_for``."""
-    return float(f"{float(settle_tol) * LIGGGHTS_SETTLE_FACTOR:.3g}")
+def liggghts_settle_tol(L: int, settle_tol: float = Protocol.settle_tol) -> float:
+    """LIGGGHTS' settle_tol at size L: ``LIGGGHTS_SETTLE_FACTOR`` of the protocol's from L = 30 up
+    (1e-7 from the default), that times (30 / L)^2 below it (9e-7 at L = 10), at most the
+    protocol's; three digits as ``settle_tol_for``."""
+    factor = min(1.0, LIGGGHTS_SETTLE_FACTOR * max(1.0, (LIGGGHTS_SETTLE_FULL_FROM_L / float(L)) ** 2))
+    return float(f"{float(settle_tol) * factor:.3g}")
 
 
 def settle_tol_for(L: int, settle_tol: float = Protocol.settle_tol) -> float:

@@ -85,8 +85,9 @@ def test_yade_settles_to_a_tolerance_tightened_with_L_above_30_and_liggghts_to_a
     """YADE's comparison protocol settles to 1e-5 x 30 / L above L = 30 (3e-6 at L = 100, the
     settle_tol ladder's value that brings the pre-onset T within 0.5%), the default at and
     below L = 30; its uncertainty variants and its script inherit it. LIGGGHTS settles to a
-    hundredth of the protocol's tolerance at every L (1e-7: its own check leaves a remainder
-    that offsets T, docs/dem_protocol.md), its variants and its deck too."""
+    hundredth of the protocol's tolerance from L = 30 up (1e-7: its own check leaves a remainder
+    that offsets T, docs/dem_protocol.md), loosened as (30 / L)^2 below (its floor is higher
+    there), its variants and its deck too."""
     yade, lig = dem_reference.get_engine("yade"), dem_reference.get_engine("liggghts")
     default = Protocol().settle_tol
     assert default == 1e-5
@@ -96,12 +97,15 @@ def test_yade_settles_to_a_tolerance_tightened_with_L_above_30_and_liggghts_to_a
         for _, q, opts in yade.uncertainty_variants(p["yade"], yade.Options()):
             assert q.settle_tol == want
         assert script_params(Scene(L=L), p["yade"], yade.Options())["settle_tol"] == want
-        assert p["liggghts"].settle_tol == 1e-7, L
+        lig_want = 9e-7 if L == 10 else 1e-7  # (30 / L)^2 times a hundredth below L = 30
+        assert p["liggghts"].settle_tol == lig_want, L
         for _, q, _ in lig.uncertainty_variants(p["liggghts"], lig.Options()):
-            assert q.settle_tol == 1e-7
-        assert "settle_tol   index 9.9999999999999995e-08 " in deck_text(Scene(L=L), p["liggghts"])
+            assert q.settle_tol == lig_want
+        assert f"settle_tol   index {lig_want:.17g} " in deck_text(Scene(L=L), p["liggghts"])
     tight = Protocol(settle_tol=3e-5)  # a user's own tolerance is scaled, not replaced
     assert lig.comparison_protocol(tight, 1.0, Scene(L=30)).settle_tol == 3e-7
+    # never looser than the protocol's own (L = 3: (30 / 3)^2 / 100 = 1)
+    assert lig.comparison_protocol(Protocol(), 1.0, Scene(L=3)).settle_tol == 1e-5
 
 
 # --- history_fine: rows closer together where the onsets are read off --------------------------

@@ -81,7 +81,8 @@ class LiggghtsEngine(Engine):
         # One rate throughout (the deck has no state-driven rate): the default one. With the
         # displacement accumulators and the dither, slower rates add no accuracy
         # (docs/dem_protocol.md). Settled tighter than YADE: liggghts_settle_tol.
-        return base.replace(rate_elastic=None, settle_tol=liggghts_settle_tol(base.settle_tol))
+        settle_tol = base.settle_tol if scene is None else liggghts_settle_tol(scene.L, base.settle_tol)
+        return base.replace(rate_elastic=None, settle_tol=settle_tol)
 
     def check(self, scene, protocol, options):
         check(scene, protocol, options)
