@@ -222,10 +222,11 @@ def test_readme_says_fig4s_verdict_as_its_report_has_it():
             "more than the 1% target)") in text
 
 
-def test_readme_names_the_reports_whose_liggghts_runs_settled_before_the_tighter_tolerance():
-    """LIGGGHTS' comparison protocol settles to 1e-7; the committed reports whose LIGGGHTS runs
-    settled to the old 1e-5 are exactly the ones the README names as made before it (a report
-    made again drops out of the sentence, or this fails)."""
+def test_readme_names_the_reports_made_before_todays_protocol():
+    """LIGGGHTS' comparison protocol settles to 1e-7 at these sizes and every comparison reads its
+    history finely around the onset: the committed reports whose LIGGGHTS runs settled to the old
+    1e-5, and those read from coarse rows only, are exactly the ones the README names as made
+    before (a report made again drops out of the sentence, or this fails)."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
     old = set()
@@ -239,3 +240,11 @@ def test_readme_names_the_reports_whose_liggghts_runs_settled_before_the_tighter
     assert old == named, old
     assert ("The committed reports of Fig. 3's scene (`compare_L100_mu0.5`) and of the L = 30 sweep (`sweep_mu`) "
             "were made before it: their LIGGGHTS runs settled to 1e-5, and they are to be made again.") in text
+    # and the reports made before the fine rows around the onset: exactly the ones named
+    coarse = {f.relative_to(results).parts[0]
+              for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
+              if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
+    assert coarse == named | {"compare_L100_mu0.3", "compare_L100_mu1.0", "compare_L10_fixed"}, coarse
+    assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) and of "
+            "fixed walls at L = 10 (`compare_L10_fixed`) were also made before the history was read every 0.002 "
+            "around the onset (`Protocol.history_fine`): their onsets are read from rows 0.02 apart.") in text
