@@ -244,7 +244,7 @@ def test_readme_names_the_reports_made_before_todays_protocol():
     coarse = {f.relative_to(results).parts[0]
               for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
               if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
-    assert coarse == named | {"compare_L100_mu0.3", "compare_L100_mu1.0", "compare_L10_fixed"}, coarse
-    assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) and of "
-            "fixed walls at L = 10 (`compare_L10_fixed`) were also made before the history was read every 0.002 "
-            "around the onset (`Protocol.history_fine`): their onsets are read from rows 0.02 apart.") in text
+    assert coarse == named | {"compare_L100_mu0.3", "compare_L100_mu1.0"}, coarse
+    assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
+            "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
+            "onsets are read from rows 0.02 apart.") in text
