@@ -3,7 +3,8 @@ onsets the history's resolution or the engines themselves?
 
 Runs each engine on the scene from theta = 0 to --theta-end (past the onset) with a history
 row every theta of --spacings (the comparison's and a finer one), at the default rate times each
-of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic), each
+of --factors (and, for YADE, each elastic-phase local damping of --yade-damping-elastic; for
+LIGGGHTS each dither of --liggghts-dither), each
 engine's comparison protocol otherwise (YADE settles to its tolerance for the scene's L), and
 writes one row per run: the onset from its history, the onset from the same history thinned to
 the comparison's spacing (--coarse), the model's onset, each relative to the model's, and how far
@@ -29,7 +30,7 @@ from comparisons.mapping import dem_fields
 from linmodel import Scene, simulate
 from linmodel.coulomb import first_slip_row, onset_from_ratio_history
 
-FIELDS = ["engine", "rate_factor", "rate", "yade_damping_elastic", "history_dtheta", "onset_fine", "onset_coarse",
+FIELDS = ["engine", "rate_factor", "rate", "yade_damping_elastic", "liggghts_dither", "history_dtheta", "onset_fine", "onset_coarse",
           "onset_model", "fine_rel", "coarse_rel", "robust_onset", "robust_onset_model", "robust_rel",
           "row_T_rel_l2", "row_T_max_rel", "largest_fallback", "wall_seconds"]
 
@@ -67,6 +68,7 @@ def main(argv=None):
     ap.add_argument("--engines", default="yade,liggghts")
     ap.add_argument("--factors", default="1,0.5,0.25,0.125", help="rate factors against the default rate")
     ap.add_argument("--yade-damping-elastic", default="", help="comma-separated local dampings (default: YADE's own)")
+    ap.add_argument("--liggghts-dither", default="", help="comma-separated dithers, ulps (default: LIGGGHTS' own)")
     ap.add_argument("--snapshot", type=float, default=0.4,
                     help="a theta before the onset: T of the first slip's row against the model's there")
     ap.add_argument("--cache", type=Path, default=None, help="keep the DEM runs here (a rerun reuses them)")
@@ -84,7 +86,9 @@ def main(argv=None):
     row_mask = first_slip_row(lat, c0)
     T_model = model.state(a.snapshot).T[row_mask]
     big = np.abs(T_model) > 1e-3 * np.abs(T_model).max()  # contacts with a T to be off by (not the corner's)
-    dampings = [float(x) for x in a.yade_damping_elastic.split(",") if x.strip()] or [None]
+    # the option each engine's runs are repeated over: (its name, the values; None: the default)
+    varied = {"yade": ("damping_elastic", a.yade_damping_elastic), "liggghts": ("dither", a.liggghts_dither)}
+    varied = {e: (name, [float(x) for x in v.split(",") if x.strip()] or [None]) for e, (name, v) in varied.items()}
     rows = []
     plans = [(float(f), float(h)) for f in a.factors.split(",") for h in a.spacings.split(",")]
     for factor, spacing in plans:
@@ -95,8 +99,9 @@ def main(argv=None):
             prot = engine.comparison_protocol(base, 1.0, sc).replace(
                 theta_end=a.theta_end, snapshots=(a.snapshot,), history_dtheta=spacing,
                 rate=factor * base.rate, rate_elastic=None)
-            for damping in (dampings if eng == "yade" else [None]):
-                options = engine.make_options(damping_elastic=damping) if damping is not None else None
+            name, values = varied[eng]
+            for value in values:
+                options = engine.make_options(**{name: value}) if value is not None else None
                 run = dem_reference.load(dem_reference.run(eng, sc, prot, options, cache_dir=a.cache, progress=False))
                 h = run.history()
                 th, r = h["theta"].to_numpy(float), h["max_ratio"].to_numpy(float)
@@ -105,7 +110,9 @@ def main(argv=None):
                 hit = np.flatnonzero(th >= (fine if fine is not None else np.inf))
                 T_dem = dem_fields(run, a.snapshot, model.ops)["T"][row_mask]
                 robust = run.robust_onset()
-                row = dict(engine=eng, rate_factor=factor, rate=prot.rate, yade_damping_elastic="" if damping is None else damping,
+                row = dict(engine=eng, rate_factor=factor, rate=prot.rate,
+                           yade_damping_elastic=value if eng == "yade" and value is not None else "",
+                           liggghts_dither=value if eng == "liggghts" and value is not None else "",
                            history_dtheta=spacing, onset_fine=fine, onset_coarse=coarse_onset, onset_model=onset_model,
                            fine_rel=None if fine is None else fine / onset_model - 1,
                            coarse_rel=None if coarse_onset is None else coarse_onset / onset_model - 1,
