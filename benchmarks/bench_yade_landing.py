@@ -8,8 +8,8 @@ every 0.002 throughout and with the comparison's rows (every 0.02, every 0.002 f
 and writes one row per run: the first contact's onset and the robust onset, each relative to the
 model's, and the difference between the two spacings per damping; for the first damping also a
 control, the rows every 0.002 in a run to theta 1 with its snapshot there (no bit may change).
-Run it with another package first on PYTHONPATH (another commit, or main with
-benchmarks/patches/yade_even_landing.patch applied) to measure another landing.
+Run it with another package first on PYTHONPATH (a worktree of another commit: 7e4956e has the
+short last step per row that yade_landing_L100_mu0.1.csv measured) to measure another landing.
 
     .venv/bin/python benchmarks/bench_yade_landing.py --cache DIR --out benchmarks/results/yade_landing_L100_mu0.1.csv
 """

@@ -355,6 +355,7 @@ def _summary(scene, protocols, options, dtheta, theta_end, models, dem, results,
         # this request's wait for each engine: a cached run is a few seconds
         dem_waited_seconds={s.info["engine"]: s.info.get("waited_seconds") for s in dem},
         engines={s.info["engine"]: s.info.get("version") for s in dem},
+        driving={s.info["engine"]: getattr(dem_reference.ENGINES.get(s.info["engine"]), "driving", "") for s in dem},
         dem_rates={s.info["engine"]: s.info.get("rate") for s in dem},
         onset={s.info.get("engine", s.name): s.onset for s in sides},
         comparisons=comps, figures=figs, total_seconds=seconds,

@@ -292,7 +292,8 @@ def closing_sections(summary, figs) -> list:
               "runs while the engines do)." + split + " DEM runs are cached by a key of the scene, protocol, options, input files "
               "and post-processing code; a cached run shows the time it took when it ran, and this request's wait "
               "is then a few seconds.", ""]
-    lines += [f"- {k}: {v}" for k, v in summary["engines"].items()]
+    driving = summary.get("driving", {})
+    lines += [f"- {k}: {v}" + (f"; its wall {driving[k]}" if driving.get(k) else "") for k, v in summary["engines"].items()]
     lines += [f"- Python packages: {describe(summary.get('environment'))} (the lock: `requirements-lock.txt`)"]
     lines += ["", "Every row of every pair (measure, theta, both values, difference, tolerance, pass) is in "
               "[rows.csv](rows.csv).", ""]

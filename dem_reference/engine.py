@@ -44,6 +44,10 @@ class Engine:
     name = ""            # registry key and cache prefix, e.g. "yade"
     title = ""           # in reports, e.g. "YADE"
     packages = ()        # Debian packages that provide it
+    # How the wall is driven onto the history rows, in a report's words: a report records it, so
+    # that one made before a change of the driving says so (the driving is in the generated
+    # inputs, so a cached run always has the driving of the code that finds it)
+    driving = ""
     write_command = ""   # the CLI subcommand that writes its inputs, e.g. "write-script"
     Options = EngineOptions  # the engine's own options (a subclass, dem_reference.options)
     progress_prefixes = ()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from standin_engine import StandInEngine
 
+import dem_reference
 from comparisons import measures as M
 from comparisons.compare import TOL
 from linmodel import Scene, simulate
@@ -130,6 +131,9 @@ def test_three_way_small_scene(tmp_path):
     assert max(dem_runs) <= s["engines_seconds"] <= s["total_seconds"]
     assert 0 < s["model_side_seconds"] <= s["total_seconds"]
     assert f"The model side (every model run) took {s['model_side_seconds']:.1f} s" in md
+    # how each engine's wall met the history rows is on record (a later change of it shows)
+    assert s["driving"] == {e: dem_reference.get_engine(e).driving for e in ("yade", "liggghts")}
+    assert f"its wall {s['driving']['yade']}" in md and f"its wall {s['driving']['liggghts']}" in md
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["ok"] is False]
         assert not failed, (comp["a"], comp["b"], failed)

@@ -116,15 +116,22 @@ def test_tables_and_units(run10):
 
 def test_onset_and_initial_torque_match_model(run10):
     """First contact at the Coulomb limit within 1% of the model's exact onset (same walls), and
-    the torque rebuilt from the wall row at the model's value; sliding contacts at the limit."""
+    the torque rebuilt from the wall row at the model's value; past the onset contacts slide at
+    the limit and none goes beyond it. At L = 10 one to three contacts carry the sliding, and a
+    row may catch them just off it (a slip event unloads them), so the sliding is asserted over
+    the rows past the onset, the cone at the snapshot."""
     r = load(run10)
     exact = simulate(Scene(L=10, kw=r.kw), theta_end=0.0).onset_theta_exact
     assert abs(r.onset() - exact) / exact < 0.01, (r.onset(), exact)
     ops, st = model_state(Scene(L=10, kw=r.kw))
     tau = wall_torque(ops, *wall_reactions(ops, st.N0, st.T0, st.q0, 0.0))
     assert abs(r.history()["torque_row"].iloc[0] - tau) / abs(tau) < 0.01
+    h = r.history()
+    past = h[h["theta"] > r.onset() + 0.1]
+    assert (past["n_sliding"] >= 1).mean() >= 0.8, past["n_sliding"].tolist()
     c = r.contacts(3.0)
-    assert c["sliding"].sum() >= 1 and c["ratio"].max() < 1 + 1e-6
+    assert c["ratio"].max() < 1 + 1e-6 and c["ratio"].max() > 0.999
+    assert c["sliding"].sum() == h["n_sliding"].iloc[-1]
 
 
 def test_cache_reuses_and_invalidates(engine, cache, run10):

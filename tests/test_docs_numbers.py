@@ -14,6 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import dem_reference
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 NUMBER = r"[+-]?\d[\d,]*(?:\.\d+)?(?:e[+-]?\d+)?"
@@ -791,6 +793,13 @@ def test_dem_rate_ladder_at_low_friction():
     _check(text, rf"LIGGGHTS' robust onset at a\s+quarter of the rate was then ({NUMBER})% late",
            [100 * lg0.robust_rel.iloc[2]], "the old count")
     assert lg0.robust_rel.isna().iloc[-1]  # "at an eighth not reached before theta 0.7"
+    (ye,) = by_engine(_csv("dem_rate_ladder_L100_mu0.1_yade_even.csv"))[:1]
+    re_ = list(100 * ye.robust_rel)
+    _check(text, rf"its first slip comes ({NUMBER})%, ({NUMBER})%, ({NUMBER})% and ({NUMBER})% early, its robust onset "
+           rf"({NUMBER})% early,\s+({NUMBER})% late, ({NUMBER})% early and ({NUMBER})% late, and its row's T is ({NUMBER})%, "
+           rf"({NUMBER})%, ({NUMBER})% and ({NUMBER})% off",
+           list(-100 * ye.fine_rel) + [-re_[0], re_[1], -re_[2], re_[3]] + list(100 * ye.row_T_rel_l2), "even ladder")
+    assert (ye.fine_rel.abs() < 0.01).all() and ye.row_T_rel_l2.iloc[2] <= ye.row_T_rel_l2.min() + 0.001
 
 
 def test_dem_kn_ladder():
@@ -1032,7 +1041,8 @@ def test_how_yades_wall_lands_moves_its_onset():
     s = json.loads((ROOT / "docs/results/compare_L100_mu0.1/summary.json").read_text())
     y = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
          for r in c["rows"]}
-    assert y["onset theta"]["b"] == comp.onset  # the report's YADE run lands as this row's
+    # the report's YADE run lands evenly since: its onset is the even landing's row (the test below)
+    assert y["onset theta"]["b"] != comp.onset
 
 
 def test_liggghts_onset_does_not_depend_on_the_history_spacing():
@@ -1052,11 +1062,17 @@ def test_liggghts_onset_does_not_depend_on_the_history_spacing():
 
 
 def test_the_even_landing_removes_most_of_the_spacing_dependence():
-    """docs/dem_protocol.md: YADE's onset at the two spacings with the even landing (the patch's
-    CSV), and its spread against the committed landing's."""
+    """docs/dem_protocol.md: YADE's onset at the two spacings with the even landing (measured as a
+    patch before it was the code), its spread against the short last step's, and the patch's run
+    with the comparison's rows being the committed Fig. 4 report's YADE run (the same onset to the
+    bit: the landing measured is the code's)."""
     even, now = _csv("yade_landing_L100_mu0.1_even.csv"), _csv("yade_landing_L100_mu0.1.csv")
     e1, e3 = (even[even.yade_damping_elastic == d].set_index("history") for d in (0.1, 0.3))
-    assert (ROOT / "benchmarks/patches/yade_even_landing.patch").is_file()
+    s = json.loads((ROOT / "docs/results/compare_L100_mu0.1/summary.json").read_text())
+    y = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
+         for r in c["rows"]}
+    assert y["onset theta"]["b"] == e1.loc["the comparison's"].onset
+    assert s["driving"]["yade"] == dem_reference.get_engine("yade").driving
     _check(_doc("docs/dem_protocol.md"), rf"the two spacings put the onset ({NUMBER})% and ({NUMBER})% early "
            rf"\(({NUMBER}) points apart\) and, at damping 0.3,\s+({NUMBER})% late and ({NUMBER})% early "
            rf"\(({NUMBER}) points;",

@@ -3,6 +3,7 @@ import json
 import re
 from pathlib import Path
 
+import dem_reference
 from comparisons.report import README_BEGIN, README_END, folder_label, readme_block
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -245,6 +246,14 @@ def test_readme_names_the_reports_made_before_todays_protocol():
               for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
               if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
     assert coarse == named | {"compare_L100_mu0.3", "compare_L100_mu1.0"}, coarse
+    # and the reports whose YADE runs were made before its wall landed evenly on the rows (a report
+    # records each engine's driving since): the same four
+    yade_driving = dem_reference.get_engine("yade").driving
+    short_step = {f.relative_to(results).parts[0]
+                  for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
+                  if "yade" in json.loads(f.read_text())["protocols"]
+                  and json.loads(f.read_text()).get("driving", {}).get("yade") != yade_driving}
+    assert short_step == coarse, short_step
     assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
             "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
             "onsets are read from rows 0.02 apart.") in text

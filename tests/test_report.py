@@ -162,3 +162,14 @@ def test_the_run_times_say_how_the_dem_runs_were_scheduled(extra, said):
     summary = dict(total_seconds=10.0, engines={}, dem_waited_seconds={"yade": 1.0, "liggghts": 1.0},
                    run_seconds={"yade": 1.0, "liggghts": 1.0}, **extra)
     assert said in " ".join(R.closing_sections(summary, {}))
+
+
+def test_run_times_say_how_each_engines_wall_met_the_rows(pair):
+    """The versions list gives each engine's driving from the summary (a report made before a
+    change of the driving has none, and says nothing of it)."""
+    a, b, rows, det, summary = pair
+    with_driving = dict(summary, driving={"standin": "turns in whole steps"})
+    md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)],
+                       {"slip maps": "slip_maps.png"}, with_driving)
+    assert "- standin: stand-in 1.0; its wall turns in whole steps" in md
+    assert "- standin: stand-in 1.0\n" in _text(pair)

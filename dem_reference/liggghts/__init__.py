@@ -64,6 +64,7 @@ class LiggghtsEngine(Engine):
     name = "liggghts"
     title = "LIGGGHTS"
     packages = ("liggghts", "openmpi-bin")
+    driving = "turns at the set rate, its steps per history row rounded to whole steps"
     write_command = "write-deck"
     Options = LiggghtsOptions
     progress_prefixes = ("DEM_PROGRESS", "DEM_SETTLED", "DEM_CHECKPOINT", "DEM_STOPPED", "DEM_DONE", "DEM_ERROR",

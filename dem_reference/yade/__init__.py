@@ -34,6 +34,7 @@ class YadeEngine(Engine):
     name = "yade"
     title = "YADE"
     packages = ("yade",)
+    driving = "lands on every history row in whole steps at one rate a little below the set one"
     write_command = "write-script"
     Options = YadeOptions
     progress_prefixes = ("PROGRESS", "SETTLED", "RELAX", "DAMPING", "CHECKPOINT", "RESUMED", "STOPPED", "DONE")

@@ -587,22 +587,20 @@ for k_event in range(event0, len(events)):
     alpha_t = theta_t * RAD_PER_THETA
     while alpha < alpha_t * (1 - 1e-13):
         w = rate_now(ratio, near, ub_rate)
-        n = int((alpha_t - alpha) / (w * O.dt))
-        if n >= 1:
-            n = min(n, EVERY)
-            turn.angularVelocity = SPIN * w
-            move_wall_particles(SPIN * w)
-            for _ in range(n):
-                O.step()
-            alpha += n * w * O.dt
-            phase = "elastic" if ratio < P["elastic_ratio"] else ("fast" if w == P["rate_fast"] else "slow")
-            iterations[phase] += n
-        else:
-            # the last partial step lands exactly on the event's theta
-            turn.angularVelocity = SPIN * (alpha_t - alpha) / O.dt
-            move_wall_particles(SPIN * (alpha_t - alpha) / O.dt)
+        # Land on the event in whole steps at one rate a little below w: a short last step would
+        # drop the wall's speed once per row, and the onset would then move with the history's
+        # spacing (1.22 points of Fig. 4's onset between rows every 0.02 and every 0.002,
+        # docs/dem_protocol.md "How YADE's wall lands on a history row").
+        need = max(1, int(math.ceil((alpha_t - alpha) / (w * O.dt) - 1e-9)))
+        w_land = (alpha_t - alpha) / (need * O.dt)
+        n = min(need, EVERY)
+        turn.angularVelocity = SPIN * w_land
+        move_wall_particles(SPIN * w_land)
+        for _ in range(n):
             O.step()
-            alpha = alpha_t
+        alpha = alpha_t if n == need else alpha + n * w_land * O.dt
+        phase = "elastic" if ratio < P["elastic_ratio"] else ("fast" if w == P["rate_fast"] else "slow")
+        iterations[phase] += n
         if NEED_UB:
             ub_rate = unbalanced()
         if WATCH:
