@@ -1079,6 +1079,11 @@ def test_the_even_landing_removes_most_of_the_spacing_dependence():
            [-100 * e1.loc["every 0.002"].onset_rel, -100 * e1.loc["the comparison's"].onset_rel,
             100 * e1.onset_rel_spread.iloc[0], 100 * e3.loc["every 0.002"].onset_rel,
             -100 * e3.loc["the comparison's"].onset_rel, 100 * e3.onset_rel_spread.iloc[0]], "even landing")
+    _check(_doc("README.md"), rf"a drop of the wall's speed per row that moved Fig. 4's onset by ({NUMBER}) points\s+"
+           rf"between rows every 0.002 and the report's \(`benchmarks/results/yade_landing_L100_mu0.1.csv`;\s+"
+           rf"({NUMBER}) points landing evenly",
+           [100 * now[now.yade_damping_elastic == 0.1].onset_rel_spread.iloc[0], 100 * e1.onset_rel_spread.iloc[0]],
+           "README even landing")
     for d in (0.1, 0.3):  # "removes most of it": under half of the committed landing's spread
         assert even[even.yade_damping_elastic == d].onset_rel_spread.max() < \
             0.5 * now[now.yade_damping_elastic == d].onset_rel_spread.max()

@@ -70,12 +70,13 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     yade_clean = sorted({mu for s in _committed_summaries().values() for mu in [s["scene"]["mu"]]
                          if s["scene"]["L"] == 30 and any("undetermined" in c for c in s["comparisons"])}
                         - {mu for mu, pair, _, _ in fails if pair.endswith("vs YADE")})
-    assert yade_clean == [0.1, 0.2, 0.3, 0.5]
-    assert "agrees with YADE on every asserted measure at L = 30 for mu = 0.1, 0.2, 0.3 and 0.5" in text
+    assert yade_clean == [0.1, 0.2, 0.3]
+    assert "agrees with YADE on every asserted measure at L = 30 for mu = 0.1, 0.2 and 0.3" in text
     # every failing row, as the text names it: (engine side, mu, kind of measure)
     named = {("YADE", 0.7, "zone angle"), ("YADE", 1.0, "robust onset"), ("LIGGGHTS", 0.1, "robust onset"),
              ("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 0.7, "zone angle"), ("LIGGGHTS", 1.0, "total slip"),
-             ("LIGGGHTS", 1.0, "zone angle"), ("LIGGGHTS", 0.5, "slipped set Jaccard distance")}
+             ("LIGGGHTS", 1.0, "zone angle"), ("LIGGGHTS", 0.5, "slipped set Jaccard distance"),
+             ("YADE", 0.5, "slipped set Jaccard distance")}
     found = {(pair.split(" vs ")[1], mu, _kind(m)) for mu, pair, m, _ in fails}
     assert found == named, found ^ named
 
@@ -91,14 +92,17 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     lig = {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.startswith("model") and pair.endswith("LIGGGHTS")}
     jac = (0.5, "slipped set Jaccard distance")
     assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig - {jac}
+    # against YADE the default scene's slipped set is the one failing row at mu = 0.5
+    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.endswith("vs YADE") and mu == 0.5} == {jac}
     default = json.loads((ROOT / "docs" / "results" / "compare_L30" / "summary.json").read_text())
     row = {(c["a"], c["b"]): r for c in default["comparisons"] for r in c["rows"]
            if r["measure"] == "slipped set Jaccard distance, theta=14"}
     lr, yr, er = row[("model, rigid walls", "LIGGGHTS")], row[("model, rigid walls", "YADE")], row[("YADE", "LIGGGHTS")]
-    assert lr["status"] == "fail" and yr["status"] == er["status"] == "pass"
-    assert (f"the slipped set at theta = 14, a Jaccard distance of {lr['diff']:.3f} between the model's and "
-            f"LIGGGHTS', against a {lr['target']:g} target that its variants' 2u = {2 * lr['u']:.3f} does not widen; "
-            f"YADE's is {yr['diff']:.3f}, and the engines' {er['diff']:.3f}") in text
+    assert lr["status"] == yr["status"] == "fail" and er["status"] == "pass"
+    assert (f"the slipped set at theta = 14, a Jaccard distance of {yr['diff']:.3f} between the model's and "
+            f"YADE's and {lr['diff']:.3f} between the model's and LIGGGHTS', against a {lr['target']:g} target that "
+            f"their variants' 2u = {2 * yr['u']:.3f} and {2 * lr['u']:.3f} do not widen; the engines' is "
+            f"{er['diff']:.3f})") in text
 
 
 def test_readme_lists_every_kind_of_not_determined_row():
@@ -117,10 +121,10 @@ def test_readme_lists_every_kind_of_not_determined_row():
     assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if "zone angle" in m} == {"YADE vs LIGGGHTS"}
 
 
-def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_against_yade():
+def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_between_the_engines():
     """Every committed report, the paper's two scenes among them, is decided by V&V 20 with each
     side's variants, YADE settled to settle_tol_for(L = 100); the default scene passes
-    everything against YADE and between the engines, and one row fails against LIGGGHTS."""
+    everything between the engines, and one row fails against each engine."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
     for name in ("compare_L100_mu0.5", "compare_L100_mu0.1"):
@@ -131,10 +135,10 @@ def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_
     default = json.loads((results / "compare_L30" / "summary.json").read_text())
     assert all("undetermined" in c for c in default["comparisons"])
     by_pair = {(c["a"], c["b"]): c for c in default["comparisons"]}
-    assert all(c["passed"] == c["asserted"] for (a, b), c in by_pair.items() if b == "YADE" or a == "YADE")
-    assert all(c["failed"] == 1 for (a, b), c in by_pair.items() if a.startswith("model") and b == "LIGGGHTS")
+    assert all(c["passed"] == c["asserted"] for (a, b), c in by_pair.items() if a == "YADE")
+    assert all(c["failed"] == 1 for (a, b), c in by_pair.items() if a.startswith("model"))
     assert ("The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every asserted "
-            "measure against YADE and between the engines, and fails one against LIGGGHTS (above).") in text
+            "measure between the engines and fails one against each engine (above).") in text
 
 
 def test_readme_says_fig3s_verdict_as_its_report_has_it():
@@ -254,6 +258,7 @@ def test_readme_names_the_reports_made_before_todays_protocol():
                   if "yade" in json.loads(f.read_text())["protocols"]
                   and json.loads(f.read_text()).get("driving", {}).get("yade") != yade_driving}
     assert short_step == coarse, short_step
+    assert "apart. Their YADE runs also landed with the short step per row (under YADE above)." in text
     assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
             "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
             "onsets are read from rows 0.02 apart.") in text
