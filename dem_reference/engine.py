@@ -36,6 +36,10 @@ DEFAULT_CACHE = Path(os.environ.get("DEM_CACHE", Path.home() / ".cache" / "kitsu
 # A request whose estimated time steps exceed this is refused before any engine starts: far above
 # what the paper's scenes take (docs/dem_protocol.md, "The cost bound"), far below a mistyped theta_end
 MAX_TIME_STEPS = 1e9
+# The round-off variant's jitter of the start (Protocol.start_jitter, in m g / k_n): measured
+# first on the default scene, where YADE's slipped set at theta = 14 moved by 0.04 in Jaccard
+# distance with the way its wall met the history rows alone, more than its other variants spread it
+START_JITTER = 1e-3
 
 
 class Engine:
@@ -127,10 +131,15 @@ class Engine:
     def uncertainty_variants(self, protocol: Protocol, options) -> list:
         """``[(label, protocol, options)]``: runs of the same scene that are physically equivalent
         to ``(protocol, options)``, whose spread is this engine's uncertainty in a comparison.
-        Every engine: half the wall rate (a quasi-static result must not depend on it)."""
+        Every engine: half the wall rate (a quasi-static result must not depend on it), and the
+        disks started off their sites by ``START_JITTER`` (round-off's ensemble: the late state,
+        where the zones compete, goes another way with it; the other variants change the driving
+        and may keep the late state's path)."""
         half = protocol.replace(rate=0.5 * protocol.rate,
                                 rate_elastic=None if protocol.rate_elastic is None else 0.5 * protocol.rate_elastic)
-        return [("half the rate", half, options)]
+        return [("half the rate", half, options),
+                (f"disks started off their sites by {START_JITTER:g} m g / k_n", protocol.replace(start_jitter=START_JITTER),
+                 options)]
 
     def make_options(self, **given):
         """The engine's options from keyword values (None: the default); RequestError for an

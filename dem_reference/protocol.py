@@ -67,6 +67,10 @@ class Protocol:
     settle_max_t0   give up settling after this many elastic times ``sqrt(m/k_n)``
     settle_start    ``'lattice'`` (undeformed) or ``'model'`` (the linear model's frictionless
                     equilibrium, skipping the slow soft modes of the normal-spring lattice)
+    start_jitter    each disk starts off its start by a normal random offset of this standard
+                    deviation per coordinate, in the displacement unit ``m g / k_n`` (the same
+                    offsets for every engine: ``Geometry.start_jitter``); 0 places them exactly.
+                    The round-off variant of an engine's uncertainty (``Engine.uncertainty_variants``)
     units           the DEM's physical units
     """
 
@@ -91,6 +95,7 @@ class Protocol:
     max_kinetic: float = 1e-3
     settle_max_t0: float = 30000.0
     settle_start: str = "lattice"
+    start_jitter: float = 0.0
     units: Units = DEFAULT_UNITS
 
     def __post_init__(self):
@@ -120,6 +125,8 @@ class Protocol:
             raise ProtocolError(f"near_limit must be in (0, 1), got {self.near_limit!r}")
         if self.settle_start not in ("lattice", "model"):
             raise ProtocolError(f"settle_start must be 'lattice' or 'model', got {self.settle_start!r}")
+        if not (is_real(self.start_jitter) and 0.0 <= self.start_jitter <= 1.0):
+            raise ProtocolError(f"start_jitter must be a number in [0, 1] (units of m g / k_n), got {self.start_jitter!r}")
         if not (is_real(self.elastic_ratio) and 0.0 < self.elastic_ratio < 1.0):
             raise ProtocolError(f"elastic_ratio must be in (0, 1), got {self.elastic_ratio}")
         if not (is_real(self.theta_end) and self.theta_end >= 0):
@@ -172,6 +179,9 @@ class Protocol:
         d = dataclasses.asdict(self)
         d["snapshots"] = list(self.snapshots)
         d["history_fine"] = list(self.history_fine)
+        if d["start_jitter"] == 0.0:
+            # the exact start: left out so that every run made before the field keeps its cache key
+            del d["start_jitter"]
         return d
 
     def replace(self, **kw) -> "Protocol":

@@ -1,6 +1,9 @@
 """The protocol's checks and what each engine makes of it (no engine is run here)."""
 from __future__ import annotations
 
+import json
+
+import numpy as np
 import pytest
 from engine_helpers import deck_text
 
@@ -171,3 +174,40 @@ def test_fine_rows_in_the_turns_last_part_chunk_dump_there_too():
     assert set(p.history_thetas()) <= {round(t, 12) for t in planned.values()}
     n_h = dg.turning_plan()[0]
     assert n_h % 10 == 0 and len(planned) == 156 + 9 * 15  # chunk 15 and the rest: 15 rows, 10 frames each
+
+
+@pytest.mark.parametrize("bad", [-1e-3, float("nan"), 2.0, "x"])
+def test_a_start_jitter_outside_zero_to_one_unit_is_refused(bad):
+    with pytest.raises(ProtocolError, match="start_jitter"):
+        Protocol(start_jitter=bad)
+
+
+def test_without_jitter_the_inputs_and_the_key_are_those_of_the_runs_made_before_it():
+    """start_jitter = 0 leaves the protocol's dict (part of every run's cache key) and both
+    engines' inputs as they were; with it, both engines start every disk off by the same offsets,
+    of the asked size (the sample's standard deviation within 10% over the L = 30 scene's 465
+    disks), from the lattice or from the model's state alike."""
+    yade, lig = dem_reference.get_engine("yade"), dem_reference.get_engine("liggghts")
+    assert "start_jitter" not in Protocol().to_dict()
+    assert Protocol(start_jitter=1e-3).to_dict()["start_jitter"] == 1e-3
+    scene = Scene(L=30)
+    for settle_start in ("lattice", "model"):
+        p0 = Protocol(settle_start=settle_start)
+        p1 = p0.replace(start_jitter=1e-3)
+        y0, y1 = (next(iter(yade.inputs(scene, p, yade.Options()).values())) for p in (p0, p1))
+        assert ("START = None" in y0) == (settle_start == "lattice") and "START = [" in y1
+        start = lambda text: np.array(json.loads(text.split("START = ", 1)[1].split("\n", 1)[0]))  # noqa: E731
+        dy = start(y1).reshape(-1, 2) - (0.0 if settle_start == "lattice" else start(y0).reshape(-1, 2))
+        l0, l1 = (lig.inputs(scene, p, lig.Options())["lattice.data"] for p in (p0, p1))
+        xy = [np.array([[float(v) for v in ln.split()[4:6]] for ln in t.split("Atoms")[1].strip().splitlines()])
+              for t in (l0, l1)]
+        # LIGGGHTS' frame turns the model's: compare the offsets' sizes, disk by disk, to a few ulp
+        # of its coordinates (up to ~40 here: 7e-15), what a difference of two positions can carry
+        dl = xy[1] - xy[0]
+        unit = Protocol().units.displacement
+        np.testing.assert_allclose(np.hypot(*dl.T), np.hypot(*dy.T), rtol=0, atol=2e-14)
+        assert abs(dy.std() / (1e-3 * unit) - 1) < 0.1
+    # every engine's variants carry the round-off one
+    for e in (yade, lig):
+        labels = {label: q for label, q, _ in e.uncertainty_variants(Protocol(), e.Options())}
+        assert labels["disks started off their sites by 0.001 m g / k_n"].start_jitter == 1e-3

@@ -114,9 +114,9 @@ def _header(scene: Scene, protocol: Protocol, p: dict) -> str:
 
 
 def _start_text(g: Geometry) -> str:
-    if g.protocol.settle_start == "lattice":
+    if g.protocol.settle_start == "lattice" and g.protocol.start_jitter == 0.0:
         return "None"
-    return "[" + ",".join(f"{v:.9e}" for v in g.start_displacements().ravel()) + "]"
+    return "[" + ",".join(f"{v:.9e}" for v in g.start_offsets().ravel()) + "]"
 
 
 def script_text(scene: Scene, protocol: Protocol | None = None, options: YadeOptions | None = None) -> str:
