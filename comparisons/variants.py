@@ -7,7 +7,9 @@ their sites would have them. Round-off (a ``1e-12`` change of ``Psi^0``) does no
 competition of the zones, and a change of the radii alone does not enter the linear model at
 all; the turned contacts do (measured: ``benchmarks/results/model_variants_L30_mu*.csv``, by
 ``benchmarks/bench_model_variants.py``). Each engine declares its own variants
-(``Engine.uncertainty_variants``: half the rate, another damping).
+(``Engine.uncertainty_variants``: half the rate, the disks started off their sites by a
+thousandth of ``m g / k_n``, which sets the late chaos on another path as the turned contacts do
+the model's, and YADE's other damping).
 
 A model run is a cache entry (``linmodel.cache``) keyed by everything that determines it, the
 model's code included, so a rerun of a comparison reuses it; the runs are independent tasks,

@@ -157,25 +157,9 @@ class Geometry:
         f = np.concatenate([np.abs(st.N0), np.abs(np.asarray(Rx)).ravel(), np.abs(np.asarray(Re)).ravel()])
         return float(f.mean()) * self.units.force
 
-    def start_jitter(self) -> np.ndarray:
-        """Each disk's offset from its start (DEM lengths, shape (n, 2)): normal, of standard
-        deviation ``protocol.start_jitter`` displacement units per coordinate, seed 1, the same
-        for every engine; zeros without jitter. A thousandth of ``m g / k_n`` is about 1e-12 of a
-        diameter: tens of ulp of a coordinate at L = 100, far below any force the model resolves,
-        and enough to set the DEM's late chaos on another path."""
-        n = self.scene.n_sites
-        if self.protocol.start_jitter == 0.0:
-            return np.zeros((n, 2))
-        rng = np.random.default_rng(1)
-        return rng.standard_normal((n, 2)) * self.protocol.start_jitter * self.units.displacement
-
-    def start_offsets(self) -> np.ndarray:
-        """Where each disk starts relative to its lattice site (DEM lengths, shape (n, 2)): the
-        model's frictionless equilibrium or nothing (``settle_start``), plus the jitter."""
-        base = self.start_displacements() if self.protocol.settle_start == "model" else np.zeros((self.scene.n_sites, 2))
-        return base + self.start_jitter()
-
     def start_positions(self) -> np.ndarray:
-        """Where the disks are placed: the lattice, or the model's settled state (protocol), each
-        off it by the protocol's jitter."""
-        return self.ref_positions() + self.start_offsets()
+        """Where the disks are placed: the lattice, or the model's settled state (protocol)."""
+        pos = self.ref_positions()
+        if self.protocol.settle_start == "model":
+            pos = pos + self.start_displacements()
+        return pos

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ..start import start_positions
 from .layout import DeckGeometry
 
 
@@ -18,7 +19,7 @@ def data_text(dg: DeckGeometry) -> str:
     g = dg.g
     u = g.units
     fr = dg.frame
-    lig = fr.to_lig(g.start_positions())
+    lig = fr.to_lig(start_positions(g))
     nodes = np.vstack([fr.to_lig(dg.wall_nodes(w)) for w in ("xi", "eta")] + [lig])
     lo, hi = nodes.min(axis=0) - 2.0 * g.D, nodes.max(axis=0) + 2.0 * g.D
     density = u.m / (math.pi * g.a ** 2)   # 2-D: mass = density * area

@@ -18,6 +18,7 @@ from linmodel.scene import Scene
 from ..geometry import Geometry
 from ..options import EngineOptions, fraction, option
 from ..protocol import Protocol
+from ..start import start_offsets
 
 TEMPLATE = Path(__file__).with_name("scene_template.py")
 SCRIPT = "scene.py"
@@ -116,7 +117,7 @@ def _header(scene: Scene, protocol: Protocol, p: dict) -> str:
 def _start_text(g: Geometry) -> str:
     if g.protocol.settle_start == "lattice" and g.protocol.start_jitter == 0.0:
         return "None"
-    return "[" + ",".join(f"{v:.9e}" for v in g.start_offsets().ravel()) + "]"
+    return "[" + ",".join(f"{v:.9e}" for v in start_offsets(g).ravel()) + "]"
 
 
 def script_text(scene: Scene, protocol: Protocol | None = None, options: YadeOptions | None = None) -> str:
