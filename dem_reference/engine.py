@@ -168,7 +168,10 @@ class Engine:
 
 
 def post_processing_files(engine: Engine) -> list:
-    """The source files whose code turns the engine's raw output into the result."""
+    """The source files whose code turns the engine's raw output into the result. Any change of
+    their text is a new key for every run of the engine, so every cached run is made again (hours
+    at L = 100): what only writes inputs lives elsewhere (``start``, each engine's writers), and
+    the inputs' text is in the key on its own."""
     mods = (frames, fileformat, geometry, *engine.post_processing())
     return sorted({Path(inspect.getfile(m)).resolve() for m in mods})
 

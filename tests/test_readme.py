@@ -76,7 +76,7 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     named = {("YADE", 0.7, "zone angle"), ("YADE", 1.0, "robust onset"), ("LIGGGHTS", 0.1, "robust onset"),
              ("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 0.7, "zone angle"), ("LIGGGHTS", 1.0, "total slip"),
              ("LIGGGHTS", 1.0, "zone angle"), ("LIGGGHTS", 0.5, "slipped set Jaccard distance"),
-             ("YADE", 0.5, "slipped set Jaccard distance")}
+             ("YADE", 0.5, "slipped set Jaccard distance"), ("YADE", 0.5, "total slip")}
     found = {(pair.split(" vs ")[1], mu, _kind(m)) for mu, pair, m, _ in fails}
     assert found == named, found ^ named
 
@@ -92,8 +92,9 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     lig = {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.startswith("model") and pair.endswith("LIGGGHTS")}
     jac = (0.5, "slipped set Jaccard distance")
     assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig - {jac}
-    # against YADE the default scene's slipped set is the one failing row at mu = 0.5
-    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.endswith("vs YADE") and mu == 0.5} == {jac}
+    # against YADE the default scene's slipped set and total slip are the failing rows at mu = 0.5
+    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.endswith("vs YADE") and mu == 0.5} == \
+        {jac, (0.5, "total slip")}
     default = json.loads((ROOT / "docs" / "results" / "compare_L30" / "summary.json").read_text())
     row = {(c["a"], c["b"]): r for c in default["comparisons"] for r in c["rows"]
            if r["measure"] == "slipped set Jaccard distance, theta=14"}
@@ -102,7 +103,14 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     assert (f"the slipped set at theta = 14, a Jaccard distance of {yr['diff']:.3f} between the model's and "
             f"YADE's and {lr['diff']:.3f} between the model's and LIGGGHTS', against a {lr['target']:g} target that "
             f"their variants' 2u = {2 * yr['u']:.3f} and {2 * lr['u']:.3f} do not widen; the engines' is "
-            f"{er['diff']:.3f})") in text
+            f"{er['diff']:.3f};") in text
+    (ts,) = [r for c in default["comparisons"] for r in c["rows"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
+             and r["measure"] == "total slip, theta=16"]
+    assert ts["status"] == "fail" and ts["diff"] > 0
+    assert (f"the rigid-wall model's total slip at theta = 16, {100 * ts['diff']:.1f}% below YADE's against a "
+            f"{100 * ts['target']:g}% target and 2u = {200 * ts['u']:.1f}%)") in text
+    for engine in ("YADE", "LIGGGHTS"):  # the round-off variant is among the ones that spread it
+        assert any("disks started off their sites" in v for v in default["variants"][engine]), engine
 
 
 def test_readme_lists_every_kind_of_not_determined_row():
@@ -136,9 +144,9 @@ def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_
     assert all("undetermined" in c for c in default["comparisons"])
     by_pair = {(c["a"], c["b"]): c for c in default["comparisons"]}
     assert all(c["passed"] == c["asserted"] for (a, b), c in by_pair.items() if a == "YADE")
-    assert all(c["failed"] == 1 for (a, b), c in by_pair.items() if a.startswith("model"))
+    assert all(c["failed"] >= 1 for (a, b), c in by_pair.items() if a.startswith("model"))
     assert ("The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every asserted "
-            "measure between the engines and fails one against each engine (above).") in text
+            "measure between the engines and fails one or two against each engine (above).") in text
 
 
 def test_readme_says_fig3s_verdict_as_its_report_has_it():
@@ -259,6 +267,16 @@ def test_readme_names_the_reports_made_before_todays_protocol():
                   and json.loads(f.read_text()).get("driving", {}).get("yade") != yade_driving}
     assert short_step == coarse, short_step
     assert "apart. Their YADE runs also landed with the short step per row (under YADE above)." in text
+    # and the reports made before each engine's round-off variant (the disks started off their sites)
+    no_jitter = set()
+    for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json")):
+        s = json.loads(f.read_text())
+        engines = [e for e in ("YADE", "LIGGGHTS") if e.lower() in s["protocols"]]
+        if any(not any("disks started off their sites" in v for v in s["variants"].get(e, [])) for e in engines):
+            no_jitter.add(f.relative_to(results).parts[0])
+    assert no_jitter == coarse | {"compare_L100_mu0.1"}, no_jitter
+    assert ("Those four and Fig. 4's (`compare_L100_mu0.1`) were made before each engine's round-off variant "
+            "(under \"Reading the report\"): their engines' u comes from the other variants alone.") in text
     assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
             "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
             "onsets are read from rows 0.02 apart.") in text
