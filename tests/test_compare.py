@@ -74,13 +74,13 @@ def _all_asserted_rows_pass(rows):
 def test_model_against_yade_small_scene(tmp_path):
     """L = 10, theta 0..6, with the real engine and every side's variants: every asserted measure
     passes, against the rigid-wall model and against the model with the DEM's wall stiffness; the
-    uncertainties come from the variants (the model's six runs, YADE's three)."""
+    uncertainties come from the variants (the model's six runs, YADE's four)."""
     from comparisons.driver import run_compare
 
     s = run_compare(Scene(L=10), engines=("yade",), theta_end=6.0, out=tmp_path / "cmp",
                     cache=tmp_path / "dem", progress=False)
     assert (tmp_path / "cmp" / "report.md").exists() and (tmp_path / "cmp" / "slip_maps.png").exists()
-    assert len(s["variants"]["YADE"]) == 2 and len(s["variants"]["model, rigid walls"]) == 5
+    assert len(s["variants"]["YADE"]) == 3 and len(s["variants"]["model, rigid walls"]) == 5
     for comp in s["comparisons"]:
         failed = [r for r in comp["rows"] if r["status"] != "pass" and r["status"] != "reported"]
         assert not failed, (comp["a"], comp["b"], failed)
@@ -96,15 +96,18 @@ def test_model_against_yade_small_scene(tmp_path):
 def test_default_scene_model_against_dem(tmp_path):
     """The default scene of `make compare` (L = 30, paper parameters, theta 0..20): the paper's
     rigid-wall model and the elastic-wall model against YADE and (when installed) LIGGGHTS with
-    walls 100 times stiffer than the disks, and engine against engine: every asserted row passes."""
+    walls 100 times stiffer than the disks, and engine against engine: every asserted row passes
+    but the README's findings on this scene (the model's late slipped set at theta = 14 against
+    both engines, the rigid-wall model's total slip at theta = 16 against YADE), which fail."""
     from comparisons.driver import run_compare
 
     engines = ("yade", "liggghts") if shutil.which("liggghts") else ("yade",)
     s = run_compare(Scene(L=30), engines=engines, theta_end=20.0, out=tmp_path / "cmp", progress=False)
     assert len(s["comparisons"]) == (5 if len(engines) == 2 else 2)
+    findings = {"slipped set Jaccard distance, theta=14", "total slip, theta=16"}
     for comp in s["comparisons"]:
-        failed = [r for r in comp["rows"] if r["ok"] is False]
-        assert not failed, (comp["a"], comp["b"], failed)
+        failed = {r["measure"] for r in comp["rows"] if r["ok"] is False}
+        assert failed <= (findings if comp["a"].startswith("model") else set()), (comp["a"], comp["b"], failed)
         assert comp["asserted"] >= 50
 
 

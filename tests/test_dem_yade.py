@@ -137,15 +137,18 @@ def test_yade_batch_table_drives_the_script(tmp_path):
 
 def test_runs_that_differ_in_how_the_wall_turns_or_in_mu_share_one_settling_and_give_the_bits_of_their_own(
         tmp_path, monkeypatch):
-    """A comparison's YADE run and its two variants (half the rate, the other elastic-phase
-    damping), and the same scene at another friction (a sweep over mu), load one settled state,
-    made once, and each result is bit for bit the run that settled by itself
-    (resume_helpers.assert_same_result: every snapshot array and the history)."""
+    """A comparison's YADE run and its variants that turn the wall otherwise (half the rate, the
+    other elastic-phase damping), and the same scene at another friction (a sweep over mu), load
+    one settled state, made once, and each result is bit for bit the run that settled by itself
+    (resume_helpers.assert_same_result: every snapshot array and the history). The round-off
+    variant starts its disks elsewhere, so it settles on its own (its inputs:
+    tests/test_protocol.py)."""
     from resume_helpers import assert_same_result
 
     scene, base = Scene(L=10), Protocol(theta_end=3.0, snapshots=(1.0, 3.0))
     requests = [(scene, base, YADE.Options())] + [(scene, p, o) for _, p, o in
-                                                   YADE.uncertainty_variants(base, YADE.Options())]
+                                                   YADE.uncertainty_variants(base, YADE.Options())
+                                                   if p.start_jitter == 0.0]
     requests.append((Scene(L=10, mu=0.2), base, YADE.Options()))  # its onset (near 1) is inside theta 3
     assert len(requests) == 4
     shared = [run(s, p, tmp_path / "shared", options=o, progress=False) for s, p, o in requests]
@@ -196,7 +199,7 @@ def test_runs_started_together_wait_for_one_settling(tmp_path, monkeypatch):
 
     monkeypatch.setattr(S, "execute", counted)
     scene, base = Scene(L=8), Protocol(theta_end=1.0, snapshots=(1.0,))
-    (_, half, opts), _ = YADE.uncertainty_variants(base, YADE.Options())
+    (_, half, opts), *_ = YADE.uncertainty_variants(base, YADE.Options())
     out, errors = {}, []
 
     def go(name, p, o):
