@@ -609,35 +609,30 @@ def test_fig4s_verdict_numbers():
     lo, lr = rows[("model, rigid walls", "LIGGGHTS", onset)], rows[("model, rigid walls", "LIGGGHTS", robust)]
     e, er = rows[("YADE", "LIGGGHTS", onset)], rows[("YADE", "LIGGGHTS", robust)]
     text = _doc("README.md")
-    _check(text, rf"YADE's first contact reaches its limit ({NUMBER})% after the model's and its robust "
-           rf"onset comes ({NUMBER})% after the model's: both within the 1% target \(and inside the bound its own "
-           rf"variants set, 2u = ({NUMBER})% and ({NUMBER})%: half the rate and the other damping move them\); but YADE.s wall lands .*? "
-           rf"LIGGGHTS' first contact reaches its limit ({NUMBER})% before the model's and its robust onset ({NUMBER})% "
-           rf"before it, both within the 1% target \(its runs settled to 1e-7, above\); the robust onset is not "
-           rf"determined: its half-rate run moves it \(u = ({NUMBER})%, against the 1% target\). Between the engines "
-           rf"the onsets differ by ({NUMBER})% and ({NUMBER})%: the first contact's passes inside the bound their "
-           rf"variants set \(2u = ({NUMBER})%\), the robust onset is not determined.",
-           [100 * y["diff"], 100 * yr["diff"], 200 * y["u"], 200 * yr["u"], -100 * lo["diff"], -100 * lr["diff"],
-            100 * lr["u_b"], -100 * e["diff"], -100 * er["diff"], 200 * e["u"]], "Fig. 4 verdict")
+    _check(text, rf"YADE's first contact reaches its limit ({NUMBER})% before the model's and its robust onset comes\s+"
+           rf"({NUMBER})% before the model's \(inside the bound its own variants set, 2u = ({NUMBER})% and ({NUMBER})%: half\s+"
+           rf"the rate and the other damping move them\)",
+           [-100 * y["diff"], -100 * yr["diff"], 200 * y["u"], 200 * yr["u"]], "Fig. 4 YADE")
+    land = _csv("yade_landing_L100_mu0.1.csv").set_index("history")
+    short = land[np.isclose(land.yade_damping_elastic.astype(float), 0.1)]
+    _check(text, rf"with the short landing step it came ({NUMBER})% after the model's with the report's\s+rows and "
+           rf"({NUMBER})% before it with rows every 0.002",
+           [100 * short.loc["the comparison's"].onset_rel, -100 * short.loc["every 0.002"].onset_rel], "Fig. 4 short step")
+    _check(text, rf"LIGGGHTS' first contact reaches its limit\s+({NUMBER})% before the model's and its robust onset "
+           rf"({NUMBER})% before it \(its runs settled to 1e-7,\s+above\); the robust onset is not determined: its "
+           rf"half-rate run moves it \(u = ({NUMBER})%, against\s+the 1% target\). Between the engines the onsets "
+           rf"differ by ({NUMBER})% and ({NUMBER})%",
+           [-100 * lo["diff"], -100 * lr["diff"], 100 * lr["u_b"], -100 * e["diff"], 100 * er["diff"]], "Fig. 4 LIGGGHTS")
     _check(text, rf"contacts turned by 1e-6 xi\): u = ({NUMBER}) degrees for the mean over the windows "
            rf"ending at theta 14-20", [rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 zone spread")
     assert y["status"] == yr["status"] == lo["status"] == e["status"] == "pass"
-    assert y["diff"] > 0 and yr["diff"] > 0 and lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 and er["diff"] < 0
+    assert y["diff"] < 0 and yr["diff"] < 0 and lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 < er["diff"]
     assert lr["status"] == er["status"] == "not determined" and lr["u_b"] > lr["target"]
-    assert abs(e["diff"]) <= 2 * e["u"]  # "passes inside the bound their variants set"
-    # "met against the model by both engines and missed between the engines"
-    within = {k: abs(r["diff"]) <= r["target"] for k, r in
-              {"y": y, "yr": yr, "lo": lo, "lr": lr, "e": e, "er": er}.items()}
-    assert within == {"y": True, "yr": True, "lo": True, "lr": True, "e": False, "er": False}, within
-    assert ("So the 1% target on Fig. 4's onsets is met against the model by both engines and missed between the "
-            "engines, where YADE's landing is what is measured to part them") in text
-    # with YADE's rows every 0.002 (yade_landing_L100_mu0.1.csv, damping 0.1) against LIGGGHTS' report values
-    land = _csv("yade_landing_L100_mu0.1.csv")
-    fine = land[(land.history == "every 0.002") & np.isclose(land.yade_damping_elastic.astype(float), 0.1)].iloc[0]
-    _check(text, rf"with YADE's rows every 0.002 the engines' first contacts are ({NUMBER})% apart and their robust "
-           rf"onsets ({NUMBER})%", [100 * (1 - lo["b"] / float(fine["onset"])), 100 * (1 - lr["b"] / float(fine["robust_onset"]))],
-           "YADE fine rows against LIGGGHTS")
-    assert s["variants"]["LIGGGHTS"] == ["LIGGGHTS, half the rate"]
+    # "every onset is within the 1% target on every pair" (the issue's target for Fig. 4)
+    onsets = [r for (a, b, m), r in rows.items() if m in (onset, robust)]
+    assert len(onsets) == 10 and all(abs(r["diff"]) <= r["target"] == 0.01 for r in onsets)
+    assert "no row fails on any pair, and every onset is within the 1% target on every pair." in text
+    assert s["driving"]["yade"] == dem_reference.get_engine("yade").driving
 
 
 def test_yade_damping_lead():
@@ -988,11 +983,11 @@ def test_the_fine_history_window_and_the_onsets_read_with_it():
     assert abs(float(y["value_b"]) / 0.02 - round(float(y["value_b"]) / 0.02)) > 1e-3  # not a coarse row
     m0, r0 = float(my["value_a"]), float(mr["value_a"])
     vals = [float(y["value_b"]), float(y["value_a"]), float(lig["value_b"]), float(lig["value_a"])]
-    _check(text, rf"LIGGGHTS' first contact reaches its limit at theta ({NUMBER}) \(-({NUMBER})% of the model's "
-           rf"({NUMBER})\) and YADE's at ({NUMBER}) \(\+({NUMBER})%\); their robust onsets come at ({NUMBER}) and "
-           rf"({NUMBER}) \(-({NUMBER})% and \+({NUMBER})% of the model's ({NUMBER})\)",
-           [vals[0], 100 * (1 - vals[0] / m0), m0, vals[1], 100 * (vals[1] / m0 - 1), vals[2], vals[3],
-            100 * (1 - vals[2] / r0), 100 * (vals[3] / r0 - 1), r0], "the onsets read with the fine rows")
+    _check(text, rf"LIGGGHTS' first contact reaches its limit at theta ({NUMBER}) \(({NUMBER})% of the model's "
+           rf"({NUMBER})\) and YADE's at ({NUMBER})\s+\(({NUMBER})%, its wall landing evenly on the rows, below\); their "
+           rf"robust onsets come at ({NUMBER}) and\s+({NUMBER}) \(({NUMBER})% and ({NUMBER})% of the model's ({NUMBER})\)",
+           [vals[0], 100 * (vals[0] / m0 - 1), m0, vals[1], 100 * (vals[1] / m0 - 1), vals[2], vals[3],
+            100 * (vals[2] / r0 - 1), 100 * (vals[3] / r0 - 1), r0], "the onsets read with the fine rows")
 
 
 def test_the_whole_comparison_of_fig4s_scene_from_an_empty_cache():
@@ -1035,9 +1030,6 @@ def test_how_yades_wall_lands_moves_its_onset():
            rf"points apart; the robust onset moves with it \(({NUMBER}) and ({NUMBER}) points\)",
            [-100 * e3.onset_rel, 100 * c3.onset_rel, 100 * e3.onset_rel_spread, 100 * every.robust_rel_spread,
             100 * e3.robust_rel_spread], "landing, damping 0.3")
-    _check(_doc("README.md"), rf"instead of the report's its first contact comes ({NUMBER})% before the model's:\s+"
-           rf"({NUMBER}) points of the history's spacing alone",
-           [-100 * every.onset_rel, 100 * every.onset_rel_spread], "README landing")
     s = json.loads((ROOT / "docs/results/compare_L100_mu0.1/summary.json").read_text())
     y = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
          for r in c["rows"]}
