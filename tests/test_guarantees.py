@@ -317,7 +317,16 @@ def test_a_scene_starting_in_tension_warns(tmp_path):
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["warnings"] == r.summary["warnings"]
 
 
-def test_a_ctrl_c_while_a_snapshot_folder_is_written_waits_until_it_is_in_place(tmp_path):
+@pytest.fixture
+def python_ctrl_c():
+    """SIGINT as an interactive Python has it: a shell that starts a command in the background
+    hands it SIGINT ignored, and then no Ctrl-C reaches it at all (nothing to test)."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def test_a_ctrl_c_while_a_snapshot_folder_is_written_waits_until_it_is_in_place(tmp_path, python_ctrl_c):
     """The interrupt that make test once caught between a snapshot's writing and its rename (its
     temporary folder left behind), made deterministic: SIGINT arrives inside the folder's block;
     the block runs to its end, the folder is in place whole, and KeyboardInterrupt comes after."""
@@ -338,7 +347,7 @@ def test_a_ctrl_c_while_a_snapshot_folder_is_written_waits_until_it_is_in_place(
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
 
 
-def test_a_second_ctrl_c_while_a_snapshot_folder_is_written_stops_at_once_and_leaves_no_part(tmp_path):
+def test_a_second_ctrl_c_while_a_snapshot_folder_is_written_stops_at_once_and_leaves_no_part(tmp_path, python_ctrl_c):
     from linmodel.outdir import TMP_PREFIX, OutputFolder
 
     with OutputFolder(tmp_path / "out", "test") as o:
