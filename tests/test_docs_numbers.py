@@ -1053,6 +1053,19 @@ def test_liggghts_onset_does_not_depend_on_the_history_spacing():
     assert apart < 100 * landing.onset_rel_spread.min() / 10  # a tenth of YADE's at the least
 
 
+def test_the_round_off_variants_spread_on_the_default_scene():
+    """docs/dem_protocol.md: each engine's u of the late slipped set and total slip on the default
+    scene, from its report's rows (the engines' pair: u_a YADE's, u_b LIGGGHTS'), with the
+    round-off variant among the runs."""
+    s = json.loads((ROOT / "docs/results/compare_L30/summary.json").read_text())
+    rows = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("YADE", "LIGGGHTS") for r in c["rows"]}
+    jac, ts = rows["slipped set Jaccard distance, theta=14"], rows["total slip, theta=16"]
+    assert len(s["variants"]["YADE"]) == 3 and len(s["variants"]["LIGGGHTS"]) == 2
+    _check(_doc("docs/dem_protocol.md"), rf"uncertainty of the slipped set at theta = 14 is ({NUMBER}) \(YADE\) and "
+           rf"({NUMBER}) \(LIGGGHTS\) in Jaccard\s+distance, of the total slip at theta = 16 ({NUMBER})% and ({NUMBER})%",
+           [jac["u_a"], jac["u_b"], 100 * ts["u_a"], 100 * ts["u_b"]], "round-off spread")
+
+
 def test_the_even_landing_removes_most_of_the_spacing_dependence():
     """docs/dem_protocol.md: YADE's onset at the two spacings with the even landing (measured as a
     patch before it was the code), its spread against the short last step's, and the patch's run
