@@ -611,7 +611,7 @@ def test_fig4s_verdict_numbers():
     text = _doc("README.md")
     _check(text, rf"YADE's first contact reaches its limit ({NUMBER})% before the model's and its robust onset comes\s+"
            rf"({NUMBER})% before the model's \(inside the bound its own variants set, 2u = ({NUMBER})% and ({NUMBER})%: half\s+"
-           rf"the rate and the other damping move them\)",
+           rf"the rate, the other damping and the round-off move them\)",
            [-100 * y["diff"], -100 * yr["diff"], 200 * y["u"], 200 * yr["u"]], "Fig. 4 YADE")
     land = _csv("yade_landing_L100_mu0.1.csv").set_index("history")
     short = land[np.isclose(land.yade_damping_elastic.astype(float), 0.1)]
@@ -619,15 +619,15 @@ def test_fig4s_verdict_numbers():
            rf"({NUMBER})% before it with rows every 0.002",
            [100 * short.loc["the comparison's"].onset_rel, -100 * short.loc["every 0.002"].onset_rel], "Fig. 4 short step")
     _check(text, rf"LIGGGHTS' first contact reaches its limit\s+({NUMBER})% before the model's and its robust onset "
-           rf"({NUMBER})% before it \(its runs settled to 1e-7,\s+above\); the robust onset is not determined: its "
-           rf"half-rate run moves it \(u = ({NUMBER})%, against\s+the 1% target\). Between the engines the onsets "
-           rf"differ by ({NUMBER})% and ({NUMBER})%",
+           rf"({NUMBER})% before it \(its runs settled to 1e-7,\s+above\); its variants spread the robust onset by "
+           rf"u = ({NUMBER})%, just inside the 1% target \(with\s+the half-rate run alone it was 1.16%, and the row was "
+           rf"not determined\). Between the engines\s+the onsets differ by ({NUMBER})% and ({NUMBER})%",
            [-100 * lo["diff"], -100 * lr["diff"], 100 * lr["u_b"], -100 * e["diff"], 100 * er["diff"]], "Fig. 4 LIGGGHTS")
     _check(text, rf"contacts turned by 1e-6 xi\): u = ({NUMBER}) degrees for the mean over the windows "
            rf"ending at theta 14-20", [rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 zone spread")
-    assert y["status"] == yr["status"] == lo["status"] == e["status"] == "pass"
+    assert y["status"] == yr["status"] == lo["status"] == lr["status"] == e["status"] == er["status"] == "pass"
     assert y["diff"] < 0 and yr["diff"] < 0 and lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 < er["diff"]
-    assert lr["status"] == er["status"] == "not determined" and lr["u_b"] > lr["target"]
+    assert lr["u_b"] < lr["target"] and len(s["variants"]["LIGGGHTS"]) == 2  # the round-off run decides it
     # "every onset is within the 1% target on every pair" (the issue's target for Fig. 4)
     onsets = [r for (a, b, m), r in rows.items() if m in (onset, robust)]
     assert len(onsets) == 10 and all(abs(r["diff"]) <= r["target"] == 0.01 for r in onsets)

@@ -217,9 +217,8 @@ def test_readme_says_the_L100_mu1_verdict_as_its_report_has_it():
 
 
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
-    """The first lines on Fig. 4's scene (L = 100, mu = 0.1): no pair fails, the model agrees with
-    YADE on every asserted measure on both wall variants, and what is not determined is LIGGGHTS'
-    robust onset, on every pair with LIGGGHTS."""
+    """The first lines on Fig. 4's scene (L = 100, mu = 0.1): every asserted measure passes on every
+    pair, both engines' variants (the round-off one among them) deciding every row."""
     text = " ".join((ROOT / "README.md").read_text().split())
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
     by_pair = {(c["a"], c["b"]): c for c in s["comparisons"]}
@@ -228,11 +227,8 @@ def test_readme_says_fig4s_verdict_as_its_report_has_it():
     assert all(c["passed"] == c["asserted"] for c in yade)
     n = {c["asserted"] for c in yade}
     assert len(n) == 1 and f"on the paper's Fig. 4 scene (L = 100, mu = 0.1: {n.pop()} of" in text
-    nd = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "not determined"}
-    assert nd == {(a, b, "robust onset theta (a tenth of the first slip's row)") for (a, b) in by_pair
-                  if b == "LIGGGHTS"}, nd
-    assert ("where no pair fails and LIGGGHTS' robust onset is not determined (its own half-rate run moves it by "
-            "more than the 1% target)") in text
+    assert all(c["passed"] == c["asserted"] for c in by_pair.values()) and len(by_pair) == 5
+    assert "where every asserted measure passes on every pair, LIGGGHTS' and YADE's included" in text
 
 
 def test_readme_names_the_reports_made_before_todays_protocol():
@@ -274,9 +270,9 @@ def test_readme_names_the_reports_made_before_todays_protocol():
         engines = [e for e in ("YADE", "LIGGGHTS") if e.lower() in s["protocols"]]
         if any(not any("disks started off their sites" in v for v in s["variants"].get(e, [])) for e in engines):
             no_jitter.add(f.relative_to(results).parts[0])
-    assert no_jitter == coarse | {"compare_L100_mu0.1"}, no_jitter
-    assert ("Those four and Fig. 4's (`compare_L100_mu0.1`) were made before each engine's round-off variant "
-            "(under \"Reading the report\"): their engines' u comes from the other variants alone.") in text
+    assert no_jitter == coarse, no_jitter
+    assert ("Those four were made before each engine's round-off variant (under \"Reading the report\"): their "
+            "engines' u comes from the other variants alone.") in text
     assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
             "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
             "onsets are read from rows 0.02 apart.") in text
