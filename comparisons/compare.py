@@ -6,7 +6,10 @@ relative where the measure is a size), T its target (a fixed tolerance, the floo
 ``u = sqrt(u_a^2 + u_b^2)`` the validation uncertainty: ``u_a``, ``u_b`` the standard
 uncertainties of each side's value, measured from that side's variants (``Side.variants``:
 physically equivalent runs, the model's wall stiffness, step and a perturbation, each engine's
-rate and damping). The rule, ``decide``:
+rate, damping and start). A side's value is the mean over its runs (the side and its variants),
+and a field's or set's E the mean distance over every pair of runs of the two sides
+(``side_value``, ``side_distance``); the E of the two reference runs alone is kept beside it
+(``Row.diff_ref``). The rule, ``decide``:
 
 * **not determined** if ``u > T`` (the sides themselves do not fix the measure to its target:
   ``2 u`` exceeds twice it), whatever E is; never counted as passing;
@@ -67,6 +70,9 @@ class Row:
     target: float | None = None
     u_a: float = 0.0
     u_b: float = 0.0
+    diff_ref: object = None  # E of the two reference runs alone (no variants): for the reader
+    a_ref: object = None  # the reference runs' values (a and b are the sides', over their runs)
+    b_ref: object = None
 
     @property
     def asserted(self) -> bool:
@@ -97,7 +103,8 @@ class Row:
     def as_dict(self):
         return dict(measure=self.measure, theta=self.theta, a=self.a, b=self.b, diff=self.diff,
                     tolerance=self.tolerance, status=self.status, ok=self.ok, target=self.target,
-                    u_a=self.u_a, u_b=self.u_b, u=self.u, bound=self.bound)
+                    u_a=self.u_a, u_b=self.u_b, u=self.u, bound=self.bound, diff_ref=self.diff_ref,
+                    a_ref=self.a_ref, b_ref=self.b_ref)
 
 
 @dataclass
@@ -130,16 +137,44 @@ def runs(side) -> list:
     return [side] + list(getattr(side, "variants", []) or [])
 
 
+def _finite(vals) -> list:
+    return [float(v) for v in vals if v is not None and np.isfinite(v)]
+
+
+def side_value(side, f):
+    """A side's value of a scalar measure ``f``: the mean over its runs that have one, or None
+    when the side's own run has none (a measure a side never reaches is not averaged into one).
+
+    The reference run is one draw of its side; in a late, chaotic state it may lie at the edge of
+    its side's runs (at L = 30, theta 14, YADE's reference run is the farthest of its runs from
+    the model), so an E from it alone scatters as much as one run does. The mean over the runs
+    has less scatter; u stays the spread of one run (``u_value``), because most variants are
+    systematic choices (rate, damping, wall stiffness) that averaging does not remove."""
+    ref = f(side)
+    if ref is None or not np.isfinite(ref):
+        return ref
+    return float(np.mean(_finite(f(s) for s in runs(side))))
+
+
+def side_distance(a, b, dist):
+    """E of a field or set measure: the mean of ``dist`` over every pair of a run of ``a`` and a
+    run of ``b`` (the same expectation as one pair's distance, less scatter); None when the two
+    reference runs have no distance."""
+    ref = dist(b, a)
+    if ref is None or not np.isfinite(ref):
+        return ref
+    return float(np.mean(_finite(dist(y, x) for x in runs(a) for y in runs(b))))
+
+
 def u_value(side, f, relative: bool) -> float:
-    """Sample standard deviation of ``f`` over the side's runs (relative to the side's own value
-    for a relative measure); 0 with fewer than two finite values."""
-    vals = [f(s) for s in runs(side)]
-    vals = [float(v) for v in vals if v is not None and np.isfinite(v)]
+    """Sample standard deviation of ``f`` over the side's runs (relative to the side's value,
+    ``side_value``, for a relative measure); 0 with fewer than two finite values."""
+    vals = _finite(f(s) for s in runs(side))
     if len(vals) < 2:
         return 0.0
     sd = float(np.std(vals, ddof=1))
     if relative:
-        ref = f(side)
+        ref = side_value(side, f)
         return sd / abs(ref) if ref not in (None, 0) and np.isfinite(ref) else 0.0
     return sd
 
@@ -147,8 +182,7 @@ def u_value(side, f, relative: bool) -> float:
 def u_distance(side, dist) -> float:
     """For a field or a set, the RMS distance of each variant to the side, over sqrt(2): the
     standard deviation of one run about the mean if the runs scatter alike."""
-    d = [dist(v, side) for v in runs(side)[1:]]
-    d = [x for x in d if x is not None and np.isfinite(x)]
+    d = _finite(dist(v, side) for v in runs(side)[1:])
     return float(np.sqrt(np.mean(np.square(d)) / 2.0)) if d else 0.0
 
 
@@ -161,24 +195,30 @@ def _tol_text(target, relative=True, unit=""):
 
 
 def value_row(name, a, b, f, target, relative=True, theta=None, unit="", asserted=True) -> Row:
-    """A row of a scalar measure ``f(side)``: E = b/a - 1 (relative) or b - a."""
-    va, vb = f(a), f(b)
-    E = _rel(va, vb) if relative else (None if va is None or vb is None else vb - va)
+    """A row of a scalar measure ``f(side)``: E = b/a - 1 (relative) or b - a, of the sides'
+    values (``side_value``)."""
+    def err(x, y):
+        return _rel(x, y) if relative else (None if x is None or y is None else y - x)
+
+    va, vb, ra, rb = side_value(a, f), side_value(b, f), f(a), f(b)
+    E, E_ref = err(va, vb), err(ra, rb)
     if not asserted:
-        return Row(name, va, vb, E, "reported", REPORTED, theta)
+        return Row(name, va, vb, E, "reported", REPORTED, theta, diff_ref=E_ref, a_ref=ra, b_ref=rb)
     ua, ub = u_value(a, f, relative), u_value(b, f, relative)
     return Row(name, va, vb, E, _tol_text(target, relative, unit), decide(E, target, math.hypot(ua, ub)), theta,
-               target, ua, ub)
+               target, ua, ub, E_ref, ra, rb)
 
 
 def distance_row(name, a, b, dist, target, theta=None, values=(None, None), asserted=True) -> Row:
-    """A row of a field or set measure: E = ``dist(b, a)``, each side's u from its variants."""
-    E = dist(b, a)
+    """A row of a field or set measure: E = ``side_distance``, each side's u from its variants;
+    ``values`` are the reference runs' (set sizes, say)."""
+    E, E_ref = side_distance(a, b, dist), dist(b, a)
     if not asserted:
-        return Row(name, values[0], values[1], E, "reported", REPORTED, theta)
+        return Row(name, values[0], values[1], E, "reported", REPORTED, theta, diff_ref=E_ref, a_ref=values[0],
+                   b_ref=values[1])
     ua, ub = u_distance(a, dist), u_distance(b, dist)
     return Row(name, values[0], values[1], E, f"E <= max({target:.3g}, 2u)", decide(E, target, math.hypot(ua, ub)),
-               theta, target, ua, ub)
+               theta, target, ua, ub, E_ref, values[0], values[1])
 
 
 # --- the measures ------------------------------------------------------------------------------
@@ -284,19 +324,23 @@ def torque_rows(a, b, tol):
     th = th[(th > 0) & (th <= min(tol["slip_torque_until"], a.history["theta"].max()))]
     if not th.size:
         return
-    ta, tb = _torque(a, th), _torque(b, th)
-    with np.errstate(divide="ignore", invalid="ignore"):  # a zero model torque is no scale: never a 0/0
-        E = np.where(ta != 0, tb / np.where(ta != 0, ta, 1.0) - 1, np.where(tb == 0, 0.0, np.inf))
 
-    def u_of(side):
-        rs = runs(side)
-        if len(rs) < 2:
+    def rel(ta, tb):
+        with np.errstate(divide="ignore", invalid="ignore"):  # a zero model torque is no scale: never a 0/0
+            return np.where(ta != 0, tb / np.where(ta != 0, ta, 1.0) - 1, np.where(tb == 0, 0.0, np.inf))
+
+    va, vb = (np.array([_torque(s, th) for s in runs(x)]) for x in (a, b))
+    ta, tb = va.mean(axis=0), vb.mean(axis=0)  # each side's value: the mean over its runs (side_value)
+    E, E_ref = rel(ta, tb), rel(va[0], vb[0])
+
+    def u_of(v):
+        if len(v) < 2:
             return np.zeros(th.shape)
-        v = np.array([_torque(s, th) for s in rs])
+        m = v.mean(axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(v[0] != 0, np.std(v, axis=0, ddof=1) / np.abs(v[0]), 0.0)
+            return np.where(m != 0, np.std(v, axis=0, ddof=1) / np.abs(m), 0.0)
 
-    ua, ub = u_of(a), u_of(b)
+    ua, ub = u_of(va), u_of(vb)
     target = tol["torque_rel"]
     status = [decide(float(e), target, float(np.hypot(x, y))) for e, x, y in zip(E, ua, ub)]
     bounds = np.maximum(target, COVERAGE * np.hypot(ua, ub))
@@ -308,7 +352,7 @@ def torque_rows(a, b, tol):
         k = next(i for i, s in enumerate(status) if s == UNDETERMINED)
     yield Row(f"wall torque, theta<={min(tol['slip_torque_until'], float(th.max())):g} (the worst theta)",
               float(ta[k]), float(tb[k]), float(E[k]), _tol_text(target), verdict, float(th[k]), target,
-              float(ua[k]), float(ub[k]))
+              float(ua[k]), float(ub[k]), float(E_ref[k]), float(va[0][k]), float(vb[0][k]))
 
 
 def orientation_rows(a, b, common, tol, details):

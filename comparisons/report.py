@@ -18,7 +18,8 @@ from . import measures as M
 from .compare import COVERAGE, FAIL, PASS, TOL, UNDETERMINED, _fmt
 
 ROW_FIELDS = ["pair", "measure", "theta", "side_a", "side_b", "value_a", "value_b", "difference", "target", "u_a",
-              "u_b", "u", "bound", "status", "tolerance", "pass"]
+              "u_b", "u", "bound", "status", "tolerance", "pass", "difference_of_reference_runs",
+              "value_a_of_reference_run", "value_b_of_reference_run"]
 CLAIM_FIELDS = ["side", "claim", "theta", "value", "limit", "holds"]
 
 # Measured explanations of rows, as data (explanations.json): which pairs, the scene (L, mu) they
@@ -61,7 +62,8 @@ def rows_csv(results) -> str:
                             side_b=b.name, value_a=r.a, value_b=r.b, difference=r.diff, target=r.target,
                             u_a=r.u_a if r.asserted else None, u_b=r.u_b if r.asserted else None,
                             u=r.u if r.asserted else None, bound=r.bound, status=r.status, tolerance=r.tolerance,
-                            **{"pass": "" if r.ok is None else r.ok}))
+                            difference_of_reference_runs=r.diff_ref,
+                            value_a_of_reference_run=r.a_ref, value_b_of_reference_run=r.b_ref, **{"pass": "" if r.ok is None else r.ok}))
     return buf.getvalue()
 
 
@@ -121,7 +123,10 @@ def verdict_section(summary) -> list:
     lines = ["## Verdict", "",
              f"Each asserted measure: its comparison error E against max(target, {COVERAGE:g} u), u the root sum of "
              "squares of both sides' measured standard uncertainties (ASME V&V 20); *not determined* where u exceeds "
-             "the target (the sides themselves do not fix the measure), never counted as passing.", ""]
+             "the target (the sides themselves do not fix the measure), never counted as passing. E is of the sides' "
+             "values, each the mean over the side's runs (for a field or a slipped set: the mean distance over every "
+             "pair of a run of each side); the E of the two reference runs alone is in rows.csv "
+             "(difference_of_reference_runs) and beside each row below that fails.", ""]
     for c in summary["comparisons"]:
         lines.append(f"- **{c['a']}** against **{c['b']}**: {c['passed']} pass, {c['failed']} fail, "
                      f"{c['undetermined']} not determined, of {c['asserted']} asserted measures.")
@@ -140,7 +145,8 @@ def uncertainty_section(summary) -> list:
     lines = ["## Each side's uncertainty", "",
              "Each side's standard uncertainty of a measure is the sample standard deviation of its value over "
              "the side and its variants (for fields and slipped sets: the RMS distance of each variant to the "
-             "side, over sqrt(2)); a side without variants has u = 0 (not measured).", ""]
+             "side, over sqrt(2)): the spread of one run, not of the mean, since most variants are systematic "
+             "choices that averaging does not remove; a side without variants has u = 0 (not measured).", ""]
     for side, names in v.items():
         lines.append(f"- {side}: " + (", ".join(names) if names else "no variants (u = 0)"))
     return lines + [""]
@@ -153,8 +159,9 @@ def failures_section(results) -> list:
     if not bad:
         return []
     lines = ["## Rows that fail or are not determined", "",
-             "| pair | measure | side a | side b | E | target | u_a | u_b | max(target, 2u) | verdict | note |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| pair | measure | side a | side b | E | E of the reference runs | target | u_a | u_b | max(target, 2u) "
+             "| verdict | note |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     notes: list[str] = []
     for a, b, r in bad:
         why = explanation_for(f"{side_key(a)} vs {side_key(b)}", b.scene.L, b.scene.mu, r.measure, r.diff)
@@ -164,7 +171,7 @@ def failures_section(results) -> list:
                 notes.append(why)
             cell = f"[{notes.index(why) + 1}]"
         lines.append(f"| {a.name} vs {b.name} | {r.measure} | {_cell(r.a)} | {_cell(r.b)} | {_cell(r.diff)} | "
-                     f"{_cell(r.target)} | {_cell(r.u_a)} | {_cell(r.u_b)} | {_cell(r.bound)} | {r.status} | {cell} |")
+                     f"{_cell(r.diff_ref)} | {_cell(r.target)} | {_cell(r.u_a)} | {_cell(r.u_b)} | {_cell(r.bound)} | {r.status} | {cell} |")
     if notes:
         lines += ["", "Measured explanations (each measured over the range of E it is shown for; none changes a "
                   "verdict):", ""] + [f"{k}. {why}" for k, why in enumerate(notes, 1)]
@@ -337,7 +344,9 @@ def folder_label(folder, s: dict) -> str:
 def verdict_markdown(summaries: dict) -> str:
     """The verdict table of several comparisons: ``{folder label: summary}`` -> markdown. A report
     made before the V&V 20 verdict (no ``undetermined`` count: fixed tolerances, no measured
-    uncertainty) says so in its rule column and has no not-determined count."""
+    uncertainty) says so in its rule column and has no not-determined count; one made before E
+    was taken over every run of each side (its rows have no ``diff_ref``) says "E of the
+    reference runs"."""
     out = ["| scene | pair | rule | pass | fail | not determined | of asserted | run time of each side (s) |",
            "|---|---|---|---|---|---|---|---|"]
     for label, s in summaries.items():
@@ -345,7 +354,8 @@ def verdict_markdown(summaries: dict) -> str:
             secs = [s.get("run_seconds", {}).get(side.lower()) for side in (c["a"], c["b"])]
             t = " / ".join(f"{x:.0f}" for x in secs if isinstance(x, (int, float)))
             vv20 = "undetermined" in c
-            rule = "V&V 20" if vv20 else "fixed tolerances"
+            rule = (("V&V 20, E of every run" if any("diff_ref" in r for r in c["rows"])
+                     else "V&V 20, E of the reference runs") if vv20 else "fixed tolerances")
             out.append(f"| {label} | {c['a']} vs {c['b']} | {rule} | {c['passed']} | "
                        f"{c.get('failed', c['asserted'] - c['passed'])} | {c['undetermined'] if vv20 else '-'} | "
                        f"{c['asserted']} | {t} |")

@@ -237,7 +237,7 @@ def test_each_sides_uncertainty_is_the_spread_of_its_variants():
     a.variants = [v]
     rows, _ = compare_sides(a, b)
     onset = next(r for r in rows if r.measure == "onset theta")
-    want = np.std([a.onset, v.onset], ddof=1) / a.onset  # the sample std of the two, relative
+    want = np.std([a.onset, v.onset], ddof=1) / np.mean([a.onset, v.onset])  # the two's sample std, relative
     assert onset.u_a == pytest.approx(want, rel=1e-9) and onset.u_b == 0 and onset.u > 0
     # a made-up variant whose onset is 5% off: the onset is not determined to 1%
     a.variants = [dataclasses.replace(v, onset=1.07 * a.onset)]
@@ -245,6 +245,39 @@ def test_each_sides_uncertainty_is_the_spread_of_its_variants():
     onset = next(r for r in rows if r.measure == "onset theta")
     assert onset.status == UNDETERMINED and onset.ok is False
     assert verdict(rows)["undetermined"] >= 1 and verdict(rows)["passed"] < verdict(rows)["asserted"]
+
+
+def test_each_sides_value_is_the_mean_of_its_runs_and_a_distance_the_mean_over_pairs_of_runs():
+    """E from every run of both sides, on hand-made runs: a scalar's E is of the means of each
+    side's runs, a set's E the mean Jaccard distance over every pair of a run of each side (worked
+    out by hand below); the reference runs' E is kept beside it; a side whose own run has no
+    value gives no E (a failing row), whatever its variants have."""
+    from types import SimpleNamespace as NS
+
+    from comparisons.compare import FAIL, distance_row, value_row
+
+    def side(vals, sets):
+        runs = [NS(val=v, set=frozenset(x), variants=[]) for v, x in zip(vals, sets)]
+        runs[0].variants = runs[1:]
+        return runs[0]
+
+    a = side([1.0, 1.2], [{1, 2, 3}, {1, 2, 4}])
+    b = side([1.1, 1.3, 1.5], [{1, 2, 3}, {2, 3, 5}, {1, 2, 3}])
+    r = value_row("x", a, b, lambda s: s.val, 0.5)
+    assert (r.a, r.b) == (pytest.approx(1.1), pytest.approx(1.3))
+    assert r.diff == pytest.approx(1.3 / 1.1 - 1) and r.diff_ref == pytest.approx(0.1)
+    assert (r.a_ref, r.b_ref) == (1.0, 1.1)
+    assert r.u_a == pytest.approx(np.std([1.0, 1.2], ddof=1) / 1.1)
+
+    def jd(x, y):
+        return 1 - len(x.set & y.set) / len(x.set | y.set)
+
+    r = distance_row("set", a, b, jd, 0.9)
+    # pairs (a1,b1) 0, (a1,b2) 1 - 2/4, (a1,b3) 0, (a2,b1) 1 - 2/4, (a2,b2) 1 - 1/5, (a2,b3) 1 - 2/4
+    assert r.diff == pytest.approx((0 + 0.5 + 0 + 0.5 + 0.8 + 0.5) / 6) and r.diff_ref == 0.0
+    a.val = None
+    r = value_row("x", a, b, lambda s: s.val, 0.5)
+    assert r.diff is None and r.status == FAIL
 
 
 def test_the_zone_angle_leaves_the_surface_parallel_front_out():

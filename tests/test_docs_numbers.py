@@ -608,8 +608,11 @@ def test_fig4s_verdict_numbers():
     y, yr = rows[("model, rigid walls", "YADE", onset)], rows[("model, rigid walls", "YADE", robust)]
     lo, lr = rows[("model, rigid walls", "LIGGGHTS", onset)], rows[("model, rigid walls", "LIGGGHTS", robust)]
     e, er = rows[("YADE", "LIGGGHTS", onset)], rows[("YADE", "LIGGGHTS", robust)]
+    ladder = _csv("dem_rate_ladder_L100_mu0.1.csv")
+    ladder = ladder[ladder.engine == "liggghts"]
     text = _doc("README.md")
-    _check(text, rf"YADE's first contact reaches its limit ({NUMBER})% before the model's and its robust onset comes\s+"
+    _check(text, rf"Over its runs YADE's\s+first contact reaches its limit ({NUMBER})% before the model's and its robust "
+           rf"onset comes\s+"
            rf"({NUMBER})% before the model's \(inside the bound its own variants set, 2u = ({NUMBER})% and ({NUMBER})%: half\s+"
            rf"the rate, the other damping and the round-off move them\)",
            [-100 * y["diff"], -100 * yr["diff"], 200 * y["u"], 200 * yr["u"]], "Fig. 4 YADE")
@@ -618,20 +621,31 @@ def test_fig4s_verdict_numbers():
     _check(text, rf"with the short landing step it came ({NUMBER})% after the model's with the report's\s+rows and "
            rf"({NUMBER})% before it with rows every 0.002",
            [100 * short.loc["the comparison's"].onset_rel, -100 * short.loc["every 0.002"].onset_rel], "Fig. 4 short step")
-    _check(text, rf"LIGGGHTS' first contact reaches its limit\s+({NUMBER})% before the model's and its robust onset "
-           rf"({NUMBER})% before it \(its runs settled to 1e-7,\s+above\); its variants spread the robust onset by "
-           rf"u = ({NUMBER})%, just inside the 1% target \(with\s+the half-rate run alone it was 1.16%, and the row was "
-           rf"not determined\). Between the engines\s+the onsets differ by ({NUMBER})% and ({NUMBER})%",
-           [-100 * lo["diff"], -100 * lr["diff"], 100 * lr["u_b"], -100 * e["diff"], 100 * er["diff"]], "Fig. 4 LIGGGHTS")
+    _check(text, rf"LIGGGHTS' first contact reaches its limit\s+({NUMBER})% before the model's \(its reference run "
+           rf"({NUMBER})%\) and its robust onset ({NUMBER})% after it \(its\s+runs settled to 1e-7, above\); its "
+           rf"variants spread the robust onset by u = ({NUMBER})%, just inside\s+the 1% target \(with the half-rate run "
+           rf"alone it was 1.16%, and the row was not determined\).\s+Between the engines the onsets differ by "
+           rf"({NUMBER})% and ({NUMBER})%. LIGGGHTS' first slip scatters from\s+run to run by more than its variants' "
+           rf"u = ({NUMBER})% say: the rate ladder puts it ({NUMBER})%, ({NUMBER})%,\s+({NUMBER})% and ({NUMBER})% early",
+           [-100 * lo["diff"], -100 * lo["diff_ref"], 100 * lr["diff"], 100 * lr["u_b"], -100 * e["diff"],
+            100 * er["diff"], 100 * lo["u_b"]] + list(-100 * ladder.fine_rel), "Fig. 4 LIGGGHTS")
+    assert list(ladder.rate_factor) == [1.0, 0.5, 0.25, 0.125] and (ladder.fine_rel < 0).all()
+    _check(_doc("docs/dem_protocol.md"), rf"but over its three\s+runs, the report's E, it comes ({NUMBER})% early and "
+           rf"the row fails; the rate ladder's four rates\s+scatter it from ({NUMBER})% to ({NUMBER})% early",
+           [-100 * lo["diff"], -100 * ladder.fine_rel.max(), -100 * ladder.fine_rel.min()], "dem_protocol Fig. 4 LIGGGHTS")
     _check(text, rf"contacts turned by 1e-6 xi\): u = ({NUMBER}) degrees for the mean over the windows "
            rf"ending at theta 14-20", [rows[("model, rigid walls", "YADE", zone)]["u_a"]], "Fig. 4 zone spread")
-    assert y["status"] == yr["status"] == lo["status"] == lr["status"] == e["status"] == er["status"] == "pass"
-    assert y["diff"] < 0 and yr["diff"] < 0 and lo["diff"] < 0 and lr["diff"] < 0 and e["diff"] < 0 < er["diff"]
+    assert y["status"] == yr["status"] == lr["status"] == e["status"] == er["status"] == "pass"
+    assert lo["status"] == "fail" and abs(lo["diff"]) > max(lo["target"], 2 * lo["u"])
+    assert y["diff"] < 0 and yr["diff"] < 0 and lo["diff"] < 0 < lr["diff"] and e["diff"] < 0 < er["diff"]
     assert lr["u_b"] < lr["target"] and len(s["variants"]["LIGGGHTS"]) == 2  # the round-off run decides it
-    # "every onset is within the 1% target on every pair" (the issue's target for Fig. 4)
+    # "every other onset is within the 1% target on every pair" (the issue's target for Fig. 4)
     onsets = [r for (a, b, m), r in rows.items() if m in (onset, robust)]
-    assert len(onsets) == 10 and all(abs(r["diff"]) <= r["target"] == 0.01 for r in onsets)
-    assert "no row fails on any pair, and every onset is within the 1% target on every pair." in text
+    missed = {(a, b) for (a, b, m), r in rows.items() if m in (onset, robust) and abs(r["diff"]) > r["target"]}
+    assert len(onsets) == 10 and missed == {("model, rigid walls", "LIGGGHTS"), ("model, k_w = 100", "LIGGGHTS")}
+    assert all(rows[p + (onset,)]["diff"] < -0.01 for p in missed) and all(r["target"] == 0.01 for r in onsets)
+    assert ("one row fails, LIGGGHTS' first contact's onset against the model (both wall variants); every other onset "
+            "is within the 1% target on every pair.") in text
     assert s["driving"]["yade"] == dem_reference.get_engine("yade").driving
 
 
@@ -980,9 +994,10 @@ def test_the_fine_history_window_and_the_onsets_read_with_it():
     first, robust = "onset theta", "robust onset theta (a tenth of the first slip's row)"
     y, lig = rows.loc[("YADE vs LIGGGHTS", first)], rows.loc[("YADE vs LIGGGHTS", robust)]
     my, mr = rows.loc[("model, rigid walls vs YADE", first)], rows.loc[("model, rigid walls vs YADE", robust)]
-    assert abs(float(y["value_b"]) / 0.02 - round(float(y["value_b"]) / 0.02)) > 1e-3  # not a coarse row
-    m0, r0 = float(my["value_a"]), float(mr["value_a"])
-    vals = [float(y["value_b"]), float(y["value_a"]), float(lig["value_b"]), float(lig["value_a"])]
+    ref = "value_{}_of_reference_run"  # the reference runs' onsets: how the fine rows read one run
+    assert abs(float(y[ref.format("b")]) / 0.02 - round(float(y[ref.format("b")]) / 0.02)) > 1e-3  # not a coarse row
+    m0, r0 = float(my[ref.format("a")]), float(mr[ref.format("a")])
+    vals = [float(y[ref.format(k)]) if i < 2 else float(lig[ref.format(k)]) for i, k in enumerate("baba")]
     _check(text, rf"LIGGGHTS' first contact reaches its limit at theta ({NUMBER}) \(({NUMBER})% of the model's "
            rf"({NUMBER})\) and YADE's at ({NUMBER})\s+\(({NUMBER})%, its wall landing evenly on the rows, below\); their "
            rf"robust onsets come at ({NUMBER}) and\s+({NUMBER}) \(({NUMBER})% and ({NUMBER})% of the model's ({NUMBER})\)",
@@ -1043,7 +1058,7 @@ def test_liggghts_onset_does_not_depend_on_the_history_spacing():
     d = _csv("dem_rate_ladder_L100_mu0.1.csv")
     every = d[(d.engine == "liggghts") & (d.rate_factor == 1.0)].iloc[0]
     rows = pd.read_csv(ROOT / "docs/results/compare_L100_mu0.1/rows.csv").set_index(["pair", "measure"])
-    comp = float(rows.loc[("YADE vs LIGGGHTS", "onset theta"), "value_b"])
+    comp = float(rows.loc[("YADE vs LIGGGHTS", "onset theta"), "value_b_of_reference_run"])
     apart = 100 * abs(every.onset_fine - comp) / every.onset_model
     _check(_doc("docs/dem_protocol.md"), rf"its first contact reaches its\s+limit at ({NUMBER}) with a row every 0.002 "
            rf"\(the rate ladder's run at the default rate\) and at\s+({NUMBER}) with the comparison's rows "
@@ -1076,7 +1091,7 @@ def test_the_even_landing_removes_most_of_the_spacing_dependence():
     s = json.loads((ROOT / "docs/results/compare_L100_mu0.1/summary.json").read_text())
     y = {r["measure"]: r for c in s["comparisons"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
          for r in c["rows"]}
-    assert y["onset theta"]["b"] == e1.loc["the comparison's"].onset
+    assert y["onset theta"]["b_ref"] == e1.loc["the comparison's"].onset
     assert s["driving"]["yade"] == dem_reference.get_engine("yade").driving
     _check(_doc("docs/dem_protocol.md"), rf"the two spacings put the onset ({NUMBER})% and ({NUMBER})% early "
            rf"\(({NUMBER}) points apart\) and, at damping 0.3,\s+({NUMBER})% late and ({NUMBER})% early "

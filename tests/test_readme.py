@@ -70,13 +70,12 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     yade_clean = sorted({mu for s in _committed_summaries().values() for mu in [s["scene"]["mu"]]
                          if s["scene"]["L"] == 30 and any("undetermined" in c for c in s["comparisons"])}
                         - {mu for mu, pair, _, _ in fails if pair.endswith("vs YADE")})
-    assert yade_clean == [0.1, 0.2, 0.3]
-    assert "agrees with YADE on every asserted measure at L = 30 for mu = 0.1, 0.2 and 0.3" in text
+    assert yade_clean == [0.1, 0.2, 0.3, 0.5]
+    assert "agrees with YADE on every asserted measure at L = 30 for mu = 0.1, 0.2, 0.3 and 0.5" in text
     # every failing row, as the text names it: (engine side, mu, kind of measure)
     named = {("YADE", 0.7, "zone angle"), ("YADE", 1.0, "robust onset"), ("LIGGGHTS", 0.1, "robust onset"),
              ("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 0.7, "zone angle"), ("LIGGGHTS", 1.0, "total slip"),
-             ("LIGGGHTS", 1.0, "zone angle"), ("LIGGGHTS", 0.5, "slipped set Jaccard distance"),
-             ("YADE", 0.5, "slipped set Jaccard distance"), ("YADE", 0.5, "total slip")}
+             ("LIGGGHTS", 1.0, "zone angle")}
     found = {(pair.split(" vs ")[1], mu, _kind(m)) for mu, pair, m, _ in fails}
     assert found == named, found ^ named
 
@@ -88,28 +87,44 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     assert f"reaches its limit {size(1.0, 'model, rigid walls vs YADE', onset)} later than the model's" in text
     assert f"(the robust onset, {size(0.1, 'model, rigid walls vs LIGGGHTS', onset)} later than the model's)" in text
     assert f"total slip at theta = 3, {size(0.7, 'model, rigid walls vs LIGGGHTS', 'total slip, theta=3')} more" in text
-    # LIGGGHTS against YADE fails where LIGGGHTS against the model does, but the default scene's
+    # at L = 30 LIGGGHTS against YADE fails where LIGGGHTS against the model does
     lig = {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.startswith("model") and pair.endswith("LIGGGHTS")}
-    jac = (0.5, "slipped set Jaccard distance")
-    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig - {jac}
-    # against YADE the default scene's slipped set and total slip are the failing rows at mu = 0.5
-    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.endswith("vs YADE") and mu == 0.5} == \
-        {jac, (0.5, "total slip")}
+    assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig
+    # on Fig. 4's scene LIGGGHTS' first contact fails against the model, not against YADE
+    fig4 = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
+    first = {(c["a"], c["b"]): r for c in fig4["comparisons"] for r in c["rows"] if r["measure"] == "onset theta"}
+    lo, e = first[("model, rigid walls", "LIGGGHTS")], first[("YADE", "LIGGGHTS")]
+    assert lo["status"] == "fail" and e["status"] == "pass" and lo["diff"] < 0 and e["diff"] < 0
+    assert (f"its first contact's onset: over its three runs {-100 * lo['diff']:.2f}% before the model's, against a "
+            f"{100 * lo['target']:g}% target that its variants' 2u = {200 * lo['u']:.2f}% do not widen; its reference "
+            f"run alone is {-100 * lo['diff_ref']:.2f}% early; its robust onset agrees") in text
+    assert len(fig4["variants"]["LIGGGHTS"]) == 2  # "its three runs"
+    assert f"LIGGGHTS' first contact's onset is {-100 * e['diff']:.2f}% from YADE's, which passes" in text
+
+
+def test_the_default_scene_passes_every_row_and_says_what_the_reference_runs_alone_gave():
+    """The default scene (L = 30, mu = 0.5) passes every asserted row on every pair; the README
+    quotes its late rows by E over every run and by the reference runs' E alone (which failed),
+    and that YADE's reference run is the farthest of its runs from the model (measured here from
+    the distances the report's rows hold: the reference run's distance to the model against the
+    mean over every pair)."""
+    text = " ".join((ROOT / "README.md").read_text().split())
     default = json.loads((ROOT / "docs" / "results" / "compare_L30" / "summary.json").read_text())
-    row = {(c["a"], c["b"]): r for c in default["comparisons"] for r in c["rows"]
-           if r["measure"] == "slipped set Jaccard distance, theta=14"}
-    lr, yr, er = row[("model, rigid walls", "LIGGGHTS")], row[("model, rigid walls", "YADE")], row[("YADE", "LIGGGHTS")]
-    assert lr["status"] == yr["status"] == "fail" and er["status"] == "pass"
-    assert (f"the slipped set at theta = 14, a Jaccard distance of {yr['diff']:.3f} between the model's and "
-            f"YADE's and {lr['diff']:.3f} between the model's and LIGGGHTS', against a {lr['target']:g} target that "
-            f"their variants' 2u = {2 * yr['u']:.3f} and {2 * lr['u']:.3f} do not widen; the engines' is "
-            f"{er['diff']:.3f};") in text
-    (ts,) = [r for c in default["comparisons"] for r in c["rows"] if (c["a"], c["b"]) == ("model, rigid walls", "YADE")
-             and r["measure"] == "total slip, theta=16"]
-    assert ts["status"] == "fail" and ts["diff"] > 0
-    assert (f"the rigid-wall model's total slip at theta = 16, {100 * ts['diff']:.1f}% below YADE's against a "
-            f"{100 * ts['target']:g}% target and 2u = {200 * ts['u']:.1f}%)") in text
-    for engine in ("YADE", "LIGGGHTS"):  # the round-off variant is among the ones that spread it
+    assert all(c["failed"] == 0 and c["undetermined"] == 0 and c["passed"] == c["asserted"]
+               for c in default["comparisons"])
+    row = {(c["a"], c["b"], r["measure"]): r for c in default["comparisons"] for r in c["rows"]}
+    jac = "slipped set Jaccard distance, theta=14"
+    yr, lr = row[("model, rigid walls", "YADE", jac)], row[("model, rigid walls", "LIGGGHTS", jac)]
+    ts = row[("model, rigid walls", "YADE", "total slip, theta=16")]
+    # failed by the reference runs' E: beyond the target, which 2u does not widen
+    assert all(r["diff_ref"] > max(r["target"], 2 * r["u"]) for r in (yr, lr))
+    assert yr["diff"] < yr["diff_ref"] and lr["diff"] < lr["diff_ref"]  # the reference runs lie farther
+    assert (f"its slipped set at theta = 14 fails against both engines (a Jaccard distance of {yr['diff_ref']:.3f} "
+            f"from YADE's reference run and {lr['diff_ref']:.3f} from LIGGGHTS', against a {yr['target']:g} target); "
+            f"over every run the distances are {yr['diff']:.3f} and {lr['diff']:.3f}. The rigid-wall model's total "
+            f"slip at theta = 16 is {100 * ts['diff_ref']:.1f}% below YADE's reference run and {100 * ts['diff']:.1f}% "
+            f"below YADE's mean.") in text
+    for engine in ("YADE", "LIGGGHTS"):  # the round-off variant is among the runs
         assert any("disks started off their sites" in v for v in default["variants"][engine]), engine
 
 
@@ -142,11 +157,9 @@ def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_
     assert "fixed tolerances" not in text.split("<!-- verdicts")[1].split("<!-- /verdicts -->")[0]
     default = json.loads((results / "compare_L30" / "summary.json").read_text())
     assert all("undetermined" in c for c in default["comparisons"])
-    by_pair = {(c["a"], c["b"]): c for c in default["comparisons"]}
-    assert all(c["passed"] == c["asserted"] for (a, b), c in by_pair.items() if a == "YADE")
-    assert all(c["failed"] >= 1 for (a, b), c in by_pair.items() if a.startswith("model"))
+    assert all(c["passed"] == c["asserted"] for c in default["comparisons"])
     assert ("The default scene (L = 30, mu = 0.5, `make compare`, here with both engines) passes every asserted "
-            "measure between the engines and fails one or two against each engine (above).") in text
+            "measure on every pair (above).") in text
 
 
 def test_readme_says_fig3s_verdict_as_its_report_has_it():
@@ -217,18 +230,19 @@ def test_readme_says_the_L100_mu1_verdict_as_its_report_has_it():
 
 
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
-    """The first lines on Fig. 4's scene (L = 100, mu = 0.1): every asserted measure passes on every
-    pair, both engines' variants (the round-off one among them) deciding every row."""
+    """The first lines on Fig. 4's scene (L = 100, mu = 0.1): every asserted measure passes against
+    YADE and between the engines; against LIGGGHTS the one failing row is its first contact's
+    onset (the bullet of its own above), every variant (the round-off one among them) deciding."""
     text = " ".join((ROOT / "README.md").read_text().split())
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.1" / "summary.json").read_text())
     by_pair = {(c["a"], c["b"]): c for c in s["comparisons"]}
-    assert all(c["failed"] == 0 for c in by_pair.values())
+    assert len(by_pair) == 5 and all(c["undetermined"] == 0 for c in by_pair.values())
     yade = [by_pair[(m, "YADE")] for m in ("model, rigid walls", "model, k_w = 100")]
-    assert all(c["passed"] == c["asserted"] for c in yade)
+    assert all(c["passed"] == c["asserted"] for c in yade + [by_pair[("YADE", "LIGGGHTS")]])
     n = {c["asserted"] for c in yade}
     assert len(n) == 1 and f"on the paper's Fig. 4 scene (L = 100, mu = 0.1: {n.pop()} of" in text
-    assert all(c["passed"] == c["asserted"] for c in by_pair.values()) and len(by_pair) == 5
-    assert "where every asserted measure passes on every pair, LIGGGHTS' and YADE's included" in text
+    fails = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "fail"}
+    assert fails == {(m, "LIGGGHTS", "onset theta") for m in ("model, rigid walls", "model, k_w = 100")}
 
 
 def test_readme_names_the_reports_made_before_todays_protocol():
@@ -272,7 +286,13 @@ def test_readme_names_the_reports_made_before_todays_protocol():
             no_jitter.add(f.relative_to(results).parts[0])
     assert no_jitter == coarse, no_jitter
     assert ("Those four were made before each engine's round-off variant (under \"Reading the report\"): their "
-            "engines' u comes from the other variants alone.") in text
+            "engines' u comes from the other variants alone; and they were decided by the E of the reference runs "
+            "alone (the verdict table's rule column), not of every run.") in text
+    # and the reports decided by the reference runs' E alone (rows without the reference runs' E beside)
+    ref_only = {f.relative_to(results).parts[0]
+                for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
+                if not all("diff_ref" in r for c in json.loads(f.read_text())["comparisons"] for r in c["rows"])}
+    assert ref_only == coarse, ref_only
     assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
             "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
             "onsets are read from rows 0.02 apart.") in text

@@ -117,8 +117,9 @@ def test_failing_rows_are_listed_with_the_tested_value_and_an_explanation_only_w
     md = R.report_text(linmodel.Scene(L=12), {"standin": Protocol()}, 1e-3, [a], [b], [(a, b, rows, det)], {},
                        summary)
     fail = _fail_table(md)
-    assert fail and fail[1][1] == "onset theta" and fail[1][9] == FAIL
+    assert fail and fail[1][1] == "onset theta" and fail[1][10] == FAIL
     assert float(fail[1][4]) == pytest.approx(E, rel=1e-3)  # the value tested against the bound
+    assert fail[0][5] == "E of the reference runs" and float(fail[1][5]) == pytest.approx(bad.diff_ref, rel=1e-3)
     assert fail[1][-1] == "[1]" and "\n1. measured: a stand-in explanation" in md
     # measured over another range of E: not shown
     _explain(monkeypatch, [dict(pairs=[pair_name], L=12, mu=0.5, measure="^onset theta$", range=[E + 1, E + 2],
@@ -139,7 +140,7 @@ def test_an_explanation_shared_by_failing_rows_is_written_once_and_changes_no_ve
                        summary)
     fail = _fail_table(md)
     assert [row[1] for row in fail[1:]] == [r.measure for r in asserted]
-    assert all(row[-1] == "[1]" and row[9] == FAIL for row in fail[1:])
+    assert all(row[-1] == "[1]" and row[10] == FAIL for row in fail[1:])
     assert md.count(why) == 1 and f"1. {why}" in md
     assert verdict(rows)["failed"] == 3  # explained, still failed
 
