@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
+import shlex
 import sys
 from pathlib import Path
 
@@ -39,7 +40,7 @@ def write_table(path: Path, script: str, argv, about: str, fields, rows):
     """The benchmark's CSV: the command that made it, the date and what it is about, then the rows."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
-        f.write(f"# command: python benchmarks/{script} {' '.join(sys.argv[1:] if argv is None else argv)}\n"
+        f.write(f"# command: python benchmarks/{script} {shlex.join(sys.argv[1:] if argv is None else argv)}\n"
                 f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}; {about}\n")
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()

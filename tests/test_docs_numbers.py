@@ -1161,3 +1161,22 @@ def test_liggghts_t_offset_enters_at_the_start_and_a_tighter_settling_removes_it
             -100 * lad("onset", 3e-7, "robust_rel"), -100 * lad("onset", 1e-7, "robust_rel")], "LIGGGHTS settled")
     assert lad("field", 1e-7, "T_rel_l2", 2) < 0.005 < lad("field", 1e-6, "T_rel_l2", 2)
     assert abs(lad("onset", 1e-7, "fine_rel")) < 0.01 and abs(lad("onset", 1e-7, "robust_rel")) < 0.01
+
+
+def test_the_default_scenes_reference_runs_are_the_farthest_of_their_sides():
+    """README: at theta = 14 the model's slipped set against every cached run of both engines
+    (late_state_runs_L30.csv: YADE's runs of two drivings, LIGGGHTS' three), each engine's
+    reference run the farthest; the CSV's reference runs are the committed report's (the same
+    distance to the model as the report's reference-run E)."""
+    d = _csv("late_state_runs_L30.csv")
+    m = d[(d.theta == 14) & (d.run_a == "model, rigid walls")].set_index("run_b").jaccard_distance
+    yade, lig = m[m.index.str.startswith("YADE")], m[m.index.str.startswith("LIGGGHTS")]
+    assert len(yade) == 7 and len(lig) == 3 and yade.idxmax() == "YADE" and lig.idxmax() == "LIGGGHTS"
+    s = json.loads((ROOT / "docs/results/compare_L30/summary.json").read_text())
+    rows = {(c["a"], c["b"]): r for c in s["comparisons"] for r in c["rows"]
+            if r["measure"] == "slipped set Jaccard distance, theta=14"}
+    assert np.isclose(rows[("model, rigid walls", "YADE")]["diff_ref"], yade["YADE"], rtol=1e-12)
+    assert np.isclose(rows[("model, rigid walls", "LIGGGHTS")]["diff_ref"], lig["LIGGGHTS"], rtol=1e-12)
+    _check(_doc("README.md"), rf"at theta = 14 the model's slipped set lies ({NUMBER})-({NUMBER}) from YADE's\s+"
+           rf"seven runs of two drivings of the wall and ({NUMBER})-({NUMBER}) from LIGGGHTS' three",
+           [yade.min(), yade.max(), lig.min(), lig.max()], "late state runs")
