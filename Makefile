@@ -55,10 +55,10 @@ engines: $(STAMP)
 engines-all: $(STAMP)
 	$(VPY) -m dem_reference install --engine all
 
-# the linter, then the default suite
+# the linter, then the default suite (its slowest tests listed: the suite is kept under 10 minutes on 2 cores)
 test: $(STAMP) engines-all
 	$(VPY) -m ruff check .
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q --durations=15
 
 # the suite as on a machine without the compiler: numba hidden from every Python process (the
 # NumPy path runs; the kernel's own tests skip with the reason)

@@ -70,23 +70,35 @@ def test_readme_findings_are_the_failing_rows_of_the_v_and_v_20_reports():
     yade_clean = sorted({mu for s in _committed_summaries().values() for mu in [s["scene"]["mu"]]
                          if s["scene"]["L"] == 30 and any("undetermined" in c for c in s["comparisons"])}
                         - {mu for mu, pair, _, _ in fails if pair.endswith("vs YADE")})
-    assert yade_clean == [0.1, 0.2, 0.3, 0.5]
-    assert "agrees with YADE on every asserted measure at L = 30 for mu = 0.1, 0.2, 0.3 and 0.5" in text
+    assert yade_clean == [0.1, 0.2, 0.3, 0.5, 0.7, 1.0]
+    assert "no row fails against YADE for mu = 0.1, 0.2, 0.3, 0.5, 0.7 and 1" in text
+    nd_yade = [r for mu, pair, m, r in _vv20_rows("not determined") if pair.endswith("vs YADE")]
+    assert {(mu, m) for mu, pair, m, _ in _vv20_rows("not determined") if pair.endswith("vs YADE")} == {
+        (0.7, "total slip, theta=16")}
+    r = nd_yade[0]
+    assert (f"only the total slip at theta = 16 at mu = 0.7 is not determined (the two sides' variants spread it by "
+            f"u = {100 * r['u']:.1f}%, the model's own by {100 * r['u_a']:.1f}%, against a {100 * r['target']:g}% "
+            f"target)") in text
     # every failing row, as the text names it: (engine side, mu, kind of measure)
-    named = {("YADE", 0.7, "zone angle"), ("YADE", 1.0, "robust onset"), ("LIGGGHTS", 0.1, "robust onset"),
-             ("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 0.7, "zone angle"), ("LIGGGHTS", 1.0, "total slip"),
-             ("LIGGGHTS", 1.0, "zone angle")}
+    named = {("LIGGGHTS", 0.7, "total slip"), ("LIGGGHTS", 1.0, "total slip")}
     found = {(pair.split(" vs ")[1], mu, _kind(m)) for mu, pair, m, _ in fails}
     assert found == named, found ^ named
 
     def size(mu, pair, measure):
         (r,) = [r for m_, p, m, r in fails if m_ == mu and p == pair and m == measure]
-        return f"{100 * abs(r['diff']):.2g}%"
+        assert r["diff"] > 0  # "more than"
+        return f"{100 * abs(r['diff']):.1f}%"
 
-    onset = "robust onset theta (a tenth of the first slip's row)"
-    assert f"reaches its limit {size(1.0, 'model, rigid walls vs YADE', onset)} later than the model's" in text
-    assert f"(the robust onset, {size(0.1, 'model, rigid walls vs LIGGGHTS', onset)} later than the model's)" in text
-    assert f"total slip at theta = 3, {size(0.7, 'model, rigid walls vs LIGGGHTS', 'total slip, theta=3')} more" in text
+    lig = "model, rigid walls vs LIGGGHTS"
+    assert {(mu, m) for mu, pair, m, _ in fails if pair == lig} == {
+        (0.7, "total slip, theta=3"), (1.0, "total slip, theta=4"), (1.0, "total slip, theta=16")}
+    assert (f"at mu = 0.7 at theta = 3 ({size(0.7, lig, 'total slip, theta=3')} more than the model's, against a 5% "
+            f"target) and at mu = 1 at theta = 4 ({size(1.0, lig, 'total slip, theta=4')} more) and theta = 16 "
+            f"({size(1.0, lig, 'total slip, theta=16')} more)") in text
+    assert {(mu, m) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == {
+        (0.7, "total slip, theta=3"), (1.0, "total slip, theta=16")}
+    assert (f"the total slip at theta = 3 at mu = 0.7, {size(0.7, 'YADE vs LIGGGHTS', 'total slip, theta=3')}, and "
+            f"at theta = 16 at mu = 1, {size(1.0, 'YADE vs LIGGGHTS', 'total slip, theta=16')}") in text
     # at L = 30 LIGGGHTS against YADE fails where LIGGGHTS against the model does
     lig = {(mu, _kind(m)) for mu, pair, m, _ in fails if pair.startswith("model") and pair.endswith("LIGGGHTS")}
     assert {(mu, _kind(m)) for mu, pair, m, _ in fails if pair == "YADE vs LIGGGHTS"} == lig
@@ -131,17 +143,16 @@ def test_the_default_scene_passes_every_row_and_says_what_the_reference_runs_alo
 def test_readme_lists_every_kind_of_not_determined_row():
     text = " ".join((ROOT / "README.md").read_text().split())
     nd = {(mu, _kind(m), "LIGGGHTS" in pair) for mu, pair, m, _ in _vv20_rows("not determined")}
-    named = {(0.7, "total slip", False), (0.7, "total slip", True), (1.0, "total slip", False),
-             (1.0, "total slip", True), (0.7, "robust onset", True), (1.0, "robust onset", True),
-             (0.7, "wall torque", True), (0.1, "onset theta", True), (0.2, "onset theta", True),
-             (1.0, "zone angle", True)}
+    named = {(0.7, "total slip", False), (0.7, "total slip", True), (0.1, "robust onset", True),
+             (0.7, "wall torque", True), (0.7, "zone angle", True), (1.0, "zone angle", True)}
     assert nd == named, nd ^ named
-    assert ("the total slip at theta = 16 at mu = 0.7 and 1, LIGGGHTS' robust onset at mu = 0.7 and 1 and its "
-            "wall torque at mu = 0.7, LIGGGHTS' first contact's onset at mu = 0.1 (against the model and YADE) and "
-            "0.2 (against YADE), and a late zone angle between the engines at mu = 1.") in text
-    # "against YADE" only at 0.2, and the zone angle between the engines only
-    assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if mu == 0.2} == {"YADE vs LIGGGHTS"}
-    assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if "zone angle" in m} == {"YADE vs LIGGGHTS"}
+    (u,) = {round(r["u"], 3) for mu, pair, m, r in _vv20_rows("not determined") if mu == 0.1}
+    assert (f"the total slip at theta = 16 at mu = 0.7 (on every pair), LIGGGHTS' robust onset at mu = 0.1 "
+            f"(u = {100 * u:.1f}%, against the model and YADE), its wall torque and a late zone angle at mu = 0.7, and "
+            "a late zone angle between the engines at mu = 1.") in text
+    assert {m for mu, pair, m, _ in _vv20_rows("not determined") if mu == 0.7 and pair.endswith("vs YADE")} == {
+        "total slip, theta=16"}
+    assert {pair for mu, pair, m, _ in _vv20_rows("not determined") if mu == 1.0} == {"YADE vs LIGGGHTS"}
 
 
 def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_between_the_engines():
@@ -259,17 +270,17 @@ def test_readme_names_the_reports_made_before_todays_protocol():
             assert lig["settle_tol"] in (1e-5, 1e-7), f
             if lig["settle_tol"] == 1e-5:
                 old.add(f.relative_to(results).parts[0])
-    named = {"compare_L100_mu0.5", "sweep_mu"}
+    named = {"compare_L100_mu0.5"}
     assert old == named, old
-    assert ("The committed reports of Fig. 3's scene (`compare_L100_mu0.5`) and of the L = 30 sweep (`sweep_mu`) "
-            "were made before it: their LIGGGHTS runs settled to 1e-5, and they are to be made again.") in text
+    assert ("The committed report of Fig. 3's scene (`compare_L100_mu0.5`) was made before it: its LIGGGHTS runs "
+            "settled to 1e-5, and it is to be made again.") in text
     # and the reports made before the fine rows around the onset: exactly the ones named
     coarse = {f.relative_to(results).parts[0]
               for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
               if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
     assert coarse == named | {"compare_L100_mu0.3", "compare_L100_mu1.0"}, coarse
     # and the reports whose YADE runs were made before its wall landed evenly on the rows (a report
-    # records each engine's driving since): the same four
+    # records each engine's driving since): the same three
     yade_driving = dem_reference.get_engine("yade").driving
     short_step = {f.relative_to(results).parts[0]
                   for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
@@ -285,7 +296,7 @@ def test_readme_names_the_reports_made_before_todays_protocol():
         if any(not any("disks started off their sites" in v for v in s["variants"].get(e, [])) for e in engines):
             no_jitter.add(f.relative_to(results).parts[0])
     assert no_jitter == coarse, no_jitter
-    assert ("Those four were made before each engine's round-off variant (under \"Reading the report\"): their "
+    assert ("Those three were made before each engine's round-off variant (under \"Reading the report\"): their "
             "engines' u comes from the other variants alone; and they were decided by the E of the reference runs "
             "alone (the verdict table's rule column), not of every run.") in text
     # and the reports decided by the reference runs' E alone (rows without the reference runs' E beside)
@@ -293,6 +304,6 @@ def test_readme_names_the_reports_made_before_todays_protocol():
                 for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
                 if not all("diff_ref" in r for c in json.loads(f.read_text())["comparisons"] for r in c["rows"])}
     assert ref_only == coarse, ref_only
-    assert ("They and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
+    assert ("It and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
             "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
             "onsets are read from rows 0.02 apart.") in text
