@@ -157,8 +157,8 @@ def test_readme_lists_every_kind_of_not_determined_row():
 
 def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_between_the_engines():
     """Every committed report, the paper's two scenes among them, is decided by V&V 20 with each
-    side's variants, YADE settled to settle_tol_for(L = 100); the default scene passes
-    everything between the engines, and one row fails against each engine."""
+    side's variants, YADE settled to settle_tol_for(L = 100); the default scene passes every
+    asserted row on every pair."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
     for name in ("compare_L100_mu0.5", "compare_L100_mu0.1"):
@@ -174,33 +174,55 @@ def test_every_committed_report_is_decided_by_vv20_and_the_default_scene_passes_
 
 
 def test_readme_says_fig3s_verdict_as_its_report_has_it():
-    """The first lines on Fig. 3's scene (L = 100, mu = 0.5): the model agrees with YADE on every
-    asserted measure on both wall variants; the one failing row of every pair with LIGGGHTS is
-    the robust onset, by the sizes quoted; the first contact's onset passes there; the one row
-    not determined is the slipped set at theta = 14 between the engines."""
+    """Fig. 3's scene (L = 100, mu = 0.5), made with today's protocol (LIGGGHTS settled to 1e-7,
+    fine rows around the onset, E of every run): every asserted row passes on every pair, and the
+    README's first lines and its Fig. 3 bullet quote the onsets, the pre-onset T and the slipped
+    set at theta = 14 by the sizes its report has."""
     text = " ".join((ROOT / "README.md").read_text().split())
     s = json.loads((ROOT / "docs" / "results" / "compare_L100_mu0.5" / "summary.json").read_text())
+    assert s["protocols"]["liggghts"]["settle_tol"] == 1e-7
+    assert all(p.get("history_fine") is not None for p in s["protocols"].values())
     by_pair = {(c["a"], c["b"]): c for c in s["comparisons"]}
-    yade = [by_pair[(m, "YADE")] for m in ("model, rigid walls", "model, k_w = 100")]
-    assert all(c["passed"] == c["asserted"] for c in yade)
-    n = {c["asserted"] for c in yade}
-    assert len(n) == 1 and f"on the paper's Fig. 3 scene (L = 100, mu = 0.5: {n.pop()} of" in text
+    assert len(by_pair) == 5
+    assert all(c["passed"] == c["asserted"] and c["failed"] == 0 and c["undetermined"] == 0 for c in by_pair.values())
+    assert all(r["status"] == "pass" for c in by_pair.values() for r in c["rows"] if r["status"] != "reported")
+    (n,) = {c["asserted"] for c in by_pair.values()}
+    assert (f"on the paper's Fig. 3 scene (L = 100, mu = 0.5: {n} of {n} on both wall variants, against "
+            "either engine)") in text
+
+    def row(a, b, measure):
+        (r,) = [r for r in by_pair[(a, b)]["rows"] if r["measure"] == measure]
+        return r
+
+    def pct(x):
+        return f"{100 * abs(x):.2f}%"
+
+    def when(x):
+        return "before" if x < 0 else "after"
+
     robust = "robust onset theta (a tenth of the first slip's row)"
-    fails = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "fail"}
-    assert fails == {(a, b, robust) for (a, b) in by_pair if b == "LIGGGHTS"}, fails
-    row = {(a, b): r for (a, b), c in by_pair.items() for r in c["rows"] if r["measure"] == robust}
-    late_model = 100 * row[("model, rigid walls", "LIGGGHTS")]["diff"]
-    late_yade = 100 * row[("YADE", "LIGGGHTS")]["diff"]
-    assert (f"LIGGGHTS' first-slip row reaches a tenth of its limit {late_model:.1f}% later than the model's, "
-            f"{late_yade:.1f}% later than YADE's, against a {100 * row[('YADE', 'LIGGGHTS')]['target']:g}% target; "
-            "its first contact's onset agrees with both") in text
-    first = [r for c in by_pair.values() for r in c["rows"] if r["measure"] == "onset theta"]
-    assert len(first) == len(by_pair) and all(r["status"] == "pass" for r in first)
-    nd = {(a, b, r["measure"]) for (a, b), c in by_pair.items() for r in c["rows"] if r["status"] == "not determined"}
-    (jac,) = [r for r in by_pair[("YADE", "LIGGGHTS")]["rows"] if r["status"] == "not determined"]
-    assert nd == {("YADE", "LIGGGHTS", "slipped set Jaccard distance, theta=14")}
-    assert (f"At Fig. 3's scene the one row not determined is the slipped set at theta = 14 between the engines "
-            f"(their own variants spread it by more than its {jac['target']:g} target)") in text
+    model = "model, rigid walls"
+    y1, l1 = row(model, "YADE", "onset theta")["diff"], row(model, "LIGGGHTS", "onset theta")["diff"]
+    y2, l2 = row(model, "YADE", robust)["diff"], row(model, "LIGGGHTS", robust)["diff"]
+    assert (f"Over their runs YADE's first contact reaches its limit {pct(y1)} {when(y1)} the model's and "
+            f"LIGGGHTS' {pct(l1)} {when(l1)} it; their robust onsets come {pct(y2)} {when(y2)} and "
+            f"{pct(l2)} {when(l2)} it.") in text
+    el = row("YADE", "LIGGGHTS", robust)["diff"]
+    assert (f"LIGGGHTS' robust onset, which failed when its runs settled to 1e-5 and were decided by the "
+            f"reference runs' E (3.5% after the model's), now comes {pct(l2)} {when(l2)} the model's and "
+            f"{pct(el)} {when(el)} YADE's") in text
+    pre = "pre-onset T at theta=2 (rel. L2)"
+    ty, tl, te = (row(model, "YADE", pre), row(model, "LIGGGHTS", pre), row("YADE", "LIGGGHTS", pre))
+    assert len({ty["target"], tl["target"], te["target"]}) == 1
+    assert (f"The pre-onset T field at theta = 2 lies {pct(ty['diff'])} from the model's for YADE (its reference "
+            f"run against the rigid-wall model's, {pct(ty['diff_ref'])}) and {pct(tl['diff'])} for LIGGGHTS "
+            f"({pct(tl['diff_ref'])}), against the report's {100 * ty['target']:g}% target; between the engines "
+            f"{pct(te['diff'])}.") in text
+    jac = row("YADE", "LIGGGHTS", "slipped set Jaccard distance, theta=14")
+    assert jac["status"] == "pass" and jac["diff"] <= jac["target"]
+    assert (f"At Fig. 3's scene every row is decided: the slipped set at theta = 14 between the engines, not "
+            f"determined when it was decided by the reference runs alone, lies {jac['diff']:.3f} apart over every "
+            f"run, against a {jac['target']:g} target.") in text
 
 
 def _yade_scene_at_L100(folder, mu):
@@ -270,15 +292,14 @@ def test_readme_names_the_reports_made_before_todays_protocol():
             assert lig["settle_tol"] in (1e-5, 1e-7), f
             if lig["settle_tol"] == 1e-5:
                 old.add(f.relative_to(results).parts[0])
-    named = {"compare_L100_mu0.5"}
-    assert old == named, old
-    assert ("The committed report of Fig. 3's scene (`compare_L100_mu0.5`) was made before it: its LIGGGHTS runs "
-            "settled to 1e-5, and it is to be made again.") in text
+    assert old == set(), old
+    assert "to be made again" not in text
+    named = {"compare_L100_mu0.3", "compare_L100_mu1.0"}
     # and the reports made before the fine rows around the onset: exactly the ones named
     coarse = {f.relative_to(results).parts[0]
               for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
               if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
-    assert coarse == named | {"compare_L100_mu0.3", "compare_L100_mu1.0"}, coarse
+    assert coarse == named, coarse
     # and the reports whose YADE runs were made before its wall landed evenly on the rows (a report
     # records each engine's driving since): the same three
     yade_driving = dem_reference.get_engine("yade").driving
@@ -296,7 +317,7 @@ def test_readme_names_the_reports_made_before_todays_protocol():
         if any(not any("disks started off their sites" in v for v in s["variants"].get(e, [])) for e in engines):
             no_jitter.add(f.relative_to(results).parts[0])
     assert no_jitter == coarse, no_jitter
-    assert ("Those three were made before each engine's round-off variant (under \"Reading the report\"): their "
+    assert ("Those two were made before each engine's round-off variant (under \"Reading the report\"): their "
             "engines' u comes from the other variants alone; and they were decided by the E of the reference runs "
             "alone (the verdict table's rule column), not of every run.") in text
     # and the reports decided by the reference runs' E alone (rows without the reference runs' E beside)
@@ -304,6 +325,6 @@ def test_readme_names_the_reports_made_before_todays_protocol():
                 for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
                 if not all("diff_ref" in r for c in json.loads(f.read_text())["comparisons"] for r in c["rows"])}
     assert ref_only == coarse, ref_only
-    assert ("It and the reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`) were "
-            "also made before the history was read every 0.002 around the onset (`Protocol.history_fine`): their "
-            "onsets are read from rows 0.02 apart.") in text
+    assert ("The committed reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`, YADE "
+            "only) were made before the history was read every 0.002 around the onset (`Protocol.history_fine`): "
+            "their onsets are read from rows 0.02 apart.") in text
