@@ -294,21 +294,21 @@ def test_readme_names_the_reports_made_before_todays_protocol():
                 old.add(f.relative_to(results).parts[0])
     assert old == set(), old
     assert "to be made again" not in text
-    named = {"compare_L100_mu0.3", "compare_L100_mu1.0"}
+    named = {"compare_L100_mu1.0"}
     # and the reports made before the fine rows around the onset: exactly the ones named
     coarse = {f.relative_to(results).parts[0]
               for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
               if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
     assert coarse == named, coarse
     # and the reports whose YADE runs were made before its wall landed evenly on the rows (a report
-    # records each engine's driving since): the same three
+    # records each engine's driving since): the same one
     yade_driving = dem_reference.get_engine("yade").driving
     short_step = {f.relative_to(results).parts[0]
                   for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
                   if "yade" in json.loads(f.read_text())["protocols"]
                   and json.loads(f.read_text()).get("driving", {}).get("yade") != yade_driving}
     assert short_step == coarse, short_step
-    assert "apart. Their YADE runs also landed with the short step per row (under YADE above)." in text
+    assert "apart. Its YADE runs also landed with the short step per row (under YADE above)." in text
     # and the reports made before each engine's round-off variant (the disks started off their sites)
     no_jitter = set()
     for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json")):
@@ -317,14 +317,14 @@ def test_readme_names_the_reports_made_before_todays_protocol():
         if any(not any("disks started off their sites" in v for v in s["variants"].get(e, [])) for e in engines):
             no_jitter.add(f.relative_to(results).parts[0])
     assert no_jitter == coarse, no_jitter
-    assert ("Those two were made before each engine's round-off variant (under \"Reading the report\"): their "
-            "engines' u comes from the other variants alone; and they were decided by the E of the reference runs "
+    assert ("It was made before each engine's round-off variant (under \"Reading the report\"): its "
+            "engine's u comes from the other variants alone; and it was decided by the E of the reference runs "
             "alone (the verdict table's rule column), not of every run.") in text
     # and the reports decided by the reference runs' E alone (rows without the reference runs' E beside)
     ref_only = {f.relative_to(results).parts[0]
                 for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
                 if not all("diff_ref" in r for c in json.loads(f.read_text())["comparisons"] for r in c["rows"])}
     assert ref_only == coarse, ref_only
-    assert ("The committed reports of L = 100 at mu = 0.3 and 1 (`compare_L100_mu0.3`, `compare_L100_mu1.0`, YADE "
-            "only) were made before the history was read every 0.002 around the onset (`Protocol.history_fine`): "
-            "their onsets are read from rows 0.02 apart.") in text
+    assert ("The committed report of L = 100 at mu = 1 (`compare_L100_mu1.0`, YADE "
+            "only) was made before the history was read every 0.002 around the onset (`Protocol.history_fine`): "
+            "its onsets are read from rows 0.02 apart.") in text
