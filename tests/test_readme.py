@@ -249,17 +249,18 @@ def test_readme_says_the_L100_mu03_verdict_as_its_report_has_it():
 
 def test_readme_says_the_L100_mu1_verdict_as_its_report_has_it():
     """L = 100, mu = 1 (YADE, as issue 26 asks): no row fails on either wall variant, and the one
-    row not determined is the total slip at theta = 16, by the spread its report has."""
+    row not determined is the total slip at theta = 16, by each side's spread its report has."""
     text, pairs = _yade_scene_at_L100("compare_L100_mu1.0", 1.0)
     assert all(c["failed"] == 0 for c in pairs.values())
     (counts,) = {(c["passed"], c["asserted"]) for c in pairs.values()}
     nd = [r for c in pairs.values() for r in c["rows"] if r["status"] == "not determined"]
     assert {r["measure"] for r in nd} == {"total slip, theta=16"} and len(nd) == 2
-    spread = {f"{100 * 2 * r['u']:.0f}%" for r in nd}
-    assert len(spread) == 1 and {r["target"] for r in nd} == {0.05}
+    assert {r["target"] for r in nd} == {0.05} and all(r["u"] > r["target"] for r in nd)
+    (u_model,) = {f"{100 * r['u_a']:.1f}%" for r in nd}
+    (u_yade,) = {f"{100 * r['u_b']:.1f}%" for r in nd}
     assert (f"At L = 100, mu = 1 (YADE only) no row fails on either wall variant: {counts[0]} of {counts[1]} "
-            f"pass and the total slip at theta = 16 is not determined (YADE's own variants spread it by "
-            f"{spread.pop()}, against a 5% target)") in text
+            f"pass and the total slip at theta = 16 is not determined (the model's own variants spread it by "
+            f"u = {u_model}, YADE's by {u_yade}, against a 5% target)") in text
 
 
 def test_readme_says_fig4s_verdict_as_its_report_has_it():
@@ -278,53 +279,31 @@ def test_readme_says_fig4s_verdict_as_its_report_has_it():
     assert fails == {(m, "LIGGGHTS", "onset theta") for m in ("model, rigid walls", "model, k_w = 100")}
 
 
-def test_readme_names_the_reports_made_before_todays_protocol():
-    """LIGGGHTS' comparison protocol settles to 1e-7 at these sizes and every comparison reads its
-    history finely around the onset: the committed reports whose LIGGGHTS runs settled to the old
-    1e-5, and those read from coarse rows only, are exactly the ones the README names as made
-    before (a report made again drops out of the sentence, or this fails)."""
+def test_every_committed_report_is_made_with_todays_protocol():
+    """LIGGGHTS settles to 1e-7 at these sizes, every comparison reads its history finely around
+    the onset, YADE's wall lands evenly on the rows, each engine has its round-off variant and
+    every row is decided by the E of every run: every committed report (sweep scenes included)
+    is made so, and the README says it and names none as made before."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
-    old = set()
-    for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json")):
-        lig = json.loads(f.read_text()).get("protocols", {}).get("liggghts")
-        if lig is not None:
-            assert lig["settle_tol"] in (1e-5, 1e-7), f
-            if lig["settle_tol"] == 1e-5:
-                old.add(f.relative_to(results).parts[0])
-    assert old == set(), old
-    assert "to be made again" not in text
-    named = {"compare_L100_mu1.0"}
-    # and the reports made before the fine rows around the onset: exactly the ones named
-    coarse = {f.relative_to(results).parts[0]
-              for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
-              if any(p.get("history_fine") is None for p in json.loads(f.read_text())["protocols"].values())}
-    assert coarse == named, coarse
-    # and the reports whose YADE runs were made before its wall landed evenly on the rows (a report
-    # records each engine's driving since): the same one
+    summaries = sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
+    assert len(summaries) >= 10
     yade_driving = dem_reference.get_engine("yade").driving
-    short_step = {f.relative_to(results).parts[0]
-                  for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
-                  if "yade" in json.loads(f.read_text())["protocols"]
-                  and json.loads(f.read_text()).get("driving", {}).get("yade") != yade_driving}
-    assert short_step == coarse, short_step
-    assert "apart. Its YADE runs also landed with the short step per row (under YADE above)." in text
-    # and the reports made before each engine's round-off variant (the disks started off their sites)
-    no_jitter = set()
-    for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json")):
+    for f in summaries:
         s = json.loads(f.read_text())
+        lig = s.get("protocols", {}).get("liggghts")
+        if lig is not None:
+            assert lig["settle_tol"] == 1e-7, f
+        assert all(p.get("history_fine") is not None for p in s["protocols"].values()), f
+        if "yade" in s["protocols"]:
+            assert s.get("driving", {}).get("yade") == yade_driving, f
         engines = [e for e in ("YADE", "LIGGGHTS") if e.lower() in s["protocols"]]
-        if any(not any("disks started off their sites" in v for v in s["variants"].get(e, [])) for e in engines):
-            no_jitter.add(f.relative_to(results).parts[0])
-    assert no_jitter == coarse, no_jitter
-    assert ("It was made before each engine's round-off variant (under \"Reading the report\"): its "
-            "engine's u comes from the other variants alone; and it was decided by the E of the reference runs "
-            "alone (the verdict table's rule column), not of every run.") in text
-    # and the reports decided by the reference runs' E alone (rows without the reference runs' E beside)
-    ref_only = {f.relative_to(results).parts[0]
-                for f in sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
-                if not all("diff_ref" in r for c in json.loads(f.read_text())["comparisons"] for r in c["rows"])}
-    assert ref_only == coarse, ref_only
-    assert ("The committed report of L = 100 at mu = 1 (`compare_L100_mu1.0`, YADE "
-            "only) was made before the history was read every 0.002 around the onset (`Protocol.history_fine`): "
-            "its onsets are read from rows 0.02 apart.") in text
+        assert engines, f
+        for e in engines:
+            assert any("disks started off their sites" in v for v in s["variants"].get(e, [])), (f, e)
+        assert all("diff_ref" in r for c in s["comparisons"] for r in c["rows"]), f
+    assert "to be made again" not in text and "were made before" not in text and "was made before" not in text
+    assert ("Every committed report, L = 100 at mu = 0.3 and 1 among them, is made with today's protocol: its "
+            "history read every 0.002 around the onset (`Protocol.history_fine`), YADE's wall landing evenly on "
+            "the rows, each engine's round-off variant among its runs, and every row decided by the E of every "
+            "run.") in text
