@@ -5,6 +5,7 @@ from pathlib import Path
 
 import dem_reference
 from comparisons.report import README_BEGIN, README_END, folder_label, readme_block
+from dem_reference.protocol import liggghts_settle_tol, settle_tol_for
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -280,20 +281,21 @@ def test_readme_says_fig4s_verdict_as_its_report_has_it():
 
 
 def test_every_committed_report_is_made_with_todays_protocol():
-    """LIGGGHTS settles to 1e-7 at these sizes, every comparison reads its history finely around
-    the onset, YADE's wall lands evenly on the rows, each engine has its round-off variant and
-    every row is decided by the E of every run: every committed report (sweep scenes included)
-    is made so, and the README says it and names none as made before."""
+    """Each engine settles to the tolerance its rule gives for the scene's size (settle_tol_for,
+    liggghts_settle_tol), every comparison reads its history finely around the onset, YADE's
+    wall lands evenly on the rows, each engine has its round-off variant and every row is decided
+    by the E of every run: every committed report (sweep scenes included) is made so, and the
+    README says it and names none as made before."""
     text = " ".join((ROOT / "README.md").read_text().split())
     results = ROOT / "docs" / "results"
     summaries = sorted(results.glob("*/summary.json")) + sorted(results.glob("*/scenes/*/summary.json"))
     assert len(summaries) >= 10
     yade_driving = dem_reference.get_engine("yade").driving
+    settle_rule = {"yade": settle_tol_for, "liggghts": liggghts_settle_tol}
     for f in summaries:
         s = json.loads(f.read_text())
-        lig = s.get("protocols", {}).get("liggghts")
-        if lig is not None:
-            assert lig["settle_tol"] == 1e-7, f
+        for name, p in s["protocols"].items():
+            assert p["settle_tol"] == settle_rule[name](s["scene"]["L"]), (f, name)
         assert all(p.get("history_fine") is not None for p in s["protocols"].values()), f
         if "yade" in s["protocols"]:
             assert s.get("driving", {}).get("yade") == yade_driving, f
